@@ -1,0 +1,298 @@
+"""What every filter shares: the belief type, the interface, input checks, the registry.
+
+Every filter is used the same way::
+
+    filt = gmfloc.make_filter("gmf", model, n_particles=3000, rng=np.random.default_rng(1))
+    filt.initialize(mean, cov)
+    for k in range(1, K + 1):
+        filt.predict(k)                      # x_{k|k-1}
+        filt.update(k, z_k, context=c_k)     # z_k None: no measurement, predict only
+        x_hat, P_hat = filt.estimate()
+
+``filt.belief`` is a :class:`Mixture` (weights, means, covariances, or
+``covs=None`` for the point masses of a particle filter) for plotting and
+inspection, and ``filt.n_components`` the number of mixture components in use.
+
+A filter class registers itself under its name with :func:`register`;
+:func:`make_filter` checks the option names against the class signature, so an
+unknown option is a ``ValueError`` naming it and the valid ones.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError
+from gmfloc.gaussian import mixture_moments, sqrt_psd
+from gmfloc.models.base import Model
+
+__all__ = [
+    "FILTERS",
+    "Filter",
+    "Mixture",
+    "available_filters",
+    "check_choice",
+    "make_filter",
+    "register",
+]
+
+
+@dataclass(frozen=True)
+class Mixture:
+    """A weighted set of Gaussians ``Σ w_i N(means_i, covs_i)``.
+
+    ``log_w`` ``(N,)`` normalised log-weights, ``means`` ``(N, n)``,
+    ``covs`` ``(N, n, n)`` or ``None`` for point masses (particles).
+    """
+
+    log_w: NDArray
+    means: NDArray
+    covs: NDArray | None = None
+
+    @property
+    def weights(self) -> NDArray:
+        """Linear weights ``exp(log_w)``."""
+        return np.exp(self.log_w)
+
+    def __len__(self) -> int:
+        return int(self.means.shape[0])
+
+    def moments(self) -> tuple[NDArray, NDArray]:
+        """Mean and covariance of the mixture (see :func:`gmfloc.gaussian.mixture_moments`)."""
+        return mixture_moments(self.log_w, self.means, self.covs)
+
+
+def uniform_log_w(N: int) -> NDArray:
+    """Log-weights ``log(1/N)``."""
+    return np.full(N, -np.log(N))
+
+
+def check_choice(name: str, value: Any, allowed: tuple[Any, ...]) -> Any:
+    """Return ``value`` if it is one of ``allowed``, else raise naming the option."""
+    if value not in allowed:
+        raise GmflocError(f"{name}: expected one of {allowed!r}, got {value!r}")
+    return value
+
+
+def check_fraction(name: str, value: Any) -> float:
+    """A float in ``(0, 1]``."""
+    v = float(value)
+    if not (0.0 < v <= 1.0):
+        raise GmflocError(f"{name}: expected a number in (0, 1], got {value!r}")
+    return v
+
+
+class Filter:
+    """Base class of all filters: validation and the shared interface.
+
+    Subclasses implement ``_initialize(mean, cov, L)``, ``_predict(k)``,
+    ``_update(k, z, context)`` and the ``belief`` property.
+    """
+
+    name: ClassVar[str] = ""
+    #: False for deterministic filters (EKF, UKF), which need no generator
+    stochastic: ClassVar[bool] = True
+
+    def __init__(
+        self,
+        model: Model,
+        n_particles: int = 1000,
+        rng: np.random.Generator | int | None = None,
+    ) -> None:
+        for attr in ("n", "q", "m", "f", "h"):
+            if not hasattr(model, attr):
+                raise GmflocError(f"model: {type(model).__name__} lacks {attr!r} of the protocol")
+        if isinstance(n_particles, bool) or not isinstance(n_particles, int | np.integer):
+            raise GmflocError(f"n_particles: expected a positive integer, got {n_particles!r}")
+        if n_particles < 1 or (self.stochastic and n_particles < 2):
+            raise GmflocError(f"n_particles: expected an integer >= 2, got {n_particles}")
+        self.model = model
+        self.N = int(n_particles)
+        if isinstance(rng, np.random.Generator):
+            self.rng = rng
+        elif isinstance(rng, int | np.integer) and not isinstance(rng, bool):
+            self.rng = np.random.default_rng(int(rng))
+        elif rng is None and not self.stochastic:
+            self.rng = np.random.default_rng(0)  # never drawn from
+        else:
+            raise GmflocError(
+                f"rng: expected a numpy.random.Generator or an int seed, got {rng!r}"
+            )
+        self._ready = False
+        self.k: int | None = None
+
+    # --- public interface ------------------------------------------------------
+    def initialize(self, mean: ArrayLike, cov: ArrayLike) -> None:
+        """Start from the prior ``N(mean, cov)``; ``cov`` must be SPD ``(n, n)``."""
+        n = self.model.n
+        mean = np.asarray(mean, dtype=float)
+        cov = np.asarray(cov, dtype=float)
+        if mean.shape != (n,):
+            raise ShapeError(f"mean: expected shape ({n},), got {mean.shape}")
+        if not np.all(np.isfinite(mean)):
+            raise ShapeError("mean: contains NaN or inf")
+        if cov.shape != (n, n):
+            raise ShapeError(f"cov: expected shape ({n}, {n}), got {cov.shape}")
+        if not np.all(np.isfinite(cov)):
+            raise NotPositiveDefiniteError("cov: contains NaN or inf")
+        if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(cov).max())):
+            raise NotPositiveDefiniteError("cov: expected a symmetric matrix")
+        cov = 0.5 * (cov + cov.T)
+        try:
+            L = np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            lam = np.linalg.eigvalsh(cov)[0]
+            raise NotPositiveDefiniteError(
+                "cov: expected a symmetric positive definite matrix "
+                f"(smallest eigenvalue {lam:.3g})"
+            ) from None
+        self._initialize(mean, cov, L)
+        self._ready = True
+        self.k = 0
+
+    def predict(self, k: int) -> None:
+        """Time update from step ``k−1`` to ``k`` (the model's transition of step ``k``)."""
+        self._require_ready()
+        self._predict(int(k))
+        self.k = int(k)
+
+    def update(self, k: int, z: ArrayLike | None = None, context: object = None) -> None:
+        """Measurement update with ``z`` of step ``k``; ``z=None`` means no measurement.
+
+        ``z`` has one value per channel measured at ``k`` (``model.channels(k, context)``);
+        a scalar is accepted for a single channel. ``context`` goes to the
+        model's measurement functions unchanged.
+        """
+        self._require_ready()
+        if z is None:
+            return
+        z = self._check_z(int(k), z, context)
+        if z.shape[0] == 0:
+            return
+        self._update(int(k), z, context)
+        self.k = int(k)
+
+    def step(self, k: int, z: ArrayLike | None = None, context: object = None) -> None:
+        """``predict(k)`` then ``update(k, z, context)``."""
+        self.predict(k)
+        self.update(k, z, context)
+
+    def estimate(self) -> tuple[NDArray, NDArray]:
+        """Posterior mean ``(n,)`` and covariance ``(n, n)``."""
+        self._require_ready()
+        return self.belief.moments()
+
+    @property
+    def belief(self) -> Mixture:
+        raise NotImplementedError
+
+    @property
+    def n_components(self) -> int:
+        """Number of mixture components in use."""
+        self._require_ready()
+        return len(self.belief)
+
+    # --- helpers ---------------------------------------------------------------
+    def _require_ready(self) -> None:
+        if not self._ready:
+            raise GmflocError(f"{self.name}: call initialize(mean, cov) first")
+
+    def _check_z(self, k: int, z: ArrayLike, context: object) -> NDArray:
+        try:
+            z_arr = np.asarray(z, dtype=float)
+        except (TypeError, ValueError):
+            raise ShapeError(f"z: expected numbers, got {z!r}") from None
+        m_k = len(self.model.channels(k, context))
+        if z_arr.ndim == 0:
+            z_arr = z_arr.reshape(1)
+        if z_arr.shape != (m_k,):
+            raise ShapeError(
+                f"z: expected shape ({m_k},) for the channels measured at step {k}, "
+                f"got {z_arr.shape}"
+            )
+        if not np.all(np.isfinite(z_arr)):
+            raise ShapeError(f"z: contains NaN or inf at step {k} (pass z=None for no measurement)")
+        return z_arr
+
+    def _noise(self, k: int, N: int) -> NDArray:
+        """Process-noise draws ``w ~ N(0, Q(k))`` shaped ``(N, q)``."""
+        G = sqrt_psd(self.model.Q(k))
+        return self.rng.standard_normal((N, G.shape[1])) @ G.T
+
+    def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+        raise NotImplementedError
+
+    def _predict(self, k: int) -> None:
+        raise NotImplementedError
+
+    def _update(self, k: int, z: NDArray, context: object) -> None:
+        raise NotImplementedError
+
+
+FILTERS: dict[str, type[Filter]] = {}
+
+F = TypeVar("F", bound=type[Filter])
+
+
+def register(name: str) -> Callable[[F], F]:
+    """Class decorator: make a filter available to :func:`make_filter` under ``name``."""
+
+    def deco(cls: F) -> F:
+        cls.name = name
+        FILTERS[name] = cls
+        return cls
+
+    return deco
+
+
+def available_filters() -> list[str]:
+    """Names accepted by :func:`make_filter`."""
+    return sorted(FILTERS)
+
+
+def filter_options(name: str) -> dict[str, Any]:
+    """The options of filter ``name`` with their defaults."""
+    cls = _lookup(name)
+    sig = inspect.signature(cls.__init__)
+    return {
+        p.name: p.default
+        for p in sig.parameters.values()
+        if p.kind is p.KEYWORD_ONLY
+    }
+
+
+def _lookup(name: str) -> type[Filter]:
+    try:
+        return FILTERS[name]
+    except KeyError:
+        raise GmflocError(
+            f"name: unknown filter {name!r}; expected one of {available_filters()}"
+        ) from None
+
+
+def make_filter(
+    name: str,
+    model: Model,
+    n_particles: int = 1000,
+    rng: np.random.Generator | int | None = None,
+    **options: Any,
+) -> Filter:
+    """Build the filter registered as ``name`` (see :func:`available_filters`).
+
+    ``options`` are the filter's keyword options (see :func:`filter_options`);
+    an unknown one is a ``ValueError`` that lists the valid ones.
+    """
+    cls = _lookup(name)
+    valid = filter_options(name)
+    unknown = sorted(set(options) - set(valid))
+    if unknown:
+        raise GmflocError(
+            f"options: unknown option(s) {unknown} for filter {name!r}; valid: {sorted(valid)}"
+        )
+    return cls(model, n_particles=n_particles, rng=rng, **options)

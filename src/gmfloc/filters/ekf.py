@@ -1,0 +1,56 @@
+"""EKF — the extended Kalman filter (SPEC §1.4 baseline).
+
+One Gaussian ``N(x, P)``. Predict: ``x ← f(x, 0)``,
+``P ← F P Fᵀ + Γ Q Γᵀ`` (the paper's eq. 7 for one component). Update: the
+linearised step of eq. (9), (10), (12), (13) in Joseph form
+(:func:`gmfloc.kalman.ekf_update`). On a linear-Gaussian model this is the
+exact Kalman filter.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gmfloc.filters.base import Filter, Mixture, register
+from gmfloc.kalman import ekf_update
+from gmfloc.models.base import Model
+
+__all__ = ["EKF"]
+
+
+@register("ekf")
+class EKF(Filter):
+    """Extended Kalman filter; ``n_particles`` and ``rng`` are accepted and unused."""
+
+    stochastic = False
+
+    def __init__(
+        self,
+        model: Model,
+        n_particles: int = 1,
+        rng: np.random.Generator | int | None = None,
+    ) -> None:
+        super().__init__(model, n_particles, rng)
+
+    @property
+    def belief(self) -> Mixture:
+        self._require_ready()
+        return Mixture(np.zeros(1), self._x, self._P)
+
+    def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+        self._x, self._P = mean[None].copy(), cov[None].copy()
+
+    def _predict(self, k: int) -> None:
+        model, x, P = self.model, self._x, self._P
+        F, G = model.F(x, k), model.Gamma(x, k)
+        self._P = F @ P @ np.swapaxes(F, -1, -2) + G @ model.Q(k) @ np.swapaxes(G, -1, -2)
+        self._P = 0.5 * (self._P + np.swapaxes(self._P, -1, -2))
+        self._x = model.f(x, k, None)
+
+    def _update(self, k: int, z: NDArray, context: object) -> None:
+        model, x = self.model, self._x
+        nu = model.residual(z, model.h(x, k, context))
+        self._x, self._P, _ = ekf_update(
+            x, self._P, nu, model.H(x, k, context), model.R(k, z, context)
+        )

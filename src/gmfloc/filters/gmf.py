@@ -1,0 +1,154 @@
+"""GMF — the paper's Gaussian Mixture Filter (SPEC §1.1).
+
+Every particle is a Gaussian component ``(w_i, x_i, P_i)``, ``i = 1 … N``, with
+bandwidth ``h = N^(−1/5)``:
+
+1. **Initialisation** (eq. 4–5): ``x_i ~ N(μ0, P0)``, ``P_i = h² I``
+   (``init_cov="identity"``, the paper) or ``h² P0`` (``"prior"``), ``w_i = 1/N``.
+2. **Time propagation** (eq. 6–7): ``x_i ← f(x_i, w_i)`` with a fresh
+   ``w_i ~ N(0, Q)`` (``mean_noise=True``, the paper's eq. 6; ``False``: the
+   classic Gaussian-sum ``f(x_i, 0)``), ``P_i ← F_i P_i F_iᵀ + Γ_i Q Γ_iᵀ``.
+3. **MI bounding** (eq. 8): ``P_bound = h² Ĉ``, ``Ĉ`` the weighted sample
+   covariance of the propagated means; a component with ``P_i ≰ P_bound`` is
+   replaced by ``P_bound`` (``mi_bound="replace"``, the paper), projected
+   below it (``"project"``), or left alone (``"off"``).
+4. **Measurement update** (eq. 9–13): per component, an EKF step in Joseph
+   form; weight (eq. 11) ``log w_i += log p(z | x_i)`` with the model's full
+   likelihood at the predicted mean (``weight_cov="R"``: for a Gaussian model
+   ``log N(ν_i; 0, R)``, the paper's literal form) or ``log N(ν_i; 0, S_i)``
+   (``"S"``, the Gaussian-sum textbook form).
+5. **Resampling** (eq. 14): after every step with a measurement
+   (``resample="always"``; ``"ess"``: only when ``N_eff < ess_threshold · N``;
+   ``None``: never — with ``mi_bound="off"`` this is a plain Gaussian-sum
+   filter), draw ancestors ``a_i`` by ``scheme``, sample
+   ``x_i ~ N(x_{a_i}, P_{a_i})``, reset every ``P_i`` to the scaled sample
+   covariance (eq. 8) of the new means and set ``w_i = 1/N``.
+
+Estimate: ``x̂ = Σ w_i x_i``, ``P̂ = Σ w_i (P_i + (x_i − x̂)(x_i − x̂)ᵀ)``.
+Number of mixtures: ``N``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gmfloc.filters.base import (
+    Filter,
+    Mixture,
+    check_choice,
+    check_fraction,
+    register,
+    uniform_log_w,
+)
+from gmfloc.gaussian import (
+    cholesky,
+    log_gaussian,
+    mi_project,
+    mi_replace,
+    sample_gaussian,
+    scaled_sample_covariance,
+)
+from gmfloc.kalman import ekf_update
+from gmfloc.models.base import Model
+from gmfloc.resampling import SCHEMES, ess, normalize_log_weights, resample
+
+__all__ = ["GMF"]
+
+_MI = {"replace": mi_replace, "project": mi_project}
+
+
+@register("gmf")
+class GMF(Filter):
+    """The proposed Gaussian Mixture Filter (see the module docstring).
+
+    Options (keyword-only): ``init_cov`` ``"identity"`` | ``"prior"``;
+    ``mean_noise`` bool; ``mi_bound`` ``"replace"`` | ``"project"`` | ``"off"``;
+    ``weight_cov`` ``"R"`` | ``"S"``; ``resample`` ``"always"`` | ``"ess"`` |
+    ``None``; ``scheme`` a resampling scheme name; ``ess_threshold`` τ in (0, 1].
+    ``bandwidth`` overrides ``h = N^(−1/5)``.
+
+    After each step, ``last_mi_violations`` is the number of components whose
+    covariance broke the MI bound in the last prediction.
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        n_particles: int = 1000,
+        rng: np.random.Generator | int | None = None,
+        *,
+        init_cov: str = "identity",
+        mean_noise: bool = True,
+        mi_bound: str = "replace",
+        weight_cov: str = "R",
+        resample: str | None = "always",
+        scheme: str = "systematic",
+        ess_threshold: float = 0.5,
+        bandwidth: float | None = None,
+    ) -> None:
+        super().__init__(model, n_particles, rng)
+        self.init_cov = check_choice("init_cov", init_cov, ("identity", "prior"))
+        self.mean_noise = bool(check_choice("mean_noise", mean_noise, (True, False)))
+        self.mi_bound = check_choice("mi_bound", mi_bound, ("replace", "project", "off"))
+        self.weight_cov = check_choice("weight_cov", weight_cov, ("R", "S"))
+        self.resample = check_choice("resample", resample, ("always", "ess", None))
+        self.scheme = check_choice("scheme", scheme, tuple(SCHEMES))
+        self.ess_threshold = check_fraction("ess_threshold", ess_threshold)
+        self.h = self.N ** (-0.2) if bandwidth is None else float(bandwidth)
+        if not self.h > 0:
+            raise ValueError(f"bandwidth: expected a positive number, got {bandwidth!r}")
+        self.last_mi_violations = 0
+
+    @property
+    def belief(self) -> Mixture:
+        self._require_ready()
+        return Mixture(self._log_w, self._x, self._P)
+
+    def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+        n, N, h = self.model.n, self.N, self.h
+        self._x = sample_gaussian(self.rng, mean, L, size=N)  # eq. (4)
+        base = np.eye(n) if self.init_cov == "identity" else cov
+        self._P = np.broadcast_to(h**2 * base, (N, n, n)).copy()  # eq. (5)
+        self._log_w = uniform_log_w(N)
+
+    def _predict(self, k: int) -> None:
+        model, x, P = self.model, self._x, self._P
+        F = model.F(x, k)
+        G = model.Gamma(x, k)
+        Q = model.Q(k)
+        P = F @ P @ np.swapaxes(F, -1, -2) + G @ Q @ np.swapaxes(G, -1, -2)  # eq. (7)
+        w = self._noise(k, self.N) if self.mean_noise else None
+        x = model.f(x, k, w)  # eq. (6)
+        if self.mi_bound != "off":
+            P_bound = scaled_sample_covariance(x, self.h, np.exp(self._log_w))  # eq. (8)
+            P, violated = _MI[self.mi_bound](P, P_bound)
+            self.last_mi_violations = int(violated.sum())
+        self._x, self._P = x, P
+
+    def _update(self, k: int, z: NDArray, context: object) -> None:
+        model, x, P = self.model, self._x, self._P
+        H = model.H(x, k, context)
+        R = model.R(k, z, context)
+        nu = model.residual(z, model.h(x, k, context))
+        x_new, P_new, S = ekf_update(x, P, nu, H, R)  # eq. (9), (10), (12), (13)
+        if self.weight_cov == "R":  # eq. (11): full likelihood at the predicted mean
+            log_lik = model.log_likelihood(z, x, k, context)
+        else:
+            log_lik = log_gaussian(nu, S)
+        self._log_w = normalize_log_weights(self._log_w + log_lik)
+        self._x, self._P = x_new, P_new
+        if self.resample == "always" or (
+            self.resample == "ess" and ess(self._log_w) < self.ess_threshold * self.N
+        ):
+            self._resample()
+
+    def _resample(self) -> None:
+        """Eq. (14): draw from the mixture, reset covariances to ``h² Ĉ`` (eq. 8)."""
+        a = resample(self.scheme, self._log_w, self.rng)
+        x = sample_gaussian(self.rng, self._x[a], cholesky(self._P[a]))
+        n = self.model.n
+        P_scaled = scaled_sample_covariance(x, self.h)
+        self._x = x
+        self._P = np.broadcast_to(P_scaled, (self.N, n, n)).copy()
+        self._log_w = uniform_log_w(self.N)

@@ -1,0 +1,334 @@
+"""PGM-DS and PGM-DU — particle Gaussian mixture filters with DBSCAN (SPEC §1.3).
+
+Particles as in the PF, with a Gaussian mixture built from them at every step
+that has a measurement (Kim et al., the paper's §II-B and Table I):
+
+1. predict the particles as in the PF;
+2. cluster them with scikit-learn's DBSCAN (``eps``, ``min_pts``); noise points
+   (label −1) take no part; no cluster at all → one cluster of all particles;
+3. merge, repeatedly, the two clusters whose Mahalanobis distance between
+   means under the average of their covariances (+1e-8 I) is smallest and
+   below ``merge_threshold`` (default ``χ²⁻¹(0.05, n)``, compared with the
+   distance itself, as the reference code does); drop clusters with fewer than
+   2 members; ``π_c = |c| / Σ|c|``, ``μ_c, Σ_c`` the clusters' sample mean and
+   covariance (eq. 3);
+4. update each component:
+
+   * **PGM-DS** (``"pgm-ds"``): ``ζ_j = h(x_j) + v_j``, ``v_j ~ N(0, R)``;
+     ``ẑ_c`` their cluster mean, ``P_xz, P_zz`` the cluster sample cross/auto
+     covariances, ``P_zz += R`` (the reference form — ``R`` enters twice;
+     ``innovation="consistent"`` uses noise-free ``ζ_j = h(x_j)`` instead, which
+     is exact on linear models);
+   * **PGM-DU** (``"pgm-du"``): ``ẑ_c, P_xz, P_zz`` from the unscented
+     transform of ``(μ_c, Σ_c)`` (``alpha, beta, kappa``);
+
+   then ``K = P_xz P_zz⁻¹``, ``μ_c += K (z − ẑ_c)``, ``Σ_c −= K P_zz Kᵀ`` and
+   ``π_c ∝ π_c N(z − ẑ_c; 0, R)`` (``weight_cov="R"``, the reference) or
+   ``N(z − ẑ_c; 0, P_zz)`` (``"S"``);
+5. symmetrise and eigen-floor every ``Σ_c``, draw ``N`` new particles from
+   ``Σ π_c N(μ_c, Σ_c)`` (components chosen by ``scheme``).
+
+Estimate: right after an update the mixture's mean and covariance; after a
+prediction with no update, the particles' mean and covariance. ``belief`` is
+the mixture built at the last update (a single Gaussian, the prior, before the
+first); ``particles`` the current particle cloud. ``n_components`` is the
+number of clusters of the last update.
+
+``refine="kmeans"`` (off by default) also fits K-means with ``K = 1 … C−1``
+clusters (at most 8) and keeps the mixture with the highest likelihood of the
+particles, as the reference implementation tried.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import chi2
+from sklearn.cluster import DBSCAN, KMeans
+
+from gmfloc.filters.base import (
+    Filter,
+    Mixture,
+    check_choice,
+    register,
+    uniform_log_w,
+)
+from gmfloc.filters.ukf import check_ut_params
+from gmfloc.gaussian import (
+    cholesky,
+    floor_eigenvalues,
+    log_gaussian,
+    mixture_log_pdf,
+    sample_gaussian,
+    symmetrize,
+    weighted_mean_cov,
+)
+from gmfloc.kalman import gain_update, sigma_points, unscented_measurement
+from gmfloc.models.base import Model
+from gmfloc.resampling import SCHEMES, normalize_log_weights, resample
+
+__all__ = ["PGMDS", "PGMDU", "cluster_moments", "dbscan_clusters", "merge_clusters"]
+
+
+def cluster_moments(y: NDArray, labels: NDArray, C: int) -> tuple[NDArray, NDArray, NDArray]:
+    """Counts ``(C,)``, sample means ``(C, d)`` and unbiased covariances ``(C, d, d)``.
+
+    Rows of ``y`` with label ``c ∈ 0 … C−1`` belong to cluster ``c``; label −1
+    rows are ignored. Vectorised over particles (no loop): sums by
+    ``np.add.at`` on the centred rows.
+    """
+    keep = labels >= 0
+    yk, lk = y[keep], labels[keep]
+    counts = np.bincount(lk, minlength=C).astype(float)
+    sums = np.zeros((C, y.shape[1]))
+    np.add.at(sums, lk, yk)
+    means = sums / np.maximum(counts, 1.0)[:, None]
+    d = yk - means[lk]
+    outer = np.zeros((C, y.shape[1], y.shape[1]))
+    np.add.at(outer, lk, d[:, :, None] * d[:, None, :])
+    covs = symmetrize(outer / np.maximum(counts - 1.0, 1.0)[:, None, None])
+    return counts, means, covs
+
+
+def dbscan_clusters(x: NDArray, eps: float, min_pts: int) -> tuple[NDArray, int]:
+    """DBSCAN labels (−1 = noise) and cluster count; all one cluster if none is found."""
+    labels = DBSCAN(eps=eps, min_samples=min_pts).fit_predict(x)
+    C = int(labels.max()) + 1
+    if C == 0:
+        return np.zeros(x.shape[0], dtype=np.intp), 1
+    return labels.astype(np.intp), C
+
+
+def merge_clusters(
+    x: NDArray, labels: NDArray, C: int, threshold: float
+) -> tuple[NDArray, int]:
+    """Merge clusters closer than ``threshold`` (Mahalanobis), drop those below 2 members.
+
+    Loops over merges (at most ``C − 1``), never over particles; pooled moments
+    of two merged clusters are exact. Returns relabelled ``labels`` (−1 =
+    unused) with clusters numbered ``0 … C'−1``.
+    """
+    n = x.shape[1]
+    counts, means, covs = cluster_moments(x, labels, C)
+    alive = np.ones(C, dtype=bool)
+    eye = 1e-8 * np.eye(n)
+    while alive.sum() > 1:
+        idx = np.flatnonzero(alive)
+        i, j = np.triu_indices(idx.size, k=1)
+        a, b = idx[i], idx[j]
+        delta = means[a] - means[b]
+        S = 0.5 * (covs[a] + covs[b]) + eye
+        d2 = np.einsum("pi,pi->p", delta, np.linalg.solve(S, delta[..., None])[..., 0])
+        p = int(np.argmin(d2))
+        if not np.sqrt(max(d2[p], 0.0)) < threshold:
+            break
+        ca, cb = a[p], b[p]
+        na, nb = counts[ca], counts[cb]
+        nt = na + nb
+        mu = (na * means[ca] + nb * means[cb]) / nt
+        second = (
+            (na - 1) * covs[ca] + na * np.outer(means[ca], means[ca])
+            + (nb - 1) * covs[cb] + nb * np.outer(means[cb], means[cb])
+            - nt * np.outer(mu, mu)
+        )
+        counts[ca], means[ca], covs[ca] = nt, mu, symmetrize(second / max(nt - 1.0, 1.0))
+        alive[cb] = False
+        labels = np.where(labels == cb, ca, labels)
+    alive &= counts >= 2
+    new_id = np.full(C + 1, -1, dtype=np.intp)  # index C maps label −1 to −1
+    new_id[np.flatnonzero(alive)] = np.arange(int(alive.sum()))
+    labels = new_id[labels]
+    C_new = int(alive.sum())
+    if C_new == 0:  # nothing survived: one cluster of all particles
+        return np.zeros_like(labels), 1
+    return labels, C_new
+
+
+class _PGM(Filter):
+    """Common machinery of PGM-DS and PGM-DU (see the module docstring)."""
+
+    def __init__(
+        self,
+        model: Model,
+        n_particles: int,
+        rng: np.random.Generator | int | None,
+        eps: float,
+        min_pts: int,
+        merge_threshold: float | None,
+        weight_cov: str,
+        refine: str | None,
+        scheme: str,
+    ) -> None:
+        super().__init__(model, n_particles, rng)
+        if not (float(eps) > 0):
+            raise ValueError(f"eps: expected a positive number, got {eps!r}")
+        if isinstance(min_pts, bool) or not isinstance(min_pts, int | np.integer) or min_pts < 1:
+            raise ValueError(f"min_pts: expected a positive integer, got {min_pts!r}")
+        self.eps = float(eps)
+        self.min_pts = int(min_pts)
+        if merge_threshold is None:
+            merge_threshold = float(chi2.ppf(0.05, model.n))
+        if not float(merge_threshold) >= 0:
+            raise ValueError(f"merge_threshold: expected a number >= 0, got {merge_threshold!r}")
+        self.merge_threshold = float(merge_threshold)
+        self.weight_cov = check_choice("weight_cov", weight_cov, ("R", "S"))
+        self.refine = check_choice("refine", refine, (None, "kmeans"))
+        self.scheme = check_choice("scheme", scheme, tuple(SCHEMES))
+
+    # --- belief ------------------------------------------------------------------
+    @property
+    def belief(self) -> Mixture:
+        """The Gaussian mixture built at the last measurement update."""
+        self._require_ready()
+        return self._mix
+
+    @property
+    def particles(self) -> Mixture:
+        """The current, equally weighted particle cloud (``covs=None``)."""
+        self._require_ready()
+        return Mixture(uniform_log_w(self.N), self._x, None)
+
+    def estimate(self) -> tuple[NDArray, NDArray]:
+        self._require_ready()
+        if self._fresh:
+            return self._mix.moments()
+        mean, cov = weighted_mean_cov(self._x)
+        return mean, cov
+
+    # --- steps -------------------------------------------------------------------
+    def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+        self._x = sample_gaussian(self.rng, mean, L, size=self.N)
+        self._mix = Mixture(np.zeros(1), mean[None].copy(), cov[None].copy())
+        self._fresh = True
+
+    def _predict(self, k: int) -> None:
+        self._x = self.model.f(self._x, k, self._noise(k, self.N))
+        self._fresh = False
+
+    def _update(self, k: int, z: NDArray, context: object) -> None:
+        x = self._x
+        labels, C = self._clusters(x)
+        counts, mu, Sigma = cluster_moments(x, labels, C)
+        log_pi = np.log(counts / counts.sum())
+        R = self.model.R(k, z, context)
+        zhat, Pxz, Pzz, Sigma = self._measurement_moments(k, z, context, x, labels, C, mu, Sigma, R)
+        nu = self.model.residual(z, zhat)
+        mu, Sigma = gain_update(mu, Sigma, nu, Pxz, Pzz)
+        S_w = R if self.weight_cov == "R" else Pzz
+        log_pi = normalize_log_weights(log_pi + log_gaussian(nu, S_w))
+        Sigma = floor_eigenvalues(Sigma, rel=1e-9, abs_floor=1e-12)
+        comp = resample(self.scheme, log_pi, self.rng, self.N)
+        self._x = sample_gaussian(self.rng, mu[comp], cholesky(Sigma)[comp])
+        self._mix = Mixture(log_pi, mu, Sigma)
+        self._fresh = True
+
+    def _clusters(self, x: NDArray) -> tuple[NDArray, int]:
+        labels, C = dbscan_clusters(x, self.eps, self.min_pts)
+        labels, C = merge_clusters(x, labels, C, self.merge_threshold)
+        if self.refine == "kmeans" and C > 1:
+            labels, C = self._kmeans_refine(x, labels, C)
+        return labels, C
+
+    def _kmeans_refine(self, x: NDArray, labels: NDArray, C: int) -> tuple[NDArray, int]:
+        """Keep the best-likelihood mixture among DBSCAN's and K-means with K < C."""
+
+        def score(lab: NDArray, c: int) -> float:
+            counts, mu, Sigma = cluster_moments(x, lab, c)
+            ok = counts >= 2
+            Sigma = floor_eigenvalues(Sigma[ok], rel=1e-9, abs_floor=1e-12)
+            return float(mixture_log_pdf(x, np.log(counts[ok]), mu[ok], Sigma).sum())
+
+        best = (score(labels, C), labels, C)
+        for K in range(1, min(C - 1, 8) + 1):
+            seed = int(self.rng.integers(2**31 - 1))
+            lab = KMeans(n_clusters=K, n_init=1, random_state=seed).fit_predict(x).astype(np.intp)
+            s = score(lab, K)
+            if s > best[0]:
+                best = (s, lab, K)
+        return best[1], best[2]
+
+    def _measurement_moments(
+        self, k: int, z: NDArray, context: object, x: NDArray, labels: NDArray, C: int,
+        mu: NDArray, Sigma: NDArray, R: NDArray,
+    ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        raise NotImplementedError
+
+
+@register("pgm-ds")
+class PGMDS(_PGM):
+    """PGM filter with DBSCAN and sample (particle) statistics for the update.
+
+    Options: ``eps`` (default 5.0), ``min_pts`` (8), ``merge_threshold``
+    (``χ²⁻¹(0.05, n)``), ``weight_cov`` ``"R"`` | ``"S"``, ``refine``
+    ``None`` | ``"kmeans"``, ``scheme``, ``innovation`` ``"reference"`` |
+    ``"consistent"``. Defaults for eps/min_pts are the paper's tricyclist values.
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        n_particles: int = 1000,
+        rng: np.random.Generator | int | None = None,
+        *,
+        eps: float = 5.0,
+        min_pts: int = 8,
+        merge_threshold: float | None = None,
+        weight_cov: str = "R",
+        refine: str | None = None,
+        scheme: str = "systematic",
+        innovation: str = "reference",
+    ) -> None:
+        super().__init__(model, n_particles, rng, eps, min_pts, merge_threshold, weight_cov,
+                         refine, scheme)
+        self.innovation = check_choice("innovation", innovation, ("reference", "consistent"))
+
+    def _measurement_moments(self, k, z, context, x, labels, C, mu, Sigma, R):
+        model, n = self.model, self.model.n
+        zeta = model.h(x, k, context)
+        if self.innovation == "reference":
+            zeta = zeta + sample_gaussian(self.rng, np.zeros(R.shape[0]), cholesky(R), x.shape[0])
+        ref = model.h(mu, k, context)  # angles are averaged relative to h(μ_c)
+        dz = model.residual(zeta, ref[np.maximum(labels, 0)])
+        _, m_joint, C_joint = cluster_moments(np.hstack([x, dz]), labels, C)
+        zhat = ref + m_joint[:, n:]
+        Pxz = C_joint[:, :n, n:]
+        Pzz = symmetrize(C_joint[:, n:, n:] + R)
+        return zhat, Pxz, Pzz, C_joint[:, :n, :n]
+
+
+@register("pgm-du")
+class PGMDU(_PGM):
+    """PGM filter with DBSCAN and the unscented transform for the update.
+
+    Options as :class:`PGMDS` (without ``innovation``) plus the UT
+    parameters ``alpha`` (0.01), ``beta`` (2), ``kappa`` (0), the paper's
+    tricyclist values.
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        n_particles: int = 1000,
+        rng: np.random.Generator | int | None = None,
+        *,
+        eps: float = 5.0,
+        min_pts: int = 8,
+        merge_threshold: float | None = None,
+        weight_cov: str = "R",
+        refine: str | None = None,
+        scheme: str = "systematic",
+        alpha: float = 0.01,
+        beta: float = 2.0,
+        kappa: float = 0.0,
+    ) -> None:
+        super().__init__(model, n_particles, rng, eps, min_pts, merge_threshold, weight_cov,
+                         refine, scheme)
+        self.alpha, self.beta, self.kappa = check_ut_params(alpha, beta, kappa)
+
+    def _measurement_moments(self, k, z, context, x, labels, C, mu, Sigma, R):
+        n = self.model.n
+        Sigma = floor_eigenvalues(Sigma, rel=1e-9, abs_floor=1e-12)
+        X, Wm, Wc = sigma_points(mu, Sigma, self.alpha, self.beta, self.kappa)
+        Z = self.model.h(X.reshape(-1, n), k, context).reshape(C, X.shape[1], -1)
+        zhat, Pxz, Pzz = unscented_measurement(X, Z, Wm, Wc, R, self.model.residual)
+        return zhat, Pxz, Pzz, Sigma

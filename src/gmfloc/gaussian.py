@@ -1,0 +1,300 @@
+"""Batched Gaussian numerics shared by every filter.
+
+Every function here is pure and works on stacks of vectors ``(N, n)`` and of
+matrices ``(N, n, n)`` (a single ``(n, n)`` matrix broadcasts). One copy of each
+formula lives here; the filters only compose them.
+
+* :func:`symmetrize`, :func:`floor_eigenvalues`, :func:`make_spd` keep
+  covariances symmetric positive definite (SPEC §1.5).
+* :func:`cholesky` is a batched Cholesky factorisation with a jitter fallback for
+  the matrices that are not numerically positive definite.
+* :func:`log_gaussian` is the batched log-density ``log N(r; 0, S)`` of residuals.
+* :func:`weighted_mean_cov` is the weighted sample covariance (unbiased with
+  reliability weights, equal to the ``1/(N-1)`` formula for uniform weights).
+* :func:`mixture_moments` gives ``x̂ = Σ w_i x_i``,
+  ``P̂ = Σ w_i (P_i + (x_i − x̂)(x_i − x̂)ᵀ)`` (the estimate of every filter).
+* :func:`scaled_sample_covariance` is the paper's eq. (8), ``h² Ĉ``.
+* :func:`mi_ratio`, :func:`mi_replace`, :func:`mi_project` are the matrix
+  inequality (MI) bound ``P_i ≤ P_bound`` (Psiaki) and its two enforcements.
+* :func:`sample_gaussian` draws from ``N(x_i, P_i)`` for a batch of components.
+
+Typical use::
+
+    from gmfloc import gaussian as g
+    L = g.cholesky(P)                    # (N, n, n) lower factors
+    ll = g.log_gaussian(nu, S)           # (N,) log N(nu_i; 0, S_i)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import logsumexp
+
+from gmfloc.errors import NotPositiveDefiniteError
+
+__all__ = [
+    "LOG_2PI",
+    "cholesky",
+    "floor_eigenvalues",
+    "log_gaussian",
+    "make_spd",
+    "mi_project",
+    "mi_ratio",
+    "mi_replace",
+    "mixture_log_pdf",
+    "mixture_moments",
+    "sample_gaussian",
+    "scaled_sample_covariance",
+    "sqrt_psd",
+    "symmetrize",
+    "weighted_mean_cov",
+]
+
+LOG_2PI = float(np.log(2.0 * np.pi))
+
+#: Relative eigenvalue floor: no eigenvalue below this fraction of the largest.
+EIG_REL_FLOOR = 1e-12
+#: Absolute eigenvalue floor (in squared state units), guards all-zero matrices.
+EIG_ABS_FLOOR = 1e-300
+
+
+def symmetrize(P: NDArray) -> NDArray:
+    """Return ``(P + Pᵀ) / 2`` over the last two axes."""
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def floor_eigenvalues(
+    P: NDArray, rel: float = EIG_REL_FLOOR, abs_floor: float = EIG_ABS_FLOOR
+) -> NDArray:
+    """Symmetrise ``P`` and raise its eigenvalues to ``max(abs_floor, rel·λ_max)``.
+
+    ``P = V Λ Vᵀ`` → ``V max(Λ, floor) Vᵀ``. Leaves well-conditioned SPD
+    matrices unchanged up to round-off; turns semi-definite or slightly
+    indefinite ones into the nearest (Frobenius) SPD matrix with that floor.
+    """
+    lam, V = np.linalg.eigh(symmetrize(P))
+    floor = np.maximum(abs_floor, rel * np.abs(lam[..., -1:]))
+    lam = np.maximum(lam, floor)
+    return symmetrize((V * lam[..., None, :]) @ np.swapaxes(V, -1, -2))
+
+
+def make_spd(P: NDArray) -> NDArray:
+    """Symmetrise and, only where needed, eigen-floor a stack of covariances.
+
+    Cheap path: matrices whose Cholesky factorisation succeeds are only
+    symmetrised; the rest go through :func:`floor_eigenvalues`.
+    """
+    P = symmetrize(np.asarray(P, dtype=float))
+    bad = ~_cholesky_ok(P)
+    if np.any(bad):
+        P = P.copy()
+        if P.ndim == 2:
+            return floor_eigenvalues(P)
+        P[bad] = floor_eigenvalues(P[bad])
+    return P
+
+
+def _cholesky_ok(P: NDArray) -> NDArray:
+    """Mask (shape ``P.shape[:-2]``) of matrices that are safely positive definite.
+
+    Fast path: one batched Cholesky. If it fails somewhere, decide per matrix by
+    eigenvalues, conservatively: ``λ_min > 1e-10 · λ_max``.
+    """
+    try:
+        np.linalg.cholesky(P)
+        return np.ones(P.shape[:-2], dtype=bool)
+    except np.linalg.LinAlgError:
+        pass
+    lam = np.linalg.eigvalsh(P)
+    return lam[..., 0] > 1e-10 * np.maximum(lam[..., -1], np.finfo(float).tiny)
+
+
+def cholesky(P: ArrayLike, max_tries: int = 10) -> NDArray:
+    """Batched lower Cholesky factor ``L`` with ``L Lᵀ = P`` and a jitter fallback.
+
+    ``P`` is symmetrised first. If the batched factorisation fails, the matrices
+    that are not safely positive definite get ``ε·(tr P / n)·I`` added, with
+    ``ε = 1e-12, 1e-11, …`` until the factorisation succeeds (only those
+    matrices are changed). Raises :class:`~gmfloc.errors.NotPositiveDefiniteError`
+    if ``max_tries`` jitters do not help (NaN entries, a clearly indefinite or
+    zero matrix).
+    """
+    P = symmetrize(np.asarray(P, dtype=float))
+    try:
+        return np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        pass
+    if not np.all(np.isfinite(P)):
+        raise NotPositiveDefiniteError("covariance contains NaN or inf")
+    shape = P.shape
+    P = P.reshape(-1, *shape[-2:]).copy()
+    n = shape[-1]
+    eye = np.eye(n)
+    scale = np.trace(P, axis1=-2, axis2=-1) / n
+    bad = ~_cholesky_ok(P)
+    eps = 1e-12
+    for _ in range(max_tries):  # loop over jitter levels, not over matrices
+        P[bad] += (eps * scale[bad])[:, None, None] * eye
+        try:
+            return np.linalg.cholesky(P).reshape(shape)
+        except np.linalg.LinAlgError:
+            eps *= 10.0
+    raise NotPositiveDefiniteError(
+        f"{int(bad.sum())} covariance matrix(es) not positive definite even with jitter"
+    )
+
+
+def log_gaussian(r: ArrayLike, S: ArrayLike) -> NDArray:
+    """Batched ``log N(r; 0, S)``.
+
+    ``r`` is ``(..., m)`` and ``S`` is ``(m, m)`` (shared) or a stack that
+    broadcasts against ``r`` (e.g. ``(N, m, m)`` for ``(N, m)`` residuals, or
+    ``(C, m, m)`` for ``(N, C, m)``). Returns ``r.shape[:-1]``:
+    ``−½ (rᵀ S⁻¹ r + log det S + m log 2π)`` through a Cholesky factor, so it is
+    finite however unlikely ``r`` is (it never underflows: it is a log).
+    """
+    r = np.asarray(r, dtype=float)
+    S = np.asarray(S, dtype=float)
+    m = r.shape[-1]
+    if m == 0:
+        return np.zeros(r.shape[:-1])
+    L = cholesky(S)
+    y = (np.linalg.inv(L) @ r[..., None])[..., 0]
+    logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
+    return -0.5 * (np.sum(y * y, axis=-1) + logdet + m * LOG_2PI)
+
+
+def mixture_log_pdf(x: NDArray, log_w: NDArray, means: NDArray, covs: NDArray) -> NDArray:
+    """``log Σ_c w_c N(x_j; μ_c, Σ_c)`` for points ``x`` ``(N, n)`` → ``(N,)``."""
+    lw = log_w - logsumexp(log_w)
+    ll = log_gaussian(x[:, None, :] - means[None], covs)  # (N, C)
+    return logsumexp(ll + lw[None], axis=1)
+
+
+def sqrt_psd(Q: NDArray) -> NDArray:
+    """A square-root factor ``G`` with ``G Gᵀ = Q`` of a PSD matrix.
+
+    Cholesky when ``Q`` is positive definite, otherwise ``V √max(Λ, 0)``
+    (so a process noise with exactly-zero variances is sampled exactly).
+    """
+    Q = symmetrize(np.asarray(Q, dtype=float))
+    try:
+        return np.linalg.cholesky(Q)
+    except np.linalg.LinAlgError:
+        lam, V = np.linalg.eigh(Q)
+        return V * np.sqrt(np.maximum(lam, 0.0))
+
+
+def weighted_mean_cov(x: NDArray, w: NDArray | None = None) -> tuple[NDArray, NDArray]:
+    """Weighted sample mean and (unbiased) covariance of the rows of ``x``.
+
+    ``x̄ = Σ w_i x_i``, ``Ĉ = Σ w_i (x_i − x̄)(x_i − x̄)ᵀ / (1 − Σ w_i²)`` with
+    normalised weights ``w`` (uniform when ``None``): for uniform weights this
+    is exactly the ``1/(N−1)`` sample covariance of the paper's eq. (8).
+    """
+    N = x.shape[0]
+    if w is None:
+        w = np.full(N, 1.0 / N)
+    mean = w @ x
+    d = x - mean
+    denom = 1.0 - float(w @ w)
+    if denom <= 0.0:  # a single effective sample carries no spread
+        denom = 1.0
+    cov = (d.T * w) @ d / denom
+    return mean, symmetrize(cov)
+
+
+def mixture_moments(
+    log_w: NDArray, means: NDArray, covs: NDArray | None = None
+) -> tuple[NDArray, NDArray]:
+    """Mean and covariance of a Gaussian mixture (or of weighted particles).
+
+    ``x̂ = Σ w_i x_i``, ``P̂ = Σ w_i (P_i + (x_i − x̂)(x_i − x̂)ᵀ)`` with
+    ``w = exp(log_w)`` normalised; ``covs=None`` means point masses (``P_i = 0``).
+    """
+    w = np.exp(log_w - np.max(log_w))
+    w /= w.sum()
+    mean = w @ means
+    d = means - mean
+    cov = (d.T * w) @ d
+    if covs is not None:
+        cov = cov + np.tensordot(w, covs, axes=1)
+    return mean, symmetrize(cov)
+
+
+def scaled_sample_covariance(
+    means: NDArray, bandwidth: float, w: NDArray | None = None
+) -> NDArray:
+    """Scaled sample covariance ``h² Ĉ`` of component means (paper eq. 8).
+
+    ``Ĉ`` is :func:`weighted_mean_cov` of ``means``; its eigenvalues are floored
+    (relative to the largest, and absolutely at ``1e-12``) so that a collapsed
+    cloud still gives an SPD bound.
+    """
+    _, C = weighted_mean_cov(means, w)
+    return floor_eigenvalues(bandwidth**2 * C, rel=1e-10, abs_floor=1e-12)
+
+
+def mi_ratio(P: NDArray, P_bound: NDArray) -> NDArray:
+    """Largest generalised eigenvalue ``λ_max(L⁻¹ P_i L⁻ᵀ)`` with ``P_bound = L Lᵀ``.
+
+    Component ``i`` satisfies the matrix inequality ``P_i ≤ P_bound`` (i.e.
+    ``P_bound − P_i`` positive semi-definite) exactly when this is ``≤ 1``.
+    Returns shape ``(N,)``.
+    """
+    Linv = np.linalg.inv(cholesky(P_bound))
+    M = symmetrize(Linv @ P @ Linv.T)
+    return np.linalg.eigvalsh(M)[..., -1]
+
+
+def mi_replace(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
+    """MI bounding by replacement (the paper, after eq. 8).
+
+    Every ``P_i`` with ``λ_max(L⁻¹ P_i L⁻ᵀ) > 1`` is replaced by ``P_bound``;
+    the others are returned unchanged. Returns ``(P_new, violated_mask)``.
+    """
+    violated = mi_ratio(P, P_bound) > 1.0
+    P_new = P.copy()
+    P_new[violated] = P_bound
+    return P_new, violated
+
+
+def mi_project(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
+    """MI bounding by projection onto ``{P : P ≤ P_bound}`` in the bound's metric.
+
+    With ``P_bound = L Lᵀ`` and ``L⁻¹ P_i L⁻ᵀ = V Λ Vᵀ``:
+    ``P_i ← L V min(Λ, 1) Vᵀ Lᵀ``. Directions within the bound are kept, the
+    others are shrunk to it. Returns ``(P_new, violated_mask)``.
+    """
+    L = cholesky(P_bound)
+    Linv = np.linalg.inv(L)
+    lam, V = np.linalg.eigh(symmetrize(Linv @ P @ Linv.T))
+    violated = lam[..., -1] > 1.0
+    P_new = P.copy()
+    if np.any(violated):
+        Vv = V[violated]
+        lam_c = np.minimum(lam[violated], 1.0)
+        inner = (Vv * lam_c[:, None, :]) @ np.swapaxes(Vv, -1, -2)
+        P_new[violated] = symmetrize(L @ inner @ L.T)
+    return P_new, violated
+
+
+def sample_gaussian(
+    rng: np.random.Generator, means: NDArray, L: NDArray, size: int | None = None
+) -> NDArray:
+    """Draw ``x_i = μ_i + L_i ε_i``, ``ε_i ~ N(0, I)``.
+
+    ``means`` is ``(N, n)`` and ``L`` the matching lower factors ``(N, n, n)``
+    (or one shared ``(n, n)`` factor, in which case ``means`` may be ``(n,)``
+    and ``size`` gives the number of draws).
+    """
+    means = np.asarray(means, dtype=float)
+    if means.ndim == 1:
+        N = 1 if size is None else size
+        eps = rng.standard_normal((N, means.shape[0]))
+        return means + eps @ L.T
+    eps = rng.standard_normal(means.shape)
+    if L.ndim == 2:
+        return means + eps @ L.T
+    return means + np.einsum("nij,nj->ni", L, eps)

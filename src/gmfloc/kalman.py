@@ -1,0 +1,113 @@
+"""Batched Kalman-update kernels shared by the EKF, UKF, GMF and PGM filters.
+
+All functions are pure and batched over a leading axis of components
+(``(N, n)`` means, ``(N, n, n)`` covariances):
+
+* :func:`ekf_update` — the linearised update of the paper's eq. (9)–(13) in
+  Joseph form; the GMF applies it to all ``N`` components at once and the EKF
+  to its single Gaussian.
+* :func:`gain_update` — ``K = P_xz P_zz⁻¹``, ``μ += K ν``, ``Σ −= K P_zz Kᵀ``
+  from cross/auto covariances (UKF, PGM-DS, PGM-DU).
+* :func:`sigma_points` / :func:`unscented_measurement` — the scaled unscented
+  transform (Julier 2002; Wan & van der Merwe 2000) with parameters
+  ``α, β, κ``: ``λ = α²(n+κ) − n``, points ``μ`` and ``μ ± columns of
+  chol((n+λ)Σ)``, weights ``W0m = λ/(n+λ)``, ``W0c = W0m + 1 − α² + β``,
+  ``Wi = 1/(2(n+λ))``.
+
+Angular measurement channels are handled through the model's ``residual``:
+predicted-measurement means are formed relative to the central sigma point
+(or a reference prediction), so a wrap at ±π never averages to zero.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gmfloc.gaussian import cholesky, symmetrize
+
+__all__ = ["ekf_update", "gain_update", "sigma_points", "unscented_measurement"]
+
+Residual = Callable[[NDArray, NDArray], NDArray]
+
+
+def _T(A: NDArray) -> NDArray:
+    return np.swapaxes(A, -1, -2)
+
+
+def ekf_update(
+    x: NDArray, P: NDArray, nu: NDArray, H: NDArray, R: NDArray
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Linearised Kalman update of a batch of Gaussians (paper eq. 9, 10, 12, 13).
+
+    ``S = H P Hᵀ + R`` (9), ``K = P Hᵀ S⁻¹`` (10), ``x ← x + K ν`` (12),
+    ``P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ`` (13, Joseph form: same value,
+    stays symmetric positive definite under round-off).
+
+    Shapes: ``x (N, n)``, ``P (N, n, n)``, innovations ``ν (N, m)``,
+    ``H (N, m, n)``, ``R (m, m)``. Returns ``(x, P, S)``.
+    """
+    PHt = P @ _T(H)  # (N, n, m)
+    S = symmetrize(H @ PHt + R)  # (N, m, m)
+    K = _T(np.linalg.solve(S, _T(PHt)))  # S symmetric: K = (S⁻¹ H P)ᵀ
+    x_new = x + (K @ nu[..., None])[..., 0]
+    A = np.eye(P.shape[-1]) - K @ H
+    P_new = symmetrize(A @ P @ _T(A) + K @ R @ _T(K))
+    return x_new, P_new, S
+
+
+def gain_update(
+    mu: NDArray, Sigma: NDArray, nu: NDArray, Pxz: NDArray, Pzz: NDArray
+) -> tuple[NDArray, NDArray]:
+    """Kalman update from cross/auto covariances.
+
+    ``K = P_xz P_zz⁻¹``, ``μ ← μ + K ν``, ``Σ ← Σ − K P_zz Kᵀ`` (symmetrised).
+    Shapes ``μ (C, n)``, ``Σ (C, n, n)``, ``ν (C, m)``, ``P_xz (C, n, m)``,
+    ``P_zz (C, m, m)``.
+    """
+    K = _T(np.linalg.solve(Pzz, _T(Pxz)))
+    mu_new = mu + (K @ nu[..., None])[..., 0]
+    Sigma_new = symmetrize(Sigma - K @ Pzz @ _T(K))
+    return mu_new, Sigma_new
+
+
+def sigma_points(
+    mean: NDArray, cov: NDArray, alpha: float, beta: float, kappa: float
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Scaled sigma points of a batch of Gaussians.
+
+    ``mean (C, n)``, ``cov (C, n, n)`` → points ``(C, 2n+1, n)`` and the mean
+    and covariance weights ``Wm, Wc`` ``(2n+1,)``.
+    """
+    n = mean.shape[-1]
+    lam = alpha**2 * (n + kappa) - n
+    L = cholesky((n + lam) * cov)  # (C, n, n); columns are the offsets
+    offsets = _T(L)  # rows = columns of L
+    X = np.concatenate([mean[:, None, :], mean[:, None, :] + offsets, mean[:, None, :] - offsets],
+                       axis=1)
+    Wm = np.full(2 * n + 1, 1.0 / (2.0 * (n + lam)))
+    Wc = Wm.copy()
+    Wm[0] = lam / (n + lam)
+    Wc[0] = Wm[0] + 1.0 - alpha**2 + beta
+    return X, Wm, Wc
+
+
+def unscented_measurement(
+    X: NDArray, Z: NDArray, Wm: NDArray, Wc: NDArray, R: NDArray, residual: Residual
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Predicted measurement and covariances from sigma points ``X`` and their images ``Z``.
+
+    ``X (C, P, n)``, ``Z (C, P, m)``. ``ẑ = Z_0 + Σ Wm_i residual(Z_i, Z_0)``;
+    ``P_zz = Σ Wc_i δz_i δz_iᵀ + R`` and ``P_xz = Σ Wc_i δx_i δz_iᵀ`` with
+    ``δz_i = residual(Z_i, ẑ)``, ``δx_i = X_i − Σ Wm_j X_j``.
+    Returns ``(ẑ (C, m), P_xz (C, n, m), P_zz (C, m, m))``.
+    """
+    ref = Z[:, :1, :]
+    zhat = ref[:, 0, :] + np.einsum("p,cpm->cm", Wm, residual(Z, ref))
+    dZ = residual(Z, zhat[:, None, :])
+    dX = X - np.einsum("p,cpn->cn", Wm, X)[:, None, :]
+    Pzz = symmetrize(np.einsum("p,cpi,cpj->cij", Wc, dZ, dZ) + R)
+    Pxz = np.einsum("p,cpi,cpj->cij", Wc, dX, dZ)
+    return zhat, Pxz, Pzz

@@ -1,0 +1,6 @@
+"""System models on one batched protocol (see :mod:`gmfloc.models.base`)."""
+
+from gmfloc.models.base import Model, wrap_angle
+from gmfloc.models.linear import LinearGaussian
+
+__all__ = ["LinearGaussian", "Model", "wrap_angle"]

@@ -1,0 +1,97 @@
+"""The model protocol: what every filter needs to know about a system.
+
+A model is a set of *batched* functions of the state. ``x`` is always ``(N, n)``
+(``N`` particles or component means), and step ``k`` refers to the time
+``t_k``; the transition of step ``k`` takes the state from ``t_{k−1}`` to
+``t_k`` (the paper's eq. 6–7: ``x_{k|k−1} = f(x_{k−1}, w_k)``).
+
+Dynamics (``q`` = process-noise dimension)::
+
+    f(x, k, w)     -> (N, n)     x_k = f(x_{k-1}, w_k); w (N, q) or None = noise-free
+    F(x, k)        -> (N, n, n)  ∂f/∂x at (x, w = 0)
+    Gamma(x, k)    -> (N, n, q)  ∂f/∂w at (x, w = 0)
+    Q(k)           -> (q, q)     covariance of w_k
+
+Measurement at step ``k`` (``m_k`` = number of channels measured then, possibly 0)::
+
+    channels(k, context)          -> (m_k,) int   indices of the channels measured at k
+    h(x, k, context)              -> (N, m_k)     predicted measurement
+    H(x, k, context)              -> (N, m_k, n)  ∂h/∂x
+    R(k, z, context)              -> (m_k, m_k)   noise covariance (may depend on z)
+    residual(z, zhat)             -> (N, m_k)     z − ẑ, angles wrapped to (−π, π]
+    log_likelihood(z, x, k, context) -> (N,)      log p(z | x)
+
+``context`` is whatever the step needs beyond the state and is passed through
+by the filters unchanged (for the radio model: the robot position ``(2,)``);
+models that need none ignore it.
+
+:class:`Model` supplies the defaults: every channel measured at every step,
+plain subtraction as the residual, and the Gaussian log-likelihood
+``log N(residual(z, h(x)); 0, R)``. A concrete model subclasses it and sets
+``n``, ``q`` and ``m`` (the number of measurement channels). A model never
+imports a filter.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gmfloc.gaussian import log_gaussian
+
+__all__ = ["Model", "wrap_angle"]
+
+
+def wrap_angle(a: NDArray) -> NDArray:
+    """Wrap angles (rad) to ``(−π, π]``."""
+    w = np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
+    return np.where(w == -np.pi, np.pi, w)
+
+
+class Model:
+    """Base class of the model protocol (see the module docstring)."""
+
+    #: state dimension
+    n: int
+    #: process-noise dimension
+    q: int
+    #: number of measurement channels (the most that can be measured at one step)
+    m: int
+
+    # --- dynamics --------------------------------------------------------------
+    def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
+        raise NotImplementedError
+
+    def F(self, x: NDArray, k: int) -> NDArray:
+        raise NotImplementedError
+
+    def Gamma(self, x: NDArray, k: int) -> NDArray:
+        raise NotImplementedError
+
+    def Q(self, k: int) -> NDArray:
+        raise NotImplementedError
+
+    # --- measurement -----------------------------------------------------------
+    def channels(self, k: int, context: object = None) -> NDArray:
+        """Indices of the channels measured at step ``k`` (default: all ``m``)."""
+        return np.arange(self.m)
+
+    def h(self, x: NDArray, k: int, context: object = None) -> NDArray:
+        raise NotImplementedError
+
+    def H(self, x: NDArray, k: int, context: object = None) -> NDArray:
+        raise NotImplementedError
+
+    def R(self, k: int, z: NDArray, context: object = None) -> NDArray:
+        raise NotImplementedError
+
+    def residual(self, z: NDArray, zhat: NDArray) -> NDArray:
+        """``z − ẑ`` (override to wrap angular channels)."""
+        return z - zhat
+
+    def log_likelihood(
+        self, z: NDArray, x: NDArray, k: int, context: object = None
+    ) -> NDArray:
+        """``log p(z | x)``; default Gaussian ``log N(residual(z, h(x)); 0, R)``."""
+        nu = self.residual(z, self.h(x, k, context))
+        return log_gaussian(nu, self.R(k, z, context))
