@@ -121,12 +121,12 @@ def cholesky(P: ArrayLike, max_tries: int = 10) -> NDArray:
     zero matrix).
     """
     P = symmetrize(np.asarray(P, dtype=float))
+    if not np.all(np.isfinite(P)):
+        raise NotPositiveDefiniteError("covariance contains NaN or inf")
     try:
         return np.linalg.cholesky(P)
     except np.linalg.LinAlgError:
         pass
-    if not np.all(np.isfinite(P)):
-        raise NotPositiveDefiniteError("covariance contains NaN or inf")
     shape = P.shape
     P = P.reshape(-1, *shape[-2:]).copy()
     n = shape[-1]

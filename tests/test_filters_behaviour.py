@@ -1,0 +1,302 @@
+"""Behaviour every filter shares: registry, options, reproducibility, robustness, bad input."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+
+import gmfloc
+from conftest import F2, H2, MU0, P0, Q2, R2, run_filter
+from gmfloc import gaussian as g
+from gmfloc.models import LinearGaussian
+
+ALL = ["ekf", "gmf", "pf", "pgm-ds", "pgm-du", "ukf"]
+STOCHASTIC = ["gmf", "pf", "pgm-ds", "pgm-du"]
+PGM = {"eps": 0.5}
+
+
+def opts(name):
+    return PGM if name.startswith("pgm") else {}
+
+
+def make(name, model, N=300, seed=0, **kw):
+    return gmfloc.make_filter(name, model, n_particles=N, rng=np.random.default_rng(seed),
+                              **{**opts(name), **kw})
+
+
+def test_registry_lists_all_six():
+    assert gmfloc.available_filters() == ALL
+
+
+def test_every_spec_option_exists_with_its_default():
+    o = gmfloc.filter_options
+    assert {k: o("gmf")[k] for k in ("init_cov", "mean_noise", "mi_bound", "weight_cov",
+                                     "resample", "scheme", "ess_threshold")} == {
+        "init_cov": "identity", "mean_noise": True, "mi_bound": "replace", "weight_cov": "R",
+        "resample": "always", "scheme": "systematic", "ess_threshold": 0.5}
+    assert o("pf") == {"ess_threshold": 0.5, "scheme": "systematic"}
+    for name in ("pgm-ds", "pgm-du"):
+        d = o(name)
+        assert (d["eps"], d["min_pts"], d["merge_threshold"], d["weight_cov"], d["refine"]) == (
+            5.0, 8, None, "R", None)
+    assert (o("pgm-du")["alpha"], o("pgm-du")["beta"], o("pgm-du")["kappa"]) == (0.01, 2.0, 0.0)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_same_seed_bit_identical_different_seed_differs(name, linear2d):
+    model, zs, _, _ = linear2d
+    a = run_filter(make(name, model, seed=5), zs, 12)
+    b = run_filter(make(name, model, seed=5), zs, 12)
+    for (ma, ca), (mb, cb) in zip(a, b, strict=True):
+        assert np.array_equal(ma, mb) and np.array_equal(ca, cb)
+    if name in STOCHASTIC:
+        c = run_filter(make(name, model, seed=6), zs, 12)
+        assert not np.array_equal(a[-1][0], c[-1][0])
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_hopeless_measurement_keeps_weights_finite_and_normalised(name, linear2d):
+    """z = 1e6 with R = 0.5: every likelihood is ≈ exp(−10¹²), zero in linear space."""
+    model, zs, _, _ = linear2d
+    filt = make(name, model)
+    run_filter(filt, zs, 3)
+    filt.predict(4)
+    filt.update(4, np.array([1e6]))
+    b = filt.belief
+    assert np.all(np.isfinite(b.log_w)) and np.isclose(b.weights.sum(), 1.0)
+    mean, cov = filt.estimate()
+    assert np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
+    filt.predict(5)
+    filt.update(5, zs[5])
+    assert np.all(np.isfinite(filt.estimate()[0]))
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_missing_measurement_means_predict_only(name, linear2d):
+    model, zs, _, _ = linear2d
+    f1, f2 = make(name, model, seed=2), make(name, model, seed=2)
+    for f in (f1, f2):
+        f.initialize(MU0, P0)
+        f.predict(1)
+    f1.update(1, None)  # f2 gets no update call at all
+    np.testing.assert_array_equal(f1.estimate()[0], f2.estimate()[0])
+    mean_pred = F2 @ MU0
+    assert np.allclose(f1.estimate()[0], mean_pred, atol=0.3)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_belief_shapes_and_components(name, linear2d):
+    model, zs, _, _ = linear2d
+    filt = make(name, model, N=200)
+    run_filter(filt, zs, 4)
+    b = filt.belief
+    C = filt.n_components
+    assert b.means.shape == (C, 2) and b.log_w.shape == (C,)
+    if b.covs is not None:
+        assert b.covs.shape == (C, 2, 2)
+        np.linalg.cholesky(b.covs)  # every component covariance SPD
+    expected = {"gmf": 200, "pf": 200, "ekf": 1, "ukf": 1}
+    if name in expected:
+        assert C == expected[name]
+    else:
+        assert 1 <= C < 200
+        assert filt.particles.means.shape == (200, 2)
+
+
+def test_gmf_project_keeps_components_below_the_bound_after_predict(linear2d):
+    model, zs, _, _ = linear2d
+    filt = make("gmf", model, N=400, mi_bound="project", init_cov="prior")
+    run_filter(filt, zs, 3)
+    filt.predict(4)
+    b = filt.belief
+    P_bound = g.scaled_sample_covariance(b.means, filt.h, b.weights)
+    gap = np.linalg.eigvalsh(P_bound - b.covs).min(axis=-1)
+    assert gap.min() >= -1e-10 * np.abs(P_bound).max()
+    assert filt.last_mi_violations > 0  # the bound was active, not vacuous
+
+
+def test_gmf_mi_off_keeps_propagated_covariances(linear2d):
+    model, zs, _, _ = linear2d
+    filt = make("gmf", model, N=50, mi_bound="off", mean_noise=False)
+    filt.initialize(MU0, P0)
+    P_before = filt.belief.covs.copy()
+    filt.predict(1)
+    np.testing.assert_allclose(filt.belief.covs, F2 @ P_before @ F2.T + Q2)
+
+
+def test_gaussian_sum_mode_is_exact_bayes_for_its_own_mixture_prior(linear2d):
+    """GMF(mi_bound="off", resample=None, mean_noise=False, weight_cov="S") is the
+    Gaussian-sum filter: on a linear model, a bank of exact Kalman filters with weights
+    ∝ N(ν; 0, S)."""
+    model, zs, _, _ = linear2d
+    filt = make("gmf", model, N=20, mi_bound="off", resample=None, mean_noise=False,
+                weight_cov="S", init_cov="prior")
+    filt.initialize(MU0, P0)
+    x = filt.belief.means.copy()
+    P = filt.belief.covs.copy()
+    log_w = np.full(20, -np.log(20))
+    for k in range(1, 11):
+        filt.predict(k)
+        filt.update(k, zs[k])
+        for i in range(20):  # the independent reference: one KF per component
+            x[i] = F2 @ x[i]
+            P[i] = F2 @ P[i] @ F2.T + Q2
+            S = H2 @ P[i] @ H2.T + R2
+            nu = zs[k] - H2 @ x[i]
+            log_w[i] += -0.5 * (nu @ np.linalg.solve(S, nu) + np.log(np.linalg.det(S))
+                                + np.log(2 * np.pi))
+            K = P[i] @ H2.T @ np.linalg.inv(S)
+            x[i] = x[i] + K @ nu
+            P[i] = (np.eye(2) - K @ H2) @ P[i]
+    log_w -= np.logaddexp.reduce(log_w)
+    b = filt.belief
+    np.testing.assert_allclose(b.means, x, atol=1e-9)
+    np.testing.assert_allclose(b.covs, P, atol=1e-9)
+    np.testing.assert_allclose(b.log_w, log_w, atol=1e-9)
+
+
+def test_gmf_ess_policy_resamples_less_often(linear2d):
+    model, zs, _, _ = linear2d
+    filt = make("gmf", model, N=300, resample="ess", ess_threshold=0.01)
+    run_filter(filt, zs, 5)
+    assert np.ptp(filt.belief.log_w) > 0  # weights not reset: no resampling happened
+
+
+class SpyModel(LinearGaussian):
+    """Records the batch size of every model call."""
+
+    def __init__(self):
+        super().__init__(F2, Q2, H2, R2)
+        self.calls = Counter()
+
+    def _rec(self, name, x):
+        self.calls[(name, x.shape[0])] += 1
+
+    def f(self, x, k, w=None):
+        self._rec("f", x)
+        return super().f(x, k, w)
+
+    def F(self, x, k):
+        self._rec("F", x)
+        return super().F(x, k)
+
+    def h(self, x, k, context=None):
+        self._rec("h", x)
+        return super().h(x, k, context)
+
+    def H(self, x, k, context=None):
+        self._rec("H", x)
+        return super().H(x, k, context)
+
+    def log_likelihood(self, z, x, k, context=None):
+        self._rec("ll", x)
+        return super().log_likelihood(z, x, k, context)
+
+
+@pytest.mark.parametrize("name", STOCHASTIC)
+def test_no_python_loop_over_particles(name, linear2d):
+    """The number of model calls per step does not grow with N, and the PF/GMF
+    call the model on the whole batch at once."""
+    _, zs, _, _ = linear2d
+    totals = {}
+    for N in (60, 600):
+        spy = SpyModel()
+        run_filter(make(name, spy, N=N, eps=5.0) if name.startswith("pgm")
+                   else make(name, spy, N=N), zs, 6)
+        totals[N] = sum(spy.calls.values())
+        if name in ("gmf", "pf"):
+            assert {size for (_, size) in spy.calls} == {N}
+    assert totals[60] == totals[600]
+
+
+# --- bad input ---------------------------------------------------------------------------
+
+@pytest.fixture
+def model():
+    return LinearGaussian(F2, Q2, H2, R2)
+
+
+def test_unknown_filter_name(model):
+    with pytest.raises(ValueError, match="unknown filter 'gmm'"):
+        gmfloc.make_filter("gmm", model)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_unknown_option_is_named(name, model):
+    with pytest.raises(ValueError, match="bogus"):
+        gmfloc.make_filter(name, model, rng=0, bogus=1)
+
+
+@pytest.mark.parametrize(("name", "kw", "word"), [
+    ("gmf", {"mi_bound": "clip"}, "mi_bound"),
+    ("gmf", {"init_cov": "eye"}, "init_cov"),
+    ("gmf", {"weight_cov": "Q"}, "weight_cov"),
+    ("gmf", {"resample": "never"}, "resample"),
+    ("gmf", {"scheme": "magic"}, "scheme"),
+    ("pf", {"ess_threshold": 1.5}, "ess_threshold"),
+    ("pgm-ds", {"eps": -1.0}, "eps"),
+    ("pgm-du", {"min_pts": 0}, "min_pts"),
+    ("pgm-du", {"alpha": 0.0}, "alpha"),
+    ("pgm-ds", {"refine": "gmm"}, "refine"),
+])
+def test_bad_option_values_are_named(name, kw, word, model):
+    with pytest.raises(ValueError, match=word):
+        gmfloc.make_filter(name, model, rng=0, **kw)
+
+
+@pytest.mark.parametrize("N", [0, -3, 2.5, True])
+def test_bad_particle_counts(N, model):
+    with pytest.raises(ValueError, match="n_particles"):
+        gmfloc.make_filter("pf", model, n_particles=N, rng=0)
+
+
+def test_missing_rng_for_a_stochastic_filter(model):
+    with pytest.raises(ValueError, match="rng"):
+        gmfloc.make_filter("gmf", model)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_initialize_rejects_bad_mean_and_cov(name, model):
+    filt = make(name, model)
+    with pytest.raises(ValueError, match="mean"):
+        filt.initialize(np.zeros(3), P0)
+    with pytest.raises(ValueError, match="mean"):
+        filt.initialize(np.array([0.0, np.nan]), P0)
+    with pytest.raises(ValueError, match="cov"):
+        filt.initialize(MU0, np.eye(3))
+    with pytest.raises(ValueError, match="cov.*positive definite"):
+        filt.initialize(MU0, np.diag([1.0, -1.0]))
+    with pytest.raises(ValueError, match="cov.*symmetric"):
+        filt.initialize(MU0, np.array([[1.0, 0.5], [0.0, 1.0]]))
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_update_rejects_bad_z(name, model):
+    filt = make(name, model)
+    filt.initialize(MU0, P0)
+    filt.predict(1)
+    with pytest.raises(ValueError, match="z.*shape"):
+        filt.update(1, np.array([1.0, 2.0]))
+    with pytest.raises(ValueError, match="z.*NaN"):
+        filt.update(1, np.array([np.nan]))
+    with pytest.raises(ValueError, match="z"):
+        filt.update(1, "abc")
+
+
+def test_calling_before_initialize(model):
+    filt = make("gmf", model)
+    with pytest.raises(ValueError, match="initialize"):
+        filt.predict(1)
+
+
+def test_linear_gaussian_validates_matrices():
+    with pytest.raises(ValueError, match="F"):
+        LinearGaussian(np.ones((2, 3)), Q2, H2, R2)
+    with pytest.raises(ValueError, match="H"):
+        LinearGaussian(F2, Q2, np.ones((1, 3)), R2)
+    with pytest.raises(ValueError, match="R.*positive definite"):
+        LinearGaussian(F2, Q2, H2, np.array([[0.0]]))
+    with pytest.raises(ValueError, match="Q"):
+        LinearGaussian(F2, -np.eye(2), H2, R2)

@@ -1,0 +1,150 @@
+"""Numerics of gmfloc.gaussian: densities, Cholesky fallback, SPD repair, moments, MI bound."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy.stats import multivariate_normal
+
+from gmfloc import gaussian as g
+from gmfloc.errors import NotPositiveDefiniteError
+
+
+def random_spd(rng, N, n, scale=1.0):
+    A = rng.standard_normal((N, n, n))
+    return scale * (A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(n))
+
+
+def test_log_gaussian_matches_scipy():
+    rng = np.random.default_rng(0)
+    S = random_spd(rng, 5, 3)
+    r = rng.standard_normal((5, 3))
+    got = g.log_gaussian(r, S)
+    want = [multivariate_normal(np.zeros(3), S[i]).logpdf(r[i]) for i in range(5)]
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    shared = g.log_gaussian(r, S[0])
+    np.testing.assert_allclose(shared, multivariate_normal(np.zeros(3), S[0]).logpdf(r))
+
+
+def test_log_gaussian_never_underflows():
+    ll = g.log_gaussian(np.array([[1e8]]), np.array([[1e-4]]))
+    assert np.isfinite(ll).all() and ll[0] < -1e19
+
+
+def test_mixture_log_pdf_matches_direct_sum():
+    rng = np.random.default_rng(1)
+    means, covs = rng.standard_normal((3, 2)), random_spd(rng, 3, 2)
+    log_w = np.log([0.2, 0.5, 0.3])
+    x = rng.standard_normal((4, 2))
+    want = np.log(sum(np.exp(log_w[c]) * multivariate_normal(means[c], covs[c]).pdf(x)
+                      for c in range(3)))
+    np.testing.assert_allclose(g.mixture_log_pdf(x, log_w, means, covs), want, rtol=1e-10)
+
+
+def test_cholesky_jitter_only_touches_bad_matrices():
+    rng = np.random.default_rng(2)
+    P = random_spd(rng, 4, 3)
+    v = np.array([1.0, 2.0, 3.0])
+    P[2] = np.outer(v, v)  # rank one: PSD, not PD
+    L = g.cholesky(P)
+    np.testing.assert_allclose(L[0] @ L[0].T, P[0], rtol=1e-12)
+    np.testing.assert_allclose(L[2] @ L[2].T, P[2], rtol=1e-8, atol=1e-8)
+    assert np.all(np.isfinite(L))
+
+
+def test_cholesky_rejects_indefinite_and_nan():
+    with pytest.raises(NotPositiveDefiniteError):
+        g.cholesky(np.diag([1.0, -1.0]))
+    with pytest.raises(NotPositiveDefiniteError):
+        g.cholesky(np.array([[np.nan, 0.0], [0.0, 1.0]]))
+
+
+def test_make_spd_repairs_indefinite_and_keeps_good():
+    rng = np.random.default_rng(3)
+    P = random_spd(rng, 3, 2)
+    bad = np.array([[1.0, 2.0], [2.0, 1.0]])  # eigenvalues 3, −1
+    P[1] = bad
+    out = g.make_spd(P)
+    np.testing.assert_array_equal(out[0], g.symmetrize(P[0]))
+    assert np.linalg.eigvalsh(out[1]).min() > 0
+    np.linalg.cholesky(out)
+
+
+def test_weighted_mean_cov_is_unbiased_sample_cov_for_uniform_weights():
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal((50, 3))
+    mean, cov = g.weighted_mean_cov(x)
+    np.testing.assert_allclose(mean, x.mean(0))
+    np.testing.assert_allclose(cov, np.cov(x.T, ddof=1))
+    w = rng.random(50)
+    w /= w.sum()
+    mean_w, cov_w = g.weighted_mean_cov(x, w)
+    np.testing.assert_allclose(mean_w, np.average(x, axis=0, weights=w))
+    np.testing.assert_allclose(cov_w, np.cov(x.T, aweights=w, ddof=1))
+
+
+def test_mixture_moments_law_of_total_covariance():
+    means = np.array([[0.0, 0.0], [2.0, 0.0]])
+    covs = np.array([np.eye(2), 3 * np.eye(2)])
+    mean, cov = g.mixture_moments(np.log([0.5, 0.5]), means, covs)
+    np.testing.assert_allclose(mean, [1.0, 0.0])
+    np.testing.assert_allclose(cov, np.diag([2.0 + 1.0, 2.0]))
+
+
+def test_scaled_sample_covariance_is_eq8_and_guards_collapse():
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal((1000, 2)) * [2.0, 0.5]
+    h = 1000 ** -0.2
+    np.testing.assert_allclose(g.scaled_sample_covariance(x, h), h**2 * np.cov(x.T), rtol=1e-9)
+    collapsed = np.ones((10, 2))  # all means equal: Ĉ = 0
+    P = g.scaled_sample_covariance(collapsed, h)
+    assert np.linalg.eigvalsh(P).min() > 0
+
+
+# --- MI bound: property tests ------------------------------------------------------------
+
+def spd_stacks(n):
+    """Hypothesis strategy: (N, n, n) SPD matrices with a wide range of scales."""
+    return st.integers(1, 12).flatmap(
+        lambda N: arrays(np.float64, (N, n, n), elements=st.floats(-3, 3))
+    ).map(lambda A: A @ np.swapaxes(A, -1, -2) + 1e-2 * np.eye(n))
+
+
+def spd_matrix(n):
+    return arrays(np.float64, (n, n), elements=st.floats(-2, 2)).map(
+        lambda A: A @ A.T + 0.05 * np.eye(n))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 4).flatmap(lambda n: st.tuples(spd_stacks(n), spd_matrix(n))))
+def test_mi_project_leaves_every_component_below_the_bound(args):
+    P, Pb = args
+    out, violated = g.mi_project(P, Pb)
+    scale = np.abs(Pb).max() + np.abs(P).max()
+    # P_bound − P_new is PSD: the bound holds for every component
+    assert np.linalg.eigvalsh(Pb - out).min() >= -1e-9 * scale
+    # projection only shrinks: P − P_new is PSD too, and it stays symmetric PD
+    assert np.linalg.eigvalsh(P - out).min() >= -1e-9 * scale
+    np.testing.assert_array_equal(out[~violated], P[~violated])
+    np.testing.assert_allclose(out, np.swapaxes(out, -1, -2))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 4).flatmap(lambda n: st.tuples(spd_stacks(n), spd_matrix(n))))
+def test_mi_replace_replaces_exactly_the_violating(args):
+    P, Pb = args
+    gap = np.linalg.eigvalsh(Pb - P).min(axis=-1)  # < 0 ⇔ P ≰ P_bound
+    assume(np.all(np.abs(gap) > 1e-8 * (np.abs(Pb).max() + 1)))  # off the boundary
+    out, violated = g.mi_replace(P, Pb)
+    np.testing.assert_array_equal(violated, gap < 0)
+    np.testing.assert_array_equal(out[violated], np.broadcast_to(Pb, out[violated].shape))
+    np.testing.assert_array_equal(out[~violated], P[~violated])
+
+
+def test_mi_ratio_is_generalised_eigenvalue():
+    Pb = np.diag([4.0, 1.0])
+    P = np.array([np.diag([2.0, 0.5]), np.diag([8.0, 0.1])])
+    np.testing.assert_allclose(g.mi_ratio(P, Pb), [0.5, 2.0])
