@@ -75,7 +75,7 @@ def test_hopeless_measurement_keeps_weights_finite_and_normalised(name, linear2d
 
 @pytest.mark.parametrize("name", ALL)
 def test_missing_measurement_means_predict_only(name, linear2d):
-    model, zs, _, _ = linear2d
+    model, _zs, _, _ = linear2d
     f1, f2 = make(name, model, seed=2), make(name, model, seed=2)
     for f in (f1, f2):
         f.initialize(MU0, P0)
@@ -118,7 +118,7 @@ def test_gmf_project_keeps_components_below_the_bound_after_predict(linear2d):
 
 
 def test_gmf_mi_off_keeps_propagated_covariances(linear2d):
-    model, zs, _, _ = linear2d
+    model, _zs, _, _ = linear2d
     filt = make("gmf", model, N=50, mi_bound="off", mean_noise=False)
     filt.initialize(MU0, P0)
     P_before = filt.belief.covs.copy()
@@ -266,9 +266,9 @@ def test_initialize_rejects_bad_mean_and_cov(name, model):
         filt.initialize(np.array([0.0, np.nan]), P0)
     with pytest.raises(ValueError, match="cov"):
         filt.initialize(MU0, np.eye(3))
-    with pytest.raises(ValueError, match="cov.*positive definite"):
+    with pytest.raises(ValueError, match=r"cov.*positive definite"):
         filt.initialize(MU0, np.diag([1.0, -1.0]))
-    with pytest.raises(ValueError, match="cov.*symmetric"):
+    with pytest.raises(ValueError, match=r"cov.*symmetric"):
         filt.initialize(MU0, np.array([[1.0, 0.5], [0.0, 1.0]]))
 
 
@@ -277,9 +277,9 @@ def test_update_rejects_bad_z(name, model):
     filt = make(name, model)
     filt.initialize(MU0, P0)
     filt.predict(1)
-    with pytest.raises(ValueError, match="z.*shape"):
+    with pytest.raises(ValueError, match=r"z.*shape"):
         filt.update(1, np.array([1.0, 2.0]))
-    with pytest.raises(ValueError, match="z.*NaN"):
+    with pytest.raises(ValueError, match=r"z.*NaN"):
         filt.update(1, np.array([np.nan]))
     with pytest.raises(ValueError, match="z"):
         filt.update(1, "abc")
@@ -296,7 +296,7 @@ def test_linear_gaussian_validates_matrices():
         LinearGaussian(np.ones((2, 3)), Q2, H2, R2)
     with pytest.raises(ValueError, match="H"):
         LinearGaussian(F2, Q2, np.ones((1, 3)), R2)
-    with pytest.raises(ValueError, match="R.*positive definite"):
+    with pytest.raises(ValueError, match=r"R.*positive definite"):
         LinearGaussian(F2, Q2, H2, np.array([[0.0]]))
     with pytest.raises(ValueError, match="Q"):
         LinearGaussian(F2, -np.eye(2), H2, R2)

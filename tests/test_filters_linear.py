@@ -47,7 +47,7 @@ def test_pgm_ds_reference_form_counts_R_twice(linear2d):
     It is therefore *not* the Bayes filter (shown against the true posterior),
     which is why ``innovation="consistent"`` exists.
     """
-    model, zs, means, covs = linear2d
+    model, zs, _means, covs = linear2d
     filt = gmfloc.make_filter("pgm-ds", model, n_particles=N, rng=np.random.default_rng(1), **PGM)
     mean, cov = run_filter(filt, zs, 50)[-1]
     m2, c2 = kalman_reference(F2, Q2, H2, 2 * R2, MU0, P0, zs, 50)
