@@ -1,0 +1,26 @@
+# Two commands do all set-up on a fresh machine (see README):
+#   make demo   — create .venv, install gmfloc, run the main job
+#   make test   — create .venv, install gmfloc[dev], run ruff and the default test suite
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+
+.PHONY: demo test test-slow lint
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[dev]"
+	touch $@
+
+demo: $(VENV)/.installed
+	$(PY) examples/quickstart.py
+
+lint: $(VENV)/.installed
+	$(PY) -m ruff check src tests examples
+
+test: lint
+	$(PY) -m pytest
+
+test-slow: $(VENV)/.installed
+	$(PY) -m pytest -m slow
