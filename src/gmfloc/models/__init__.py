@@ -2,5 +2,6 @@
 
 from gmfloc.models.base import Model, wrap_angle
 from gmfloc.models.linear import LinearGaussian
+from gmfloc.models.tricyclist import Tricyclist
 
-__all__ = ["LinearGaussian", "Model", "wrap_angle"]
+__all__ = ["LinearGaussian", "Model", "Tricyclist", "wrap_angle"]
