@@ -148,3 +148,23 @@ def test_mi_ratio_is_generalised_eigenvalue():
     Pb = np.diag([4.0, 1.0])
     P = np.array([np.diag([2.0, 0.5]), np.diag([8.0, 0.1])])
     np.testing.assert_allclose(g.mi_ratio(P, Pb), [0.5, 2.0])
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 7).flatmap(
+    lambda n: arrays(np.float64, (5, n, n), elements=st.floats(-3, 3))))
+def test_cholesky_pivots_decide_definiteness_like_eigenvalues(A):
+    S = 0.5 * (A + np.swapaxes(A, -1, -2))
+    lam_min = np.linalg.eigvalsh(S)[:, 0]
+    scale = np.abs(S).max() + 1e-300
+    assume(np.all(np.abs(lam_min) > 1e-6 * scale))  # away from the boundary
+    np.testing.assert_array_equal(g.cholesky_pivots(S) > 0, lam_min > 0)
+
+
+def test_mi_violated_agrees_with_mi_ratio():
+    rng = np.random.default_rng(9)
+    P = random_spd(rng, 400, 7, scale=0.05)
+    Pb = random_spd(rng, 1, 7)[0]
+    ratio = g.mi_ratio(P, Pb)
+    assert 0 < (ratio > 1).sum() < 400  # both kinds present
+    np.testing.assert_array_equal(g.mi_violated(P, Pb), ratio > 1)

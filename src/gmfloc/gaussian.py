@@ -36,12 +36,15 @@ from gmfloc.errors import NotPositiveDefiniteError
 __all__ = [
     "LOG_2PI",
     "cholesky",
+    "cholesky_pivots",
+    "congruence",
     "floor_eigenvalues",
     "log_gaussian",
     "make_spd",
     "mi_project",
     "mi_ratio",
     "mi_replace",
+    "mi_violated",
     "mixture_log_pdf",
     "mixture_moments",
     "sample_gaussian",
@@ -62,6 +65,21 @@ EIG_ABS_FLOOR = 1e-300
 def symmetrize(P: NDArray) -> NDArray:
     """Return ``(P + Pᵀ) / 2`` over the last two axes."""
     return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def congruence(A: NDArray, P: NDArray) -> NDArray:
+    """``A P Aᵀ`` for a stack ``P`` ``(N, n, n)`` and one ``A`` ``(n, n)`` or a stack ``A``.
+
+    A shared ``A`` goes through two large matrix products on the stacked
+    rows (one GEMM each, instead of ``N`` small ones); the result is symmetrised.
+    """
+    n = P.shape[-1]
+    if A.ndim == 2 and P.ndim == 3:
+        AP = (A @ P.transpose(1, 0, 2).reshape(n, -1)).reshape(A.shape[0], -1, n)
+        APAt = AP.reshape(-1, n) @ A.T  # rows (i, N) → (A P Aᵀ)[N, i, :]
+        return symmetrize(APAt.reshape(A.shape[0], -1, A.shape[0]).transpose(1, 0, 2))
+    AP = A @ P
+    return symmetrize(AP @ np.ascontiguousarray(np.swapaxes(A, -1, -2)))
 
 
 def floor_eigenvalues(
@@ -95,19 +113,50 @@ def make_spd(P: NDArray) -> NDArray:
     return P
 
 
+def cholesky_pivots(A: NDArray) -> NDArray:
+    """Smallest Cholesky pivot of each matrix in a stack ``(..., n, n)``, scale-free.
+
+    Runs the Cholesky recursion vectorised over the stack (a loop over the
+    ``n`` columns only, on arrays laid out ``(n, n, batch)`` so every operation
+    is contiguous over the batch) on the unit-diagonal scaling
+    ``D^(-1/2) A D^(-1/2)``, and returns per matrix the smallest pivot
+    ``d_j = L_jj²``. Like LAPACK it reads only the lower triangle. A matrix is
+    positive definite exactly when every pivot is positive, so this tells
+    *which* matrices of a batch fail, where :func:`numpy.linalg.cholesky` only
+    says that one does.
+    """
+    A = np.asarray(A, dtype=float)
+    batch, n = A.shape[:-2], A.shape[-1]
+    with np.errstate(all="ignore"):
+        M = np.ascontiguousarray(A.reshape(-1, n, n).transpose(1, 2, 0))  # (n, n, B)
+        diag = np.einsum("iib->ib", M)
+        pos = diag > np.finfo(float).tiny
+        s = 1.0 / np.sqrt(np.where(pos, diag, 1.0))
+        L = np.zeros_like(M)
+        pivots = np.full(M.shape[-1], np.inf)
+        for j in range(n):  # loop over columns, vectorised over the whole stack
+            Lj = L[j, :j]
+            d = 1.0 - np.einsum("kb,kb->b", Lj, Lj)  # scaled M_jj = 1
+            pivots = np.minimum(pivots, d)
+            if j + 1 < n:
+                ljj = np.sqrt(np.where(d > 0, d, 1.0))
+                inner = np.einsum("ikb,kb->ib", L[j + 1:, :j], Lj)
+                L[j + 1:, j] = (M[j + 1:, j] * s[j + 1:] * s[j] - inner) / ljj
+        pivots = np.where(~np.all(pos, axis=0) | np.isnan(pivots), -1.0, pivots)
+    return pivots.reshape(batch)
+
+
 def _cholesky_ok(P: NDArray) -> NDArray:
     """Mask (shape ``P.shape[:-2]``) of matrices that are safely positive definite.
 
-    Fast path: one batched Cholesky. If it fails somewhere, decide per matrix by
-    eigenvalues, conservatively: ``λ_min > 1e-10 · λ_max``.
+    Fast path: one batched Cholesky. If it fails somewhere, decide per matrix
+    by the scale-free pivots of :func:`cholesky_pivots` (``> 1e-12``).
     """
     try:
         np.linalg.cholesky(P)
         return np.ones(P.shape[:-2], dtype=bool)
     except np.linalg.LinAlgError:
-        pass
-    lam = np.linalg.eigvalsh(P)
-    return lam[..., 0] > 1e-10 * np.maximum(lam[..., -1], np.finfo(float).tiny)
+        return cholesky_pivots(P) > 1e-12
 
 
 def cholesky(P: ArrayLike, max_tries: int = 10) -> NDArray:
@@ -241,20 +290,33 @@ def mi_ratio(P: NDArray, P_bound: NDArray) -> NDArray:
 
     Component ``i`` satisfies the matrix inequality ``P_i ≤ P_bound`` (i.e.
     ``P_bound − P_i`` positive semi-definite) exactly when this is ``≤ 1``.
-    Returns shape ``(N,)``.
+    Returns shape ``(N,)``. (For diagnostics; the enforcement functions test
+    the inequality without an eigen-decomposition of every component.)
     """
     Linv = np.linalg.inv(cholesky(P_bound))
-    M = symmetrize(Linv @ P @ Linv.T)
-    return np.linalg.eigvalsh(M)[..., -1]
+    return np.linalg.eigvalsh(congruence(Linv, P))[..., -1]
+
+
+def mi_violated(P: NDArray, P_bound: NDArray) -> NDArray:
+    """Mask of components breaking the bound: ``λ_max(L⁻¹ P_i L⁻ᵀ) > 1``.
+
+    Equivalent test without eigenvalues: ``I − L⁻¹ P_i L⁻ᵀ`` is positive
+    definite exactly when ``λ_max < 1``; its smallest Cholesky pivot
+    (:func:`cholesky_pivots`, vectorised over components) decides.
+    """
+    Linv = np.linalg.inv(cholesky(P_bound))
+    gap = np.eye(P.shape[-1]) - congruence(Linv, P)
+    return cholesky_pivots(gap) <= 0.0
 
 
 def mi_replace(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
     """MI bounding by replacement (the paper, after eq. 8).
 
-    Every ``P_i`` with ``λ_max(L⁻¹ P_i L⁻ᵀ) > 1`` is replaced by ``P_bound``;
-    the others are returned unchanged. Returns ``(P_new, violated_mask)``.
+    Every ``P_i`` with ``λ_max(L⁻¹ P_i L⁻ᵀ) > 1`` (:func:`mi_violated`) is
+    replaced by ``P_bound``; the others are returned unchanged. Returns
+    ``(P_new, violated_mask)``.
     """
-    violated = mi_ratio(P, P_bound) > 1.0
+    violated = mi_violated(P, P_bound)
     P_new = P.copy()
     P_new[violated] = P_bound
     return P_new, violated
@@ -265,17 +327,16 @@ def mi_project(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
 
     With ``P_bound = L Lᵀ`` and ``L⁻¹ P_i L⁻ᵀ = V Λ Vᵀ``:
     ``P_i ← L V min(Λ, 1) Vᵀ Lᵀ``. Directions within the bound are kept, the
-    others are shrunk to it. Returns ``(P_new, violated_mask)``.
+    others are shrunk to it; only violating components (:func:`mi_violated`)
+    are decomposed. Returns ``(P_new, violated_mask)``.
     """
     L = cholesky(P_bound)
     Linv = np.linalg.inv(L)
-    lam, V = np.linalg.eigh(symmetrize(Linv @ P @ Linv.T))
-    violated = lam[..., -1] > 1.0
+    violated = mi_violated(P, P_bound)
     P_new = P.copy()
     if np.any(violated):
-        Vv = V[violated]
-        lam_c = np.minimum(lam[violated], 1.0)
-        inner = (Vv * lam_c[:, None, :]) @ np.swapaxes(Vv, -1, -2)
+        lam, V = np.linalg.eigh(congruence(Linv, P[violated]))
+        inner = (V * np.minimum(lam, 1.0)[:, None, :]) @ np.swapaxes(V, -1, -2)
         P_new[violated] = symmetrize(L @ inner @ L.T)
     return P_new, violated
 

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.filters.base import Filter, Mixture, register
+from gmfloc.gaussian import congruence
 from gmfloc.kalman import ekf_update
 from gmfloc.models.base import Model
 
@@ -44,8 +45,7 @@ class EKF(Filter):
     def _predict(self, k: int) -> None:
         model, x, P = self.model, self._x, self._P
         F, G = model.F(x, k), model.Gamma(x, k)
-        self._P = F @ P @ np.swapaxes(F, -1, -2) + G @ model.Q(k) @ np.swapaxes(G, -1, -2)
-        self._P = 0.5 * (self._P + np.swapaxes(self._P, -1, -2))
+        self._P = congruence(F, P) + congruence(G, model.Q(k))  # eq. (7), one component
         self._x = model.f(x, k, None)
 
     def _update(self, k: int, z: NDArray, context: object) -> None:

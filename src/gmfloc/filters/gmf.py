@@ -43,6 +43,7 @@ from gmfloc.filters.base import (
 )
 from gmfloc.gaussian import (
     cholesky,
+    congruence,
     log_gaussian,
     mi_project,
     mi_replace,
@@ -117,7 +118,7 @@ class GMF(Filter):
         F = model.F(x, k)
         G = model.Gamma(x, k)
         Q = model.Q(k)
-        P = F @ P @ np.swapaxes(F, -1, -2) + G @ Q @ np.swapaxes(G, -1, -2)  # eq. (7)
+        P = congruence(F, P) + congruence(G, Q)  # eq. (7)
         w = self._noise(k, self.N) if self.mean_noise else None
         x = model.f(x, k, w)  # eq. (6)
         if self.mi_bound != "off":
