@@ -36,6 +36,7 @@ __all__ = [
     "FILTERS",
     "Filter",
     "Mixture",
+    "SingleGaussian",
     "available_filters",
     "check_choice",
     "make_filter",
@@ -233,6 +234,20 @@ class Filter:
 
     def _update(self, k: int, z: NDArray, context: object) -> None:
         raise NotImplementedError
+
+
+class SingleGaussian(Filter):
+    """Base of the one-Gaussian filters (EKF, UKF): belief ``N(x, P)``, no randomness."""
+
+    stochastic = False
+
+    @property
+    def belief(self) -> Mixture:
+        self._require_ready()
+        return Mixture(np.zeros(1), self._x, self._P)
+
+    def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+        self._x, self._P = mean[None].copy(), cov[None].copy()
 
 
 FILTERS: dict[str, type[Filter]] = {}

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.filters.base import Filter, Mixture, register
+from gmfloc.filters.base import SingleGaussian, register
 from gmfloc.gaussian import congruence
 from gmfloc.kalman import ekf_update
 from gmfloc.models.base import Model
@@ -21,10 +21,8 @@ __all__ = ["EKF"]
 
 
 @register("ekf")
-class EKF(Filter):
+class EKF(SingleGaussian):
     """Extended Kalman filter; ``n_particles`` and ``rng`` are accepted and unused."""
-
-    stochastic = False
 
     def __init__(
         self,
@@ -33,14 +31,6 @@ class EKF(Filter):
         rng: np.random.Generator | int | None = None,
     ) -> None:
         super().__init__(model, n_particles, rng)
-
-    @property
-    def belief(self) -> Mixture:
-        self._require_ready()
-        return Mixture(np.zeros(1), self._x, self._P)
-
-    def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
-        self._x, self._P = mean[None].copy(), cov[None].copy()
 
     def _predict(self, k: int) -> None:
         model, x, P = self.model, self._x, self._P

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.filters.base import Filter, Mixture, register
+from gmfloc.filters.base import SingleGaussian, register
 from gmfloc.kalman import gain_update, sigma_points, unscented_measurement
 from gmfloc.models.base import Model
 
@@ -36,10 +36,8 @@ def check_ut_params(alpha: float, beta: float, kappa: float) -> tuple[float, flo
 
 
 @register("ukf")
-class UKF(Filter):
+class UKF(SingleGaussian):
     """Unscented Kalman filter; ``n_particles`` and ``rng`` are accepted and unused."""
-
-    stochastic = False
 
     def __init__(
         self,
@@ -53,14 +51,6 @@ class UKF(Filter):
     ) -> None:
         super().__init__(model, n_particles, rng)
         self.alpha, self.beta, self.kappa = check_ut_params(alpha, beta, kappa)
-
-    @property
-    def belief(self) -> Mixture:
-        self._require_ready()
-        return Mixture(np.zeros(1), self._x, self._P)
-
-    def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
-        self._x, self._P = mean[None].copy(), cov[None].copy()
 
     def _predict(self, k: int) -> None:
         model = self.model

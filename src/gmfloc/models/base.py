@@ -37,9 +37,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from gmfloc.errors import ShapeError
 from gmfloc.gaussian import log_gaussian
 
-__all__ = ["Model", "wrap_angle"]
+__all__ = ["Model", "check_model", "wrap_angle"]
 
 
 def wrap_angle(a: NDArray) -> NDArray:
@@ -95,3 +96,52 @@ class Model:
         """``log p(z | x)``; default Gaussian ``log N(residual(z, h(x)); 0, R)``."""
         nu = self.residual(z, self.h(x, k, context))
         return log_gaussian(nu, self.R(k, z, context))
+
+
+def check_model(
+    model: Model,
+    x: NDArray,
+    k: int = 1,
+    z: NDArray | None = None,
+    context: object = None,
+) -> None:
+    """Call every protocol function once on the batch ``x`` and check its output.
+
+    Raises :class:`~gmfloc.errors.ShapeError` naming the function, the shape it
+    returned and the shape the protocol expects (or NaN/inf in its output).
+    Use it when writing a model: a wrong shape otherwise surfaces as a NumPy
+    broadcasting error deep inside a filter. ``z`` defaults to ``h`` of the
+    first row (the measurement functions are checked only if channels are
+    measured at ``k``).
+    """
+    x = np.asarray(x, dtype=float)
+    n, q = model.n, model.q
+    if x.ndim != 2 or x.shape[1] != n:
+        raise ShapeError(f"x: expected shape (N, {n}), got {x.shape}")
+    N = x.shape[0]
+
+    def expect(name: str, value: object, shape: tuple[int, ...]) -> NDArray:
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != shape:
+            raise ShapeError(f"model.{name}: returned shape {arr.shape}, expected {shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ShapeError(f"model.{name}: returned NaN or inf")
+        return arr
+
+    expect("f(x, k, None)", model.f(x, k, None), (N, n))
+    expect("f(x, k, w)", model.f(x, k, np.zeros((N, q))), (N, n))
+    expect("F", model.F(x, k), (N, n, n))
+    expect("Gamma", model.Gamma(x, k), (N, n, q))
+    expect("Q", model.Q(k), (q, q))
+    ch = np.asarray(model.channels(k, context))
+    if ch.ndim != 1:
+        raise ShapeError(f"model.channels: returned shape {ch.shape}, expected (m_k,)")
+    m_k = ch.shape[0]
+    if m_k == 0:
+        return
+    zhat = expect("h", model.h(x, k, context), (N, m_k))
+    expect("H", model.H(x, k, context), (N, m_k, n))
+    z = zhat[0] if z is None else np.asarray(z, dtype=float)
+    expect("R", model.R(k, z, context), (m_k, m_k))
+    expect("residual", model.residual(z, zhat), (N, m_k))
+    expect("log_likelihood", model.log_likelihood(z, x, k, context), (N,))
