@@ -4,8 +4,10 @@ Particles as in the PF, with a Gaussian mixture built from them at every step
 that has a measurement (Kim et al., the paper's §II-B and Table I):
 
 1. predict the particles as in the PF;
-2. cluster them with scikit-learn's DBSCAN (``eps``, ``min_pts``); noise points
-   (label −1) take no part; no cluster at all → one cluster of all particles;
+2. cluster them with DBSCAN (``eps``, ``min_pts``; ``dbscan_method="auto"``
+   uses the exact grid variant of :mod:`gmfloc.dbscan` on dense clouds and
+   scikit-learn's DBSCAN otherwise); noise points (label −1) take no part; no
+   cluster at all → one cluster of all particles;
 3. merge, repeatedly, the two clusters whose Mahalanobis distance between
    means under the average of their covariances (+1e-8 I) is smallest and
    below ``merge_threshold`` (default ``χ²⁻¹(0.05, n)``, compared with the
@@ -43,9 +45,10 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
-from sklearn.cluster import DBSCAN, KMeans
+from scipy.special import chdtri
+from sklearn.cluster import KMeans
 
+from gmfloc.dbscan import dbscan
 from gmfloc.filters.base import (
     Filter,
     Mixture,
@@ -90,13 +93,19 @@ def cluster_moments(y: NDArray, labels: NDArray, C: int) -> tuple[NDArray, NDArr
     return counts, means, covs
 
 
-def dbscan_clusters(x: NDArray, eps: float, min_pts: int) -> tuple[NDArray, int]:
-    """DBSCAN labels (−1 = noise) and cluster count; all one cluster if none is found."""
-    labels = DBSCAN(eps=eps, min_samples=min_pts).fit_predict(x)
+def dbscan_clusters(
+    x: NDArray, eps: float, min_pts: int, method: str = "auto"
+) -> tuple[NDArray, int]:
+    """DBSCAN labels (−1 = noise) and cluster count; all one cluster if none is found.
+
+    ``method`` picks the implementation (:func:`gmfloc.dbscan.dbscan`): the
+    exact grid variant for dense clouds, scikit-learn's otherwise.
+    """
+    labels = dbscan(x, eps, min_pts, method)
     C = int(labels.max()) + 1
     if C == 0:
         return np.zeros(x.shape[0], dtype=np.intp), 1
-    return labels.astype(np.intp), C
+    return labels, C
 
 
 def merge_clusters(
@@ -158,6 +167,7 @@ class _PGM(Filter):
         weight_cov: str,
         refine: str | None,
         scheme: str,
+        dbscan_method: str,
     ) -> None:
         super().__init__(model, n_particles, rng)
         if not (float(eps) > 0):
@@ -167,13 +177,15 @@ class _PGM(Filter):
         self.eps = float(eps)
         self.min_pts = int(min_pts)
         if merge_threshold is None:
-            merge_threshold = float(chi2.ppf(0.05, model.n))
+            merge_threshold = float(chdtri(model.n, 0.95))  # χ²⁻¹(0.05, n)
         if not float(merge_threshold) >= 0:
             raise ValueError(f"merge_threshold: expected a number >= 0, got {merge_threshold!r}")
         self.merge_threshold = float(merge_threshold)
         self.weight_cov = check_choice("weight_cov", weight_cov, ("R", "S"))
         self.refine = check_choice("refine", refine, (None, "kmeans"))
         self.scheme = check_choice("scheme", scheme, tuple(SCHEMES))
+        self.dbscan_method = check_choice("dbscan_method", dbscan_method,
+                                          ("auto", "grid", "sklearn"))
 
     # --- belief ------------------------------------------------------------------
     @property
@@ -223,7 +235,7 @@ class _PGM(Filter):
         self._fresh = True
 
     def _clusters(self, x: NDArray) -> tuple[NDArray, int]:
-        labels, C = dbscan_clusters(x, self.eps, self.min_pts)
+        labels, C = dbscan_clusters(x, self.eps, self.min_pts, self.dbscan_method)
         labels, C = merge_clusters(x, labels, C, self.merge_threshold)
         if self.refine == "kmeans" and C > 1:
             labels, C = self._kmeans_refine(x, labels, C)
@@ -276,10 +288,11 @@ class PGMDS(_PGM):
         weight_cov: str = "R",
         refine: str | None = None,
         scheme: str = "systematic",
+        dbscan_method: str = "auto",
         innovation: str = "reference",
     ) -> None:
         super().__init__(model, n_particles, rng, eps, min_pts, merge_threshold, weight_cov,
-                         refine, scheme)
+                         refine, scheme, dbscan_method)
         self.innovation = check_choice("innovation", innovation, ("reference", "consistent"))
 
     def _measurement_moments(self, k, z, context, x, labels, C, mu, Sigma, R):
@@ -317,12 +330,13 @@ class PGMDU(_PGM):
         weight_cov: str = "R",
         refine: str | None = None,
         scheme: str = "systematic",
+        dbscan_method: str = "auto",
         alpha: float = 0.01,
         beta: float = 2.0,
         kappa: float = 0.0,
     ) -> None:
         super().__init__(model, n_particles, rng, eps, min_pts, merge_threshold, weight_cov,
-                         refine, scheme)
+                         refine, scheme, dbscan_method)
         self.alpha, self.beta, self.kappa = check_ut_params(alpha, beta, kappa)
 
     def _measurement_moments(self, k, z, context, x, labels, C, mu, Sigma, R):

@@ -1,0 +1,52 @@
+"""The grid DBSCAN gives scikit-learn's clustering: same core points, noise and partition."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sklearn.cluster import DBSCAN
+
+from gmfloc.dbscan import dbscan, grid_dbscan
+
+
+def assert_same_clustering(x, eps, min_pts, labels):
+    ref = DBSCAN(eps=eps, min_samples=min_pts).fit(x)
+    sk = ref.labels_
+    core = np.zeros(len(x), bool)
+    core[ref.core_sample_indices_] = True
+    np.testing.assert_array_equal(labels < 0, sk < 0)  # the same noise points
+    # the same partition of the core points (labels may be permuted)
+    pairs = set(zip(sk[core].tolist(), labels[core].tolist(), strict=True))
+    assert len(pairs) == len(set(sk[core].tolist())) == len(set(labels[core].tolist()))
+    # every border point sits within eps of a core point of its own cluster
+    for i in np.flatnonzero(~core & (labels >= 0)):
+        same = core & (labels == labels[i])
+        assert np.min(np.linalg.norm(x[same] - x[i], axis=1)) <= eps
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), d=st.integers(1, 7), blobs=st.integers(1, 4),
+       spread=st.floats(0.2, 6.0), min_pts=st.integers(2, 10))
+def test_grid_dbscan_matches_sklearn(seed, d, blobs, spread, min_pts):
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-15, 15, (blobs, d))
+    x = np.vstack([c + spread * rng.standard_normal((150, d)) for c in centres]
+                  + [rng.uniform(-25, 25, (30, d))])
+    assert_same_clustering(x, 2.0, min_pts, grid_dbscan(x, 2.0, min_pts))
+
+
+@pytest.mark.parametrize("method", ["auto", "grid", "sklearn"])
+def test_dense_tricyclist_like_cloud(method):
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((3000, 7)) * [2.5, 2.5, 0.3, 0.5, 0.5, 0.02, 0.02]
+    x[:1500, 0] += 14.0  # two groups 14 m apart
+    labels = dbscan(x, 5.0, 8, method)
+    assert_same_clustering(x, 5.0, 8, labels)
+    assert labels.max() + 1 >= 1
+
+
+def test_all_noise():
+    x = np.arange(10.0)[:, None] * 10
+    assert np.all(grid_dbscan(x, 1.0, 3) == -1)
