@@ -139,9 +139,11 @@ def cholesky_pivots(A: NDArray) -> NDArray:
             d = 1.0 - np.einsum("kb,kb->b", Lj, Lj)  # scaled M_jj = 1
             pivots = np.minimum(pivots, d)
             if j + 1 < n:
-                ljj = np.sqrt(np.where(d > 0, d, 1.0))
+                ok = d > 0  # failed matrices get zero columns: no garbage, no denormals
+                ljj = np.sqrt(np.where(ok, d, 1.0))
                 inner = np.einsum("ikb,kb->ib", L[j + 1:, :j], Lj)
-                L[j + 1:, j] = (M[j + 1:, j] * s[j + 1:] * s[j] - inner) / ljj
+                col = (M[j + 1:, j] * s[j + 1:] * s[j] - inner) / ljj
+                L[j + 1:, j] = np.where(ok, col, 0.0)
         pivots = np.where(~np.all(pos, axis=0) | np.isnan(pivots), -1.0, pivots)
     return pivots.reshape(batch)
 
@@ -300,13 +302,11 @@ def mi_ratio(P: NDArray, P_bound: NDArray) -> NDArray:
 def mi_violated(P: NDArray, P_bound: NDArray) -> NDArray:
     """Mask of components breaking the bound: ``λ_max(L⁻¹ P_i L⁻ᵀ) > 1``.
 
-    Equivalent test without eigenvalues: ``I − L⁻¹ P_i L⁻ᵀ`` is positive
-    definite exactly when ``λ_max < 1``; its smallest Cholesky pivot
-    (:func:`cholesky_pivots`, vectorised over components) decides.
+    Equivalent test without eigenvalues: ``P_bound − P_i`` is positive
+    definite exactly when ``λ_max < 1``; its smallest scale-free Cholesky
+    pivot (:func:`cholesky_pivots`, vectorised over components) decides.
     """
-    Linv = np.linalg.inv(cholesky(P_bound))
-    gap = np.eye(P.shape[-1]) - congruence(Linv, P)
-    return cholesky_pivots(gap) <= 0.0
+    return cholesky_pivots(P_bound - P) <= 0.0
 
 
 def mi_replace(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
