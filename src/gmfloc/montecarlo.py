@@ -1,0 +1,349 @@
+"""A benchmark-agnostic Monte Carlo harness: M independent runs, in parallel.
+
+A study is a picklable *run function* ``run_fn(run_index, seed_seq) -> dict``
+called once per run. Run ``i`` gets its own :class:`numpy.random.SeedSequence`,
+the ``i``-th child of the master seed (:func:`run_seed`), so any run can be
+re-run alone::
+
+    from gmfloc.montecarlo import run_study, run_seed
+
+    study = run_study(my_run, n_runs=100, master_seed=42, workers=4)
+    study.results          # [dict | None] ordered by run index (None: the run failed)
+    study.failures         # [{"run": i, "seed": {...}, "error": "Type: message"}]
+    my_run(7, run_seed(42, 7))  # run 7 alone, bit for bit the same as inside the study
+
+``run_seed(s, i)`` equals ``np.random.SeedSequence(s).spawn(n)[i]`` for every
+``n > i``; it is built directly as ``SeedSequence(s, spawn_key=(i,))``.
+
+Back ends:
+
+- ``workers=1``: in this process, no pool (easiest to debug).
+- ``workers > 1`` (default: the CPU count): a
+  :class:`concurrent.futures.ProcessPoolExecutor` of ``min(workers, n_runs)``
+  processes, started with ``forkserver`` where available (safe with threads in
+  the parent), else ``spawn``.
+- ``scheduler="tcp://host:port"``: a Dask cluster (:mod:`dask.distributed`,
+  the optional extra ``gmfloc[dask]``); ``workers`` is ignored. The workers
+  must have gmfloc installed. A scheduler that cannot be reached within
+  ``connect_timeout`` seconds is a :class:`~gmfloc.errors.GmflocError` raised
+  before any run starts.
+
+Every run executes with BLAS/OpenMP thread pools limited to one thread
+(``threadpoolctl``), and pool workers also get ``OMP_NUM_THREADS`` etc. = 1 in
+their environment, so ``W`` workers on ``W`` cores do not oversubscribe and the
+timings a run function takes are meaningful.
+
+A run that raises is caught in the worker and recorded as a failure with its
+run index and seed; the other runs' results are kept. A worker that dies (a
+crashed process, a lost Dask worker) fails the runs it held, likewise.
+A progress bar (``tqdm``, on stderr) shows runs done / total with an ETA.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gmfloc.errors import GmflocError
+
+__all__ = [
+    "RunFn",
+    "StudyResult",
+    "default_workers",
+    "run_seed",
+    "run_study",
+    "seed_record",
+]
+
+#: ``run_fn(run_index, seed_seq) -> dict`` of per-run results (picklable)
+RunFn = Callable[[int, np.random.SeedSequence], dict]
+
+_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def default_workers() -> int:
+    """The number of CPUs this process may use (at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _check_master_seed(master_seed: Any) -> int:
+    if isinstance(master_seed, bool) or not isinstance(master_seed, int | np.integer):
+        raise GmflocError(f"master_seed: expected a non-negative integer, got {master_seed!r}")
+    if master_seed < 0:
+        raise GmflocError(f"master_seed: expected a non-negative integer, got {master_seed}")
+    return int(master_seed)
+
+
+def run_seed(master_seed: int, run_index: int) -> np.random.SeedSequence:
+    """The seed of run ``run_index``: child ``run_index`` of ``SeedSequence(master_seed)``."""
+    master_seed = _check_master_seed(master_seed)
+    if isinstance(run_index, bool) or not isinstance(run_index, int | np.integer):
+        raise GmflocError(f"run_index: expected a non-negative integer, got {run_index!r}")
+    if run_index < 0:
+        raise GmflocError(f"run_index: expected a non-negative integer, got {run_index}")
+    return np.random.SeedSequence(master_seed, spawn_key=(int(run_index),))
+
+
+def seed_record(seed_seq: np.random.SeedSequence) -> dict[str, Any]:
+    """A JSON-able description of a seed: ``{"entropy": ..., "spawn_key": [...]}``.
+
+    ``np.random.SeedSequence(rec["entropy"], spawn_key=tuple(rec["spawn_key"]))``
+    rebuilds it.
+    """
+    return {"entropy": int(seed_seq.entropy), "spawn_key": [int(s) for s in seed_seq.spawn_key]}
+
+
+@dataclass
+class StudyResult:
+    """What :func:`run_study` returns.
+
+    ``results[i]`` is run ``i``'s dict, or ``None`` if it failed; ``failures``
+    lists ``{"run", "seed", "error"}`` (ordered by run index); ``run_indices``
+    are the runs executed (all of ``range(n_runs)`` unless a subset was asked);
+    ``backend`` is ``"serial"``, ``"processes"`` or ``"dask"``; ``wall_s`` the
+    study's wall-clock time.
+    """
+
+    n_runs: int
+    master_seed: int
+    results: list[dict | None]
+    failures: list[dict[str, Any]]
+    run_indices: list[int]
+    backend: str
+    workers: int
+    wall_s: float
+    scheduler: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> list[tuple[int, dict]]:
+        """``(run_index, result)`` of the runs that succeeded, by run index."""
+        return [(i, self.results[i]) for i in self.run_indices if self.results[i] is not None]
+
+    @property
+    def n_ok(self) -> int:
+        """Number of runs that succeeded."""
+        return len(self.ok)
+
+
+# --- executed in the workers ------------------------------------------------------
+def _worker_init() -> None:
+    """Pool initialiser: one BLAS/OpenMP thread in this process and its children."""
+    for var in _THREAD_ENV:
+        os.environ[var] = "1"
+
+
+def _call_run(run_fn: RunFn, run_index: int, entropy: int, spawn_key: tuple[int, ...]):
+    """Call ``run_fn`` for one run; return ``("ok", dict)`` or ``("error", message)``."""
+    seed_seq = np.random.SeedSequence(entropy, spawn_key=tuple(spawn_key))
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
+        threadpool_limits = None
+    try:
+        if threadpool_limits is None:  # pragma: no cover
+            out = run_fn(run_index, seed_seq)
+        else:
+            with threadpool_limits(limits=1):
+                out = run_fn(run_index, seed_seq)
+        if not isinstance(out, dict):
+            raise TypeError(f"run_fn must return a dict, got {type(out).__name__}")
+        return "ok", out
+    except Exception as exc:  # a failing run is data, not a crash of the study
+        return "error", _one_line(exc)
+
+
+def _one_line(exc: BaseException) -> str:
+    msg = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
+
+
+# --- the driver -------------------------------------------------------------------
+def _progress_bar(total: int, enabled: bool, desc: str):
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit="run",
+        file=sys.stderr,
+        disable=not enabled,
+        dynamic_ncols=True,
+        leave=True,
+    )
+
+
+def _mp_context(run_fn: Any):
+    methods = multiprocessing.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        modules = ["gmfloc.montecarlo"]
+        mod = getattr(getattr(run_fn, "func", run_fn), "__module__", None)
+        if mod and mod.startswith("gmfloc"):
+            modules.append(mod)
+        ctx.set_forkserver_preload(modules)  # no effect once the server runs
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def _check_indices(n_runs: int, run_indices: Iterable[int] | None) -> list[int]:
+    if run_indices is None:
+        return list(range(n_runs))
+    out = []
+    for i in run_indices:
+        if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= i < n_runs:
+            raise GmflocError(f"run_indices: expected integers in [0, {n_runs}), got {i!r}")
+        out.append(int(i))
+    return sorted(set(out))
+
+
+def run_study(
+    run_fn: RunFn,
+    n_runs: int,
+    master_seed: int,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    *,
+    run_indices: Sequence[int] | None = None,
+    connect_timeout: float = 5.0,
+    desc: str = "runs",
+    on_failure: Callable[[dict[str, Any]], None] | None = None,
+) -> StudyResult:
+    """Run ``run_fn(i, run_seed(master_seed, i))`` for ``i`` in ``range(n_runs)``.
+
+    ``run_fn`` must be picklable (a module-level function or a
+    :func:`functools.partial` of one) and return a dict. ``workers``: number of
+    local processes (default :func:`default_workers`; ``1`` runs in this
+    process). ``scheduler``: a Dask scheduler address; overrides ``workers``.
+    ``progress``: show a progress bar on stderr. ``run_indices``: execute only
+    these runs (each still seeded as in the full study). ``on_failure`` is
+    called with each failure record as it happens.
+
+    Raises :class:`~gmfloc.errors.GmflocError` for bad arguments or an
+    unreachable scheduler, before any run starts. Results are ordered by run
+    index whatever the completion order.
+    """
+    if not callable(run_fn):
+        raise GmflocError(f"run_fn: expected a callable, got {run_fn!r}")
+    if isinstance(n_runs, bool) or not isinstance(n_runs, int | np.integer) or n_runs < 1:
+        raise GmflocError(f"n_runs: expected a positive integer, got {n_runs!r}")
+    n_runs = int(n_runs)
+    master_seed = _check_master_seed(master_seed)
+    if workers is None:
+        workers = default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise GmflocError(f"workers: expected a positive integer, got {workers!r}")
+    indices = _check_indices(n_runs, run_indices)
+    seeds = {i: run_seed(master_seed, i) for i in indices}
+    results: list[dict | None] = [None] * n_runs
+    failures: list[dict[str, Any]] = []
+
+    def record(i: int, status: str, payload: Any) -> None:
+        if status == "ok":
+            results[i] = payload
+            return
+        rec = {"run": i, "seed": seed_record(seeds[i]), "error": payload}
+        failures.append(rec)
+        if on_failure is not None:
+            on_failure(rec)
+
+    t0 = time.perf_counter()
+    if scheduler is not None:
+        backend, used = "dask", 0
+        _run_dask(run_fn, indices, seeds, scheduler, connect_timeout, record, progress, desc)
+    elif workers == 1 or len(indices) == 1:
+        backend, used = "serial", 1
+        with _progress_bar(len(indices), progress, desc) as bar:
+            for i in indices:
+                s = seeds[i]
+                record(i, *_call_run(run_fn, i, s.entropy, s.spawn_key))
+                bar.update(1)
+    else:
+        backend, used = "processes", min(int(workers), len(indices))
+        _run_pool(run_fn, indices, seeds, used, record, progress, desc)
+    wall = time.perf_counter() - t0
+    failures.sort(key=lambda r: r["run"])
+    return StudyResult(
+        n_runs=n_runs,
+        master_seed=master_seed,
+        results=results,
+        failures=failures,
+        run_indices=indices,
+        backend=backend,
+        workers=used,
+        wall_s=wall,
+        scheduler=scheduler,
+    )
+
+
+def _run_pool(run_fn, indices, seeds, workers, record, progress, desc) -> None:
+    ctx = _mp_context(run_fn)
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_worker_init
+    ) as pool:
+        try:
+            pending = {
+                pool.submit(_call_run, run_fn, i, seeds[i].entropy, seeds[i].spawn_key): i
+                for i in indices
+            }
+            with _progress_bar(len(indices), progress, desc) as bar:
+                while pending:
+                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        i = pending.pop(fut)
+                        try:
+                            record(i, *fut.result())
+                        except Exception as exc:  # worker died, result not picklable, ...
+                            record(i, "error", _one_line(exc))
+                        bar.update(1)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def _run_dask(run_fn, indices, seeds, address, connect_timeout, record, progress, desc) -> None:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise GmflocError(
+            "scheduler: dask.distributed is not installed (pip install 'gmfloc[dask]')"
+        ) from None
+    try:
+        client = Client(address, timeout=f"{float(connect_timeout)}s", set_as_default=False)
+    except Exception as exc:
+        raise GmflocError(f"scheduler: cannot connect to {address!r}: {_one_line(exc)}") from None
+    try:
+        futures = {}
+        for i in indices:
+            fut = client.submit(
+                _call_run,
+                run_fn,
+                i,
+                seeds[i].entropy,
+                tuple(seeds[i].spawn_key),
+                pure=False,
+                key=f"gmfloc-run-{i}-{os.getpid()}-{time.monotonic_ns()}",
+            )
+            futures[fut.key] = (fut, i)
+        with _progress_bar(len(indices), progress, desc) as bar:
+            for fut in as_completed([f for f, _ in futures.values()], loop=client.loop):
+                i = futures[fut.key][1]
+                try:
+                    record(i, *fut.result())
+                except Exception as exc:  # KilledWorker, lost connection, ...
+                    record(i, "error", _one_line(exc))
+                bar.update(1)
+    finally:
+        client.close()
