@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from gmfloc.errors import GmflocError
+from gmfloc.runtime import tune_allocator
 
 __all__ = ["SUBCOMMANDS", "Subcommand", "build_parser", "main"]
 
@@ -280,6 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    tune_allocator()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

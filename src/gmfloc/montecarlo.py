@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from gmfloc.errors import GmflocError
+from gmfloc.runtime import tune_allocator
 
 __all__ = [
     "RunFn",
@@ -147,6 +148,7 @@ def _worker_init() -> None:
 def _call_run(run_fn: RunFn, run_index: int, entropy: int, spawn_key: tuple[int, ...]):
     """Call ``run_fn`` for one run; return ``("ok", dict)`` or ``("error", message)``."""
     seed_seq = np.random.SeedSequence(entropy, spawn_key=tuple(spawn_key))
+    tune_allocator()  # once per process, on every backend (see gmfloc.runtime)
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
