@@ -17,7 +17,7 @@ demo: $(VENV)/.installed
 	$(PY) examples/quickstart.py
 
 lint: $(VENV)/.installed
-	$(PY) -m ruff check src tests examples
+	$(PY) -m ruff check src tests examples benchmarks
 
 test: lint
 	$(PY) -m pytest

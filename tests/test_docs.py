@@ -23,3 +23,12 @@ def test_quickstart_example_runs(capsys):
     lines = {line.split()[0]: line.split() for line in out.splitlines()[1:]}
     assert set(lines) == {"ekf", "ukf", "gmf", "pf", "pgm-ds", "pgm-du"}
     assert float(lines["ekf"][1]) == 0.0 and float(lines["ukf"][1]) == 0.0
+
+
+def test_ablation_variants_are_valid_gmf_options():
+    import gmfloc
+
+    ns = runpy.run_path(str(ROOT / "benchmarks" / "tricyclist_ablations.py"), run_name="mod")
+    valid = gmfloc.filter_options("gmf")
+    for opts in ns["VARIANTS"].values():
+        assert set(opts) <= set(valid)
