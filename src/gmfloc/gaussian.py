@@ -358,4 +358,4 @@ def sample_gaussian(
     eps = rng.standard_normal(means.shape)
     if L.ndim == 2:
         return means + eps @ L.T
-    return means + (L @ eps[..., None])[..., 0]
+    return means + np.einsum("nij,nj->ni", L, eps)

@@ -34,7 +34,27 @@ Residual = Callable[[NDArray, NDArray], NDArray]
 
 
 def _T(A: NDArray) -> NDArray:
-    return np.swapaxes(A, -1, -2)
+    """Transpose of the last two axes, contiguous (NumPy's stacked matmul is several
+    times slower on a strided operand than on a copy)."""
+    return np.ascontiguousarray(np.swapaxes(A, -1, -2))
+
+
+def _solve_spd_small(S: NDArray, B: NDArray) -> NDArray:
+    """``S⁻¹ B`` for a stack of small SPD ``S`` ``(N, m, m)`` and ``B`` ``(N, m, k)``.
+
+    ``m = 1``: a division; ``m = 2``: the closed-form inverse; otherwise LAPACK.
+    (Batched LAPACK calls on tiny matrices cost far more than the arithmetic.)
+    """
+    m = S.shape[-1]
+    if m == 1:
+        return B / S
+    if m == 2:
+        a, b, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+        det = (a * d - b * b)[:, None]
+        b0, b1 = B[:, 0, :], B[:, 1, :]
+        return np.stack([(d[:, None] * b0 - b[:, None] * b1) / det,
+                         (a[:, None] * b1 - b[:, None] * b0) / det], axis=1)
+    return np.linalg.solve(S, B)
 
 
 def ekf_update(
@@ -49,11 +69,13 @@ def ekf_update(
     Shapes: ``x (N, n)``, ``P (N, n, n)``, innovations ``ν (N, m)``,
     ``H (N, m, n)``, ``R (m, m)``. Returns ``(x, P, S)``.
     """
+    n = P.shape[-1]
     PHt = P @ _T(H)  # (N, n, m)
     S = symmetrize(H @ PHt + R)  # (N, m, m)
-    K = _T(np.linalg.solve(S, _T(PHt)))  # S symmetric: K = (S⁻¹ H P)ᵀ
-    x_new = x + (K @ nu[..., None])[..., 0]
-    A = np.eye(P.shape[-1]) - K @ H
+    K = _T(_solve_spd_small(S, _T(PHt)))  # S symmetric: K = (S⁻¹ H P)ᵀ
+    x_new = x + np.einsum("nim,nm->ni", K, nu)
+    A = -(K @ H)
+    A[:, np.arange(n), np.arange(n)] += 1.0  # I − K H
     P_new = symmetrize(A @ P @ _T(A) + K @ R @ _T(K))
     return x_new, P_new, S
 

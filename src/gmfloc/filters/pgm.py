@@ -77,19 +77,17 @@ def cluster_moments(y: NDArray, labels: NDArray, C: int) -> tuple[NDArray, NDArr
     """Counts ``(C,)``, sample means ``(C, d)`` and unbiased covariances ``(C, d, d)``.
 
     Rows of ``y`` with label ``c ∈ 0 … C−1`` belong to cluster ``c``; label −1
-    rows are ignored. Vectorised over particles (no loop): sums by
-    ``np.add.at`` on the centred rows.
+    rows are ignored. Vectorised over particles: sums are products with the
+    ``(C, N)`` one-hot membership matrix (one GEMM each), and the covariances
+    are formed from rows centred on their cluster mean.
     """
-    keep = labels >= 0
-    yk, lk = y[keep], labels[keep]
-    counts = np.bincount(lk, minlength=C).astype(float)
-    sums = np.zeros((C, y.shape[1]))
-    np.add.at(sums, lk, yk)
-    means = sums / np.maximum(counts, 1.0)[:, None]
-    d = yk - means[lk]
-    outer = np.zeros((C, y.shape[1], y.shape[1]))
-    np.add.at(outer, lk, d[:, :, None] * d[:, None, :])
-    covs = symmetrize(outer / np.maximum(counts - 1.0, 1.0)[:, None, None])
+    N, d = y.shape
+    onehot = (labels[None, :] == np.arange(C)[:, None]).astype(float)  # (C, N)
+    counts = onehot.sum(axis=1)
+    means = (onehot @ y) / np.maximum(counts, 1.0)[:, None]
+    dev = y - means[np.maximum(labels, 0)]  # noise rows get weight 0 below
+    outer = onehot @ (dev[:, :, None] * dev[:, None, :]).reshape(N, d * d)
+    covs = symmetrize(outer.reshape(C, d, d) / np.maximum(counts - 1.0, 1.0)[:, None, None])
     return counts, means, covs
 
 
