@@ -4,9 +4,10 @@ The filters work on arrays of a few MB (``(N, n, n)`` covariances) and make
 several temporaries per step. glibc's ``malloc`` serves each allocation above
 its *mmap threshold* with a fresh ``mmap`` and returns it on ``free``, so every
 temporary pays hundreds of page faults when first written. Raising the mmap
-and trim thresholds lets the heap keep and reuse that memory: on the
-tricyclist at N = 7000 the GMF run time drops from 5.5 s to 4.1 s
-(``docs/results/tricyclist.md``). The benchmark commands and Monte Carlo
+and trim thresholds lets the heap keep and reuse that memory: on one
+tricyclist run at N = 7000 the GMF run time drops from 5.7 s to 4.1 s
+(``python benchmarks/tricyclist_timing.py --filters gmf [--no-tune-allocator]``).
+The benchmark commands and Monte Carlo
 workers call :func:`tune_allocator`; library users may call it too. It is a
 no-op where glibc's ``mallopt`` is not available.
 """
