@@ -23,7 +23,7 @@ class BrokenH(LinearGaussian):
 
 
 def test_checker_names_the_broken_function():
-    with pytest.raises(ValueError, match=r"model\.h: returned shape \(4,\), expected \(4, 1\)"):
+    with pytest.raises(ValueError, match=r"model\.h: expected shape \(4, 1\), got \(4,\)"):
         check_model(BrokenH(F2, Q2, H2, R2), np.zeros((4, 2)))
     with pytest.raises(ValueError, match="x: expected shape"):
         check_model(LinearGaussian(F2, Q2, H2, R2), np.zeros((4, 3)))

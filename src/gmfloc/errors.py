@@ -6,6 +6,8 @@ names the argument and what was expected, so callers can catch ``ValueError``.
 
 from __future__ import annotations
 
+import numpy as np
+
 
 class GmflocError(ValueError):
     """Base class: bad input or a state that cannot be computed."""
@@ -17,3 +19,17 @@ class NotPositiveDefiniteError(GmflocError):
 
 class ShapeError(GmflocError):
     """An array has the wrong shape."""
+
+
+def check_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a float array of exactly ``shape`` with finite entries, or a
+    :class:`ShapeError` naming ``name`` and what was expected."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ShapeError(f"{name}: expected numbers of shape {shape}, got {value!r}") from None
+    if arr.shape != shape:
+        raise ShapeError(f"{name}: expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ShapeError(f"{name}: contains NaN or inf")
+    return arr

@@ -28,7 +28,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError
+from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError, check_array
 from gmfloc.gaussian import mixture_moments, sqrt_psd
 from gmfloc.models.base import Model
 
@@ -132,12 +132,8 @@ class Filter:
     def initialize(self, mean: ArrayLike, cov: ArrayLike) -> None:
         """Start from the prior ``N(mean, cov)``; ``cov`` must be SPD ``(n, n)``."""
         n = self.model.n
-        mean = np.asarray(mean, dtype=float)
+        mean = check_array("mean", mean, (n,))
         cov = np.asarray(cov, dtype=float)
-        if mean.shape != (n,):
-            raise ShapeError(f"mean: expected shape ({n},), got {mean.shape}")
-        if not np.all(np.isfinite(mean)):
-            raise ShapeError("mean: contains NaN or inf")
         if cov.shape != (n, n):
             raise ShapeError(f"cov: expected shape ({n}, {n}), got {cov.shape}")
         if not np.all(np.isfinite(cov)):

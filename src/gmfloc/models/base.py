@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.errors import ShapeError
+from gmfloc.errors import ShapeError, check_array
 from gmfloc.gaussian import log_gaussian
 
 __all__ = ["Model", "check_model", "wrap_angle"]
@@ -121,12 +121,7 @@ def check_model(
     N = x.shape[0]
 
     def expect(name: str, value: object, shape: tuple[int, ...]) -> NDArray:
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != shape:
-            raise ShapeError(f"model.{name}: returned shape {arr.shape}, expected {shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ShapeError(f"model.{name}: returned NaN or inf")
-        return arr
+        return check_array(f"model.{name}", value, shape)
 
     expect("f(x, k, None)", model.f(x, k, None), (N, n))
     expect("f(x, k, w)", model.f(x, k, np.zeros((N, q))), (N, n))

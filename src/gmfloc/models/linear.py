@@ -10,20 +10,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gmfloc.errors import NotPositiveDefiniteError, ShapeError
+from gmfloc.errors import NotPositiveDefiniteError, ShapeError, check_array
 from gmfloc.gaussian import sqrt_psd
 from gmfloc.models.base import Model
 
 __all__ = ["LinearGaussian"]
-
-
-def _matrix(name: str, a: ArrayLike, shape: tuple[int, int]) -> NDArray:
-    arr = np.asarray(a, dtype=float)
-    if arr.shape != shape:
-        raise ShapeError(f"{name}: expected shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ShapeError(f"{name}: contains NaN or inf")
-    return arr
 
 
 def _psd(name: str, a: NDArray, strict: bool) -> NDArray:
@@ -50,10 +41,10 @@ class LinearGaussian(Model):
             raise ShapeError(f"H: expected shape (m, {n}), got {H_arr.shape}")
         m = H_arr.shape[0]
         self.n, self.q, self.m = n, n, m
-        self._F = _matrix("F", F_arr, (n, n))
-        self._Q = _psd("Q", _matrix("Q", Q, (n, n)), strict=False)
-        self._H = _matrix("H", H_arr, (m, n))
-        self._R = _psd("R", _matrix("R", R, (m, m)), strict=True)
+        self._F = check_array("F", F_arr, (n, n))
+        self._Q = _psd("Q", check_array("Q", Q, (n, n)), strict=False)
+        self._H = check_array("H", H_arr, (m, n))
+        self._R = _psd("R", check_array("R", R, (m, m)), strict=True)
 
     def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
         y = x @ self._F.T
