@@ -35,9 +35,10 @@ from sklearn.cluster import DBSCAN
 __all__ = ["dbscan", "grid_dbscan"]
 
 #: :func:`dbscan` uses the grid variant when the occupied cells hold at least
-#: this many points on average (dense clouds); below it, neighbour lists are
-#: short and scikit-learn is as fast.
-DENSE_POINTS_PER_CELL = 4.0
+#: this many points on average (dense clouds). Below it scikit-learn is faster:
+#: on 7-D tricyclist clouds of 7000 particles the two cross near 6.5 points per
+#: cell (grid 2× slower at 3, 4–18× faster at 9–22).
+DENSE_POINTS_PER_CELL = 6.5
 
 
 def _cells(x: NDArray, eps: float) -> tuple[NDArray, NDArray, NDArray]:
