@@ -32,3 +32,19 @@ def test_ablation_variants_are_valid_gmf_options():
     valid = gmfloc.filter_options("gmf")
     for opts in ns["VARIANTS"].values():
         assert set(opts) <= set(valid)
+
+
+def test_committed_tricyclist_results_match_the_docs():
+    """The numbers quoted in README and docs/results/tricyclist.md are those of results.json."""
+    import json
+
+    report = json.loads((ROOT / "docs/results/tricyclist/results.json").read_text())
+    assert report["config"]["particles"] == 7000 and report["config"]["runs"] == 100
+    readme = (ROOT / "README.md").read_text()
+    doc = (ROOT / "docs/results/tricyclist.md").read_text()
+    for name, label in [("gmf", "GMF"), ("pgm-ds", "PGM-DS"), ("pgm-du", "PGM-DU"), ("pf", "PF")]:
+        f = report["filters"][name]
+        assert len(report["rmse_m"][name]) == 283
+        cells = f"{f['terminal_rmse_m']:.2f} | {f['armse_m']:.2f}"
+        assert f"| {label} | {cells} |" in readme, name
+        assert f"| {name} | {cells} | {f['time_per_run_s']:.2f} |" in doc, name
