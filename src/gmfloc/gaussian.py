@@ -40,6 +40,7 @@ __all__ = [
     "congruence",
     "floor_eigenvalues",
     "log_gaussian",
+    "mT",
     "make_spd",
     "mi_project",
     "mi_ratio",
@@ -67,19 +68,27 @@ def symmetrize(P: NDArray) -> NDArray:
     return 0.5 * (P + np.swapaxes(P, -1, -2))
 
 
-def congruence(A: NDArray, P: NDArray) -> NDArray:
+def mT(A: NDArray) -> NDArray:
+    """Transpose of the last two axes, made contiguous: NumPy's stacked matmul is
+    several times slower on a transposed (strided) operand than on a copy."""
+    return np.ascontiguousarray(np.swapaxes(A, -1, -2))
+
+
+def congruence(A: NDArray, P: NDArray, symmetric: bool = True) -> NDArray:
     """``A P Aᵀ`` for a stack ``P`` ``(N, n, n)`` and one ``A`` ``(n, n)`` or a stack ``A``.
 
     A shared ``A`` goes through two large matrix products on the stacked
-    rows (one GEMM each, instead of ``N`` small ones); the result is symmetrised.
+    rows (one GEMM each, instead of ``N`` small ones). The result is
+    symmetrised unless ``symmetric=False`` (for a caller that symmetrises a sum).
     """
     n = P.shape[-1]
     if A.ndim == 2 and P.ndim == 3:
         AP = (A @ P.transpose(1, 0, 2).reshape(n, -1)).reshape(A.shape[0], -1, n)
         APAt = AP.reshape(-1, n) @ A.T  # rows (i, N) → (A P Aᵀ)[N, i, :]
-        return symmetrize(APAt.reshape(A.shape[0], -1, A.shape[0]).transpose(1, 0, 2))
-    AP = A @ P
-    return symmetrize(AP @ np.ascontiguousarray(np.swapaxes(A, -1, -2)))
+        out = APAt.reshape(A.shape[0], -1, A.shape[0]).transpose(1, 0, 2)
+    else:
+        out = A @ P @ mT(A)
+    return symmetrize(out) if symmetric else out
 
 
 def floor_eigenvalues(

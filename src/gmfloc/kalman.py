@@ -26,17 +26,11 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.gaussian import cholesky, symmetrize
+from gmfloc.gaussian import cholesky, congruence, mT, symmetrize
 
 __all__ = ["ekf_update", "gain_update", "sigma_points", "unscented_measurement"]
 
 Residual = Callable[[NDArray, NDArray], NDArray]
-
-
-def _T(A: NDArray) -> NDArray:
-    """Transpose of the last two axes, contiguous (NumPy's stacked matmul is several
-    times slower on a strided operand than on a copy)."""
-    return np.ascontiguousarray(np.swapaxes(A, -1, -2))
 
 
 def _solve_spd_small(S: NDArray, B: NDArray) -> NDArray:
@@ -70,13 +64,13 @@ def ekf_update(
     ``H (N, m, n)``, ``R (m, m)``. Returns ``(x, P, S)``.
     """
     n = P.shape[-1]
-    PHt = P @ _T(H)  # (N, n, m)
+    PHt = P @ mT(H)  # (N, n, m)
     S = symmetrize(H @ PHt + R)  # (N, m, m)
-    K = _T(_solve_spd_small(S, _T(PHt)))  # S symmetric: K = (S⁻¹ H P)ᵀ
+    K = mT(_solve_spd_small(S, mT(PHt)))  # S symmetric: K = (S⁻¹ H P)ᵀ
     x_new = x + np.einsum("nim,nm->ni", K, nu)
     A = -(K @ H)
     A[:, np.arange(n), np.arange(n)] += 1.0  # I − K H
-    P_new = symmetrize(A @ P @ _T(A) + K @ R @ _T(K))
+    P_new = symmetrize(congruence(A, P, symmetric=False) + congruence(K, R, symmetric=False))
     return x_new, P_new, S
 
 
@@ -89,9 +83,9 @@ def gain_update(
     Shapes ``μ (C, n)``, ``Σ (C, n, n)``, ``ν (C, m)``, ``P_xz (C, n, m)``,
     ``P_zz (C, m, m)``.
     """
-    K = _T(np.linalg.solve(Pzz, _T(Pxz)))
+    K = mT(np.linalg.solve(Pzz, mT(Pxz)))
     mu_new = mu + (K @ nu[..., None])[..., 0]
-    Sigma_new = symmetrize(Sigma - K @ Pzz @ _T(K))
+    Sigma_new = symmetrize(Sigma - congruence(K, Pzz, symmetric=False))
     return mu_new, Sigma_new
 
 
@@ -106,7 +100,7 @@ def sigma_points(
     n = mean.shape[-1]
     lam = alpha**2 * (n + kappa) - n
     L = cholesky((n + lam) * cov)  # (C, n, n); columns are the offsets
-    offsets = _T(L)  # rows = columns of L
+    offsets = mT(L)  # rows = columns of L
     X = np.concatenate([mean[:, None, :], mean[:, None, :] + offsets, mean[:, None, :] - offsets],
                        axis=1)
     Wm = np.full(2 * n + 1, 1.0 / (2.0 * (n + lam)))
