@@ -75,17 +75,18 @@ def mT(A: NDArray) -> NDArray:
 
 
 def congruence(A: NDArray, P: NDArray, symmetric: bool = True) -> NDArray:
-    """``A P Aᵀ`` for a stack ``P`` ``(N, n, n)`` and one ``A`` ``(n, n)`` or a stack ``A``.
+    """``A P Aᵀ`` for a stack ``P`` ``(N, n, n)`` and one ``A`` ``(m, n)`` or a stack ``A``.
 
-    A shared ``A`` goes through two large matrix products on the stacked
-    rows (one GEMM each, instead of ``N`` small ones). The result is
-    symmetrised unless ``symmetric=False`` (for a caller that symmetrises a sum).
+    A shared ``A`` is one matrix product on the flattened stack:
+    ``vec(A P Aᵀ) = (A ⊗ A) vec(P)`` (row-major ``vec``), i.e.
+    ``P.reshape(N, n²) @ (A ⊗ A)ᵀ`` — one GEMM instead of ``N`` small ones.
+    The result is symmetrised unless ``symmetric=False`` (for a caller that
+    symmetrises a sum).
     """
     n = P.shape[-1]
     if A.ndim == 2 and P.ndim == 3:
-        AP = (A @ P.transpose(1, 0, 2).reshape(n, -1)).reshape(A.shape[0], -1, n)
-        APAt = AP.reshape(-1, n) @ A.T  # rows (i, N) → (A P Aᵀ)[N, i, :]
-        out = APAt.reshape(A.shape[0], -1, A.shape[0]).transpose(1, 0, 2)
+        m = A.shape[0]
+        out = (P.reshape(-1, n * n) @ np.kron(A, A).T).reshape(-1, m, m)
     else:
         out = A @ P @ mT(A)
     return symmetrize(out) if symmetric else out

@@ -16,7 +16,14 @@ bandwidth ``h = N^(−1/5)``:
    form; weight (eq. 11) ``log w_i += log p(z | x_i)`` with the model's full
    likelihood at the predicted mean (``weight_cov="R"``: for a Gaussian model
    ``log N(ν_i; 0, R)``, the paper's literal form) or ``log N(ν_i; 0, S_i)``
-   (``"S"``, the Gaussian-sum textbook form).
+   (``"S"``, the Gaussian-sum textbook form; for a model with several
+   likelihood branches, ``log Σ_b π_b N(ν_ib; 0, S_ib)`` with each branch's
+   innovation variance, SPEC §3.4).
+   ``branches="split"`` (beyond the paper, SPEC §3.4): every component forks
+   into one child per likelihood branch (the radio model's LOS and NLOS), each
+   updated with its own branch's ``ẑ_b, H_b`` and weighted by
+   ``π_b N(ν_ib; 0, S_ib)``; resampling then draws ``N`` from the ``2N``
+   children, whatever ``resample`` says.
 5. **Resampling** (eq. 14): after every step with a measurement
    (``resample="always"``; ``"ess"``: only when ``N_eff < ess_threshold · N``;
    ``None``: never — with ``mi_bound="off"`` this is a plain Gaussian-sum
@@ -32,6 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import logsumexp
 
 from gmfloc.filters.base import (
     Filter,
@@ -47,8 +55,10 @@ from gmfloc.gaussian import (
     log_gaussian,
     mi_project,
     mi_replace,
+    mT,
     sample_gaussian,
     scaled_sample_covariance,
+    symmetrize,
 )
 from gmfloc.kalman import ekf_update
 from gmfloc.models.base import Model
@@ -67,7 +77,8 @@ class GMF(Filter):
     ``mean_noise`` bool; ``mi_bound`` ``"replace"`` | ``"project"`` | ``"off"``;
     ``weight_cov`` ``"R"`` | ``"S"``; ``resample`` ``"always"`` | ``"ess"`` |
     ``None``; ``scheme`` a resampling scheme name; ``ess_threshold`` τ in (0, 1].
-    ``bandwidth`` overrides ``h = N^(−1/5)``.
+    ``bandwidth`` overrides ``h = N^(−1/5)``; ``branches`` ``"dominant"`` |
+    ``"split"`` (see the module docstring).
 
     After each step, ``last_mi_violations`` is the number of components whose
     covariance broke the MI bound in the last prediction.
@@ -87,6 +98,7 @@ class GMF(Filter):
         scheme: str = "systematic",
         ess_threshold: float = 0.5,
         bandwidth: float | None = None,
+        branches: str = "dominant",
     ) -> None:
         super().__init__(model, n_particles, rng)
         self.init_cov = check_choice("init_cov", init_cov, ("identity", "prior"))
@@ -96,6 +108,7 @@ class GMF(Filter):
         self.resample = check_choice("resample", resample, ("always", "ess", None))
         self.scheme = check_choice("scheme", scheme, tuple(SCHEMES))
         self.ess_threshold = check_fraction("ess_threshold", ess_threshold)
+        self.branches = check_choice("branches", branches, ("dominant", "split"))
         self.h = self.N ** (-0.2) if bandwidth is None else float(bandwidth)
         if not self.h > 0:
             raise ValueError(f"bandwidth: expected a positive number, got {bandwidth!r}")
@@ -128,15 +141,18 @@ class GMF(Filter):
         self._x, self._P = x, P
 
     def _update(self, k: int, z: NDArray, context: object) -> None:
+        if self.branches == "split":
+            self._update_split(k, z, context)
+            return
         model, x, P = self.model, self._x, self._P
         H = model.H(x, k, context)
         R = model.R(k, z, context)
         nu = model.residual(z, model.h(x, k, context))
-        x_new, P_new, S = ekf_update(x, P, nu, H, R)  # eq. (9), (10), (12), (13)
+        x_new, P_new, _ = ekf_update(x, P, nu, H, R)  # eq. (9), (10), (12), (13)
         if self.weight_cov == "R":  # eq. (11): full likelihood at the predicted mean
             log_lik = model.log_likelihood(z, x, k, context)
         else:
-            log_lik = log_gaussian(nu, S)
+            log_lik = _branch_log_likelihood(model, z, x, P, k, context, R)
         self._log_w = normalize_log_weights(self._log_w + log_lik)
         self._x, self._P = x_new, P_new
         if self.resample == "always" or (
@@ -144,12 +160,39 @@ class GMF(Filter):
         ):
             self._resample()
 
+    def _update_split(self, k: int, z: NDArray, context: object) -> None:
+        """``branches="split"``: one EKF child per branch, ``w ∝ π_b N(ν_b; 0, S_b)``."""
+        model, x, P = self.model, self._x, self._P
+        R = model.R(k, z, context)
+        xs, Ps, lws = [], [], []
+        for b in model.branches(x, k, context):
+            nu = model.residual(z, b.zhat)
+            xb, Pb, Sb = ekf_update(x, P, nu, b.H, R)
+            xs.append(xb)
+            Ps.append(Pb)
+            lws.append(self._log_w + b.log_prior + log_gaussian(nu, Sb))
+        self._x, self._P = np.concatenate(xs), np.concatenate(Ps)
+        self._log_w = normalize_log_weights(np.concatenate(lws))
+        self._resample()  # back to N components
+
     def _resample(self) -> None:
         """Eq. (14): draw from the mixture, reset covariances to ``h² Ĉ`` (eq. 8)."""
-        a = resample(self.scheme, self._log_w, self.rng)
+        a = resample(self.scheme, self._log_w, self.rng, self.N)
         x = sample_gaussian(self.rng, self._x[a], cholesky(self._P[a]))
         n = self.model.n
         P_scaled = scaled_sample_covariance(x, self.h)
         self._x = x
         self._P = np.broadcast_to(P_scaled, (self.N, n, n)).copy()
         self._log_w = uniform_log_w(self.N)
+
+
+def _branch_log_likelihood(
+    model: Model, z: NDArray, x: NDArray, P: NDArray, k: int, context: object, R: NDArray
+) -> NDArray:
+    """``log Σ_b π_b N(ν_b; 0, H_b P H_bᵀ + R)`` (N,): the linearised likelihood of
+    ``z`` under each component ``N(x_i, P_i)`` (``weight_cov="S"``)."""
+    terms = []
+    for b in model.branches(x, k, context):
+        S = symmetrize(b.H @ (P @ mT(b.H)) + R)  # as in ekf_update's eq. (9)
+        terms.append(b.log_prior + log_gaussian(model.residual(z, b.zhat), S))
+    return terms[0] if len(terms) == 1 else logsumexp(np.stack(terms), axis=0)

@@ -8,8 +8,8 @@ A model is a set of *batched* functions of the state. ``x`` is always ``(N, n)``
 Dynamics (``q`` = process-noise dimension)::
 
     f(x, k, w)     -> (N, n)     x_k = f(x_{k-1}, w_k); w (N, q) or None = noise-free
-    F(x, k)        -> (N, n, n)  ∂f/∂x at (x, w = 0)
-    Gamma(x, k)    -> (N, n, q)  ∂f/∂w at (x, w = 0)
+    F(x, k)        -> (N, n, n)  ∂f/∂x at (x, w = 0)   [or (n, n): the same for all rows]
+    Gamma(x, k)    -> (N, n, q)  ∂f/∂w at (x, w = 0)   [or (n, q)]
     Q(k)           -> (q, q)     covariance of w_k
 
 Measurement at step ``k`` (``m_k`` = number of channels measured then, possibly 0)::
@@ -20,6 +20,19 @@ Measurement at step ``k`` (``m_k`` = number of channels measured then, possibly 
     R(k, z, context)              -> (m_k, m_k)   noise covariance (may depend on z)
     residual(z, zhat)             -> (N, m_k)     z − ẑ, angles wrapped to (−π, π]
     log_likelihood(z, x, k, context) -> (N,)      log p(z | x)
+    branches(x, k, context)       -> [Branch]     the likelihood's mixture branches
+
+A model whose likelihood is a mixture of Gaussian branches (the radio model's
+LOS / NLOS) lists them in ``branches``: each a :class:`Branch` ``(log_prior
+(N,), zhat (N, m_k), H (N, m_k, n))``, so that ``p(z | x) = Σ_b π_b N(z; ẑ_b, R)``.
+The default is the single branch ``(0, h(x), H(x))``; filters that linearise use
+``h``/``H`` (the dominant branch), and GMF's ``weight_cov="S"`` and
+``branches="split"`` use the list.
+
+A model whose Jacobians do not depend on the state (linear dynamics, e.g. the
+radio model's random walk) may return one shared ``(n, n)`` / ``(n, q)``
+matrix: the filters then propagate all covariances with two large matrix
+products instead of ``N`` small ones.
 
 ``context`` is whatever the step needs beyond the state and is passed through
 by the filters unchanged (for the radio model: the robot position ``(2,)``);
@@ -34,13 +47,24 @@ imports a filter.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.errors import ShapeError, check_array
 from gmfloc.gaussian import log_gaussian
 
-__all__ = ["Model", "check_model", "wrap_angle"]
+__all__ = ["Branch", "Model", "check_model", "wrap_angle"]
+
+
+class Branch(NamedTuple):
+    """One Gaussian branch of a measurement likelihood: ``log π_b`` (N,),
+    ``ẑ_b`` (N, m_k) and its Jacobian ``H_b`` (N, m_k, n)."""
+
+    log_prior: NDArray
+    zhat: NDArray
+    H: NDArray
 
 
 def wrap_angle(a: NDArray) -> NDArray:
@@ -97,6 +121,10 @@ class Model:
         nu = self.residual(z, self.h(x, k, context))
         return log_gaussian(nu, self.R(k, z, context))
 
+    def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
+        """The likelihood's Gaussian branches (default: one, ``(0, h(x), H(x))``)."""
+        return [Branch(np.zeros(x.shape[0]), self.h(x, k, context), self.H(x, k, context))]
+
 
 def check_model(
     model: Model,
@@ -125,8 +153,9 @@ def check_model(
 
     expect("f(x, k, None)", model.f(x, k, None), (N, n))
     expect("f(x, k, w)", model.f(x, k, np.zeros((N, q))), (N, n))
-    expect("F", model.F(x, k), (N, n, n))
-    expect("Gamma", model.Gamma(x, k), (N, n, q))
+    F, G = np.asarray(model.F(x, k)), np.asarray(model.Gamma(x, k))
+    expect("F", F, (n, n) if F.ndim == 2 else (N, n, n))
+    expect("Gamma", G, (n, q) if G.ndim == 2 else (N, n, q))
     expect("Q", model.Q(k), (q, q))
     ch = np.asarray(model.channels(k, context))
     if ch.ndim != 1:

@@ -1,0 +1,225 @@
+"""Radio source localisation from SNR: the paper's bimodal log-linear model (SPEC §3).
+
+State ``s = (x, y)`` (m) — the unknown position of a fixed 5 GHz radio (``dim=3``
+adds a height). Motion (§3.1): a random walk for diversity,
+``s_k = s_{k−1} + w_k``, ``w_k ~ N(0, Q)``, ``Q = q_var · I`` (default 0.5 m² per step),
+so ``F = Γ = I``.
+
+Measurement (§3.2, paper eq. 17): one SNR reading ``z`` (dB) per step, taken at
+the robot position ``p_k`` — the step's ``context``, so the same model serves
+logs and online use: ``filt.update(k, z, context=robot_xy)``. With
+``d = max(‖s − p_k‖, d_min)`` the two branches predict
+
+    ẑ_LOS  = p1_los  · log10 d + p2_los
+    ẑ_NLOS = p1_nlos · log10 d + p2_nlos
+
+and the LOS prior is gated by distance: ``π_LOS = pi_los_near`` (0.95) if
+``d ≤ d_th``, else ``pi_los_far`` (0.05); ``π_NLOS = 1 − π_LOS``. The full
+likelihood is the two-branch mixture
+
+    p(z | s) = π_LOS N(z; ẑ_LOS, R_k) + π_NLOS N(z; ẑ_NLOS, R_k).
+
+Adaptive noise (§3.3): ``R_k = R_max − (R_max − R_min) · clip((z − z_lo)/(z_hi − z_lo), 0, 1)``
+dB² — strong readings are trusted (``R_min = 8``), weak ones not (``R_max = 35``).
+
+Linearisation (§3.4): ``h`` and ``H`` are those of the *dominant* branch (LOS
+when ``d ≤ d_th``), ``H = p1 / (ln 10 · d) · (s − p)ᵀ / d`` (zero inside ``d_min``,
+where ``d`` is clamped). :meth:`RadioSNR.branches` lists both branches for
+filters that use them (GMF's ``weight_cov="S"`` and ``branches="split"``).
+
+Default parameters were fitted once to data of the built-in simulator
+(``gmfloc.sim``, both scenarios, 40 runs each) by least squares on log-distance
+per branch and a likelihood scan for ``d_th``:
+``python benchmarks/fit_radio_model.py`` prints them and the test suite re-fits
+a smaller sample and checks these values. They are not tuned per scenario.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gmfloc.errors import GmflocError, ShapeError
+from gmfloc.gaussian import LOG_2PI
+from gmfloc.models.base import Branch, Model
+
+__all__ = ["DEFAULTS", "RadioSNR"]
+
+_LN10 = math.log(10.0)
+
+#: documented defaults (see the module docstring for where the fitted ones come from)
+DEFAULTS: dict[str, float] = {
+    "p1_los": -20.0,
+    "p2_los": 60.0,
+    "p1_nlos": -30.0,
+    "p2_nlos": 55.0,
+    "d_th": 12.0,
+    "pi_los_near": 0.95,
+    "pi_los_far": 0.05,
+    "d_min": 0.5,
+    "R_min": 8.0,
+    "R_max": 35.0,
+    "z_lo": 5.0,
+    "z_hi": 45.0,
+    "q_var": 0.5,
+}
+
+
+class RadioSNR(Model):
+    """The bimodal log-linear SNR model (see the module docstring).
+
+    All parameters are keyword arguments with the documented defaults
+    (:data:`DEFAULTS`); ``dim`` is 2 (default) or 3. ``RadioSNR()`` is a
+    usable model for the built-in simulator. The ``context`` of every
+    measurement function is the robot position ``(dim,)`` in metres.
+    """
+
+    m = 1
+
+    def __init__(self, *, dim: int = 2, **params: float) -> None:
+        unknown = sorted(set(params) - set(DEFAULTS))
+        if unknown:
+            raise GmflocError(
+                f"RadioSNR: unknown parameter(s) {unknown}; valid: {sorted(DEFAULTS)} and dim"
+            )
+        if dim not in (2, 3):
+            raise GmflocError(f"dim: expected 2 or 3, got {dim!r}")
+        p = {**DEFAULTS, **params}
+        for name, v in p.items():
+            if not (isinstance(v, int | float) and math.isfinite(v)) or isinstance(v, bool):
+                raise GmflocError(f"{name}: expected a finite number, got {v!r}")
+        p = {k: float(v) for k, v in p.items()}
+        for name in ("d_th", "d_min", "R_min", "R_max", "q_var"):
+            if p[name] <= 0:
+                raise GmflocError(f"{name}: expected a positive number, got {p[name]}")
+        for name in ("pi_los_near", "pi_los_far"):
+            if not 0.0 < p[name] < 1.0:
+                raise GmflocError(f"{name}: expected a probability in (0, 1), got {p[name]}")
+        if p["R_min"] > p["R_max"]:
+            raise GmflocError(f"R_min ({p['R_min']}) must not exceed R_max ({p['R_max']})")
+        if not p["z_lo"] < p["z_hi"]:
+            raise GmflocError(f"z_lo ({p['z_lo']}) must be below z_hi ({p['z_hi']})")
+        self.params = p
+        self.n = self.q = int(dim)
+        for name, v in p.items():
+            setattr(self, name, v)
+
+    def __repr__(self) -> str:
+        changed = {k: v for k, v in self.params.items() if v != DEFAULTS[k]}
+        args = ", ".join(f"{k}={v:g}" for k, v in changed.items())
+        return f"RadioSNR({'dim=3, ' if self.n == 3 else ''}{args})"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The parameters as a JSON-able dict (``RadioSNR(**d)`` rebuilds the model)."""
+        return {"dim": self.n, **self.params}
+
+    # --- dynamics (§3.1): a random walk ----------------------------------------
+    def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
+        return x.copy() if w is None else x + w
+
+    def F(self, x: NDArray, k: int) -> NDArray:
+        """``I`` (n, n), shared by all rows (see :mod:`gmfloc.models.base`)."""
+        return np.eye(self.n)
+
+    def Gamma(self, x: NDArray, k: int) -> NDArray:
+        return np.eye(self.n)
+
+    def Q(self, k: int) -> NDArray:
+        return self.q_var * np.eye(self.n)
+
+    # --- measurement (§3.2–3.4) ------------------------------------------------
+    def _robot(self, context: object) -> NDArray:
+        try:
+            p = np.asarray(context, dtype=float)
+        except (TypeError, ValueError):
+            raise ShapeError(
+                f"context: expected the robot position ({self.n},), got {context!r}"
+            ) from None
+        if p.shape != (self.n,) or not np.all(np.isfinite(p)):
+            raise ShapeError(
+                f"context: expected the robot position as {self.n} finite numbers, got {context!r}"
+            )
+        return p
+
+    def _geometry(self, x: NDArray, context: object) -> tuple[NDArray, NDArray, NDArray]:
+        """``(s − p)`` (N, n), the raw distance ``‖s − p‖`` (N,) and ``d`` clamped at ``d_min``."""
+        diff = x - self._robot(context)
+        r = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        return diff, r, np.maximum(r, self.d_min)
+
+    def los_prior(self, d: NDArray) -> NDArray:
+        """``π_LOS`` at distance ``d`` (m): ``pi_los_near`` within ``d_th``, else ``pi_los_far``."""
+        return np.where(d <= self.d_th, self.pi_los_near, self.pi_los_far)
+
+    def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
+        """The LOS and NLOS branches: ``(log π_b (N,), ẑ_b (N, 1), H_b (N, 1, n))``."""
+        diff, r, d = self._geometry(x, context)
+        pi = self.los_prior(d)
+        log10d = np.log10(d)
+        unit = np.where((r > self.d_min)[:, None], diff / d[:, None], 0.0)
+        out = []
+        for p1, p2, log_pi in (
+            (self.p1_los, self.p2_los, np.log(pi)),
+            (self.p1_nlos, self.p2_nlos, np.log1p(-pi)),
+        ):
+            zhat = (p1 * log10d + p2)[:, None]
+            H = (p1 / (_LN10 * d))[:, None, None] * unit[:, None, :]
+            out.append(Branch(log_pi, zhat, H))
+        return out
+
+    def _dominant(self, x: NDArray, context: object) -> tuple[NDArray, NDArray]:
+        """``(p1, p2)`` per row of the dominant branch (LOS when ``d ≤ d_th``)."""
+        _, _, d = self._geometry(x, context)
+        near = d <= self.d_th
+        return d, np.stack(
+            [np.where(near, self.p1_los, self.p1_nlos), np.where(near, self.p2_los, self.p2_nlos)]
+        )
+
+    def h(self, x: NDArray, k: int, context: object = None) -> NDArray:
+        d, (p1, p2) = self._dominant(x, context)
+        return (p1 * np.log10(d) + p2)[:, None]
+
+    def H(self, x: NDArray, k: int, context: object = None) -> NDArray:
+        diff, r, d = self._geometry(x, context)
+        p1 = np.where(d <= self.d_th, self.p1_los, self.p1_nlos)
+        unit = np.where((r > self.d_min)[:, None], diff / d[:, None], 0.0)
+        return ((p1 / (_LN10 * d))[:, None] * unit)[:, None, :]
+
+    def R(self, k: int, z: NDArray, context: object = None) -> NDArray:
+        """Adaptive ``R_k`` (1, 1) in dB² (§3.3), a linear blend by the reading ``z``."""
+        z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
+        a = min(max((z0 - self.z_lo) / (self.z_hi - self.z_lo), 0.0), 1.0)
+        return np.array([[self.R_max - (self.R_max - self.R_min) * a]])
+
+    def log_likelihood(
+        self, z: NDArray, x: NDArray, k: int, context: object = None
+    ) -> NDArray:
+        """``log(π_LOS N(z; ẑ_LOS, R) + π_NLOS N(z; ẑ_NLOS, R))`` (N,), the full bimodal
+        likelihood (§3.2), by log-sum-exp so it never underflows."""
+        R = self.R(k, z, context)[0, 0]
+        z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
+        terms = [
+            b.log_prior - 0.5 * ((z0 - b.zhat[:, 0]) ** 2 / R + math.log(R) + LOG_2PI)
+            for b in self.branches(x, k, context)
+        ]
+        return np.logaddexp(*terms)
+
+    def simulate_readings(
+        self, source: ArrayLike, robot_xy: ArrayLike, rng: np.random.Generator
+    ) -> NDArray:
+        """Readings drawn from *this model* (not the simulator) at robot positions (K, n):
+        the branch by its prior, then ``N(ẑ_b, R(ẑ_b))``. For tests and model checks."""
+        if not isinstance(rng, np.random.Generator):
+            raise GmflocError(f"rng: expected a numpy.random.Generator, got {rng!r}")
+        s = np.asarray(source, dtype=float).reshape(1, self.n)
+        P = np.asarray(robot_xy, dtype=float).reshape(-1, self.n)
+        out = np.empty(P.shape[0])
+        for j, p in enumerate(P):  # one reading per robot pose (not per particle)
+            los, nlos = self.branches(s, 0, p)
+            b = los if rng.random() < math.exp(los.log_prior[0]) else nlos
+            zhat = b.zhat[0, 0]
+            out[j] = zhat + math.sqrt(self.R(0, np.array([zhat]), p)[0, 0]) * rng.standard_normal()
+        return out
