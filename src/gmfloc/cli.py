@@ -254,7 +254,43 @@ def _write_outputs(out: Path, report: dict[str, Any], table: str, command: str) 
 
 
 # --- the parser -------------------------------------------------------------------
+def _radio_arguments(p: argparse.ArgumentParser) -> None:
+    from gmfloc.cli_radio import add_radio_arguments
+
+    add_radio_arguments(p)
+
+
+def _radio_run(args: argparse.Namespace, argv: list[str]) -> int:
+    from gmfloc.cli_radio import run_radio
+
+    return run_radio(args, argv)
+
+
+def _demo_arguments(p: argparse.ArgumentParser) -> None:
+    from gmfloc.cli_radio import add_demo_arguments
+
+    add_demo_arguments(p)
+
+
+def _demo_run(args: argparse.Namespace, argv: list[str]) -> int:
+    from gmfloc.cli_radio import run_demo
+
+    return run_demo(args, argv)
+
+
 SUBCOMMANDS: list[Subcommand] = [
+    Subcommand(
+        "demo",
+        "the main job: simulate the nlos scenario, run the four filters, write a report",
+        _demo_arguments,
+        _demo_run,
+    ),
+    Subcommand(
+        "radio",
+        "radio source localisation: simulate, localize, bench (SPEC §3)",
+        _radio_arguments,
+        _radio_run,
+    ),
     Subcommand(
         "tricyclist",
         "Monte Carlo study of the blind tricyclist benchmark (SPEC §2)",

@@ -47,11 +47,9 @@ GMF, EKF, UKF their own defaults. Python use::
 from __future__ import annotations
 
 import functools
-import math
 import os
 import platform
 import time
-import zlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -60,8 +58,17 @@ from numpy.typing import NDArray
 from scipy.special import chdtri
 
 import gmfloc
+from gmfloc.benchmarks import common
+from gmfloc.benchmarks.common import (
+    check_positive_int,
+    data_seed,
+    filter_seed,
+    finite_or_none,
+    floats,
+    markdown_table,
+)
 from gmfloc.errors import GmflocError
-from gmfloc.filters.base import FILTERS, available_filters, filter_options, make_filter
+from gmfloc.filters.base import FILTERS, make_filter
 from gmfloc.models.base import wrap_angle
 from gmfloc.models.tricyclist import DT, N_STEPS, P0, Tricyclist
 from gmfloc.montecarlo import StudyResult, default_workers, run_study
@@ -115,39 +122,9 @@ FILTER_METRICS = (
 def resolve_options(
     filters: Sequence[str], overrides: Mapping[str, Mapping[str, Any]] | None = None
 ) -> dict[str, dict[str, Any]]:
-    """The options each filter runs with: :data:`DEFAULT_OPTIONS` updated by ``overrides``.
-
-    Raises :class:`GmflocError` for an unknown filter, an override for a filter
-    not in ``filters``, or an option the filter does not have.
-    """
-    filters = list(filters)
-    known = available_filters()
-    for name in filters:
-        if name not in known:
-            raise GmflocError(f"filters: unknown filter {name!r}; expected some of {known}")
-    overrides = dict(overrides or {})
-    for name in overrides:
-        if name not in filters:
-            raise GmflocError(
-                f"option: filter {name!r} is not among the filters run ({','.join(filters)})"
-            )
-    out: dict[str, dict[str, Any]] = {}
-    for name in filters:
-        opts = {**DEFAULT_OPTIONS.get(name, {}), **dict(overrides.get(name, {}))}
-        valid = filter_options(name)
-        unknown = sorted(set(opts) - set(valid))
-        if unknown:
-            raise GmflocError(
-                f"option: unknown option(s) {unknown} for filter {name!r}; valid: {sorted(valid)}"
-            )
-        out[name] = opts
-    return out
-
-
-def _check_positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise GmflocError(f"{name}: expected a positive integer, got {value!r}")
-    return int(value)
+    """The options each filter runs with: :data:`DEFAULT_OPTIONS` updated by ``overrides``
+    (see :func:`gmfloc.benchmarks.common.resolve_options`)."""
+    return common.resolve_options(filters, overrides, DEFAULT_OPTIONS)
 
 
 def validate_setup(
@@ -155,45 +132,8 @@ def validate_setup(
     n_particles: int,
     options: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Check everything a run needs without running it; return the resolved options.
-
-    Builds each filter once (no initialisation) so that a bad option *value*
-    fails here, not in every run.
-    """
-    filters = list(filters)
-    if not filters:
-        raise GmflocError("filters: expected at least one filter name")
-    if len(set(filters)) != len(filters):
-        raise GmflocError(f"filters: duplicate names in {filters}")
-    n_particles = _check_positive_int("particles", n_particles)
-    resolved = resolve_options(filters, options)
-    model = Tricyclist()
-    for name in filters:
-        stochastic = FILTERS[name].stochastic
-        if stochastic and n_particles < 2:
-            raise GmflocError(f"particles: {name} needs at least 2 particles, got {n_particles}")
-        try:
-            make_filter(
-                name,
-                model,
-                n_particles=n_particles if stochastic else 1,
-                rng=np.random.default_rng(0) if stochastic else None,
-                **resolved[name],
-            )
-        except (TypeError, ValueError) as exc:
-            msg = " ".join(str(exc).split())
-            raise GmflocError(f"option: filter {name!r} rejects its options: {msg}") from None
-    return resolved
-
-
-def filter_seed(seed_seq: np.random.SeedSequence, name: str) -> np.random.SeedSequence:
-    """The seed of filter ``name`` within a run: ``spawn_key + (1, crc32(name))``."""
-    key = (*seed_seq.spawn_key, 1, zlib.crc32(name.encode()))
-    return np.random.SeedSequence(seed_seq.entropy, spawn_key=key)
-
-
-def _data_seed(seed_seq: np.random.SeedSequence) -> np.random.SeedSequence:
-    return np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, 0))
+    """Check everything a run needs without running it; return the resolved options."""
+    return common.validate_setup(filters, n_particles, options, DEFAULT_OPTIONS, Tricyclist())
 
 
 def nees(err: NDArray, covs: NDArray, rel_floor: float = 1e-12) -> NDArray:
@@ -234,7 +174,7 @@ def tricyclist_run(
     raising fails the whole run (every filter is compared on the same runs).
     """
     model = Tricyclist()
-    data_rng = np.random.default_rng(_data_seed(seed_seq))
+    data_rng = np.random.default_rng(data_seed(seed_seq))
     truth, zs = model.simulate(data_rng, noise=True)
     x0_hat = model.initial_mean(data_rng)
     options = options or {}
@@ -274,14 +214,6 @@ def tricyclist_run(
 
 
 # --- metrics -----------------------------------------------------------------------
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
-def _floats(a: NDArray) -> list[float | None]:
-    return [_finite_or_none(v) for v in np.asarray(a, dtype=float).tolist()]
-
-
 def summarize(
     results: Sequence[Mapping[str, Any]],
     failures: Sequence[Mapping[str, Any]] = (),
@@ -309,23 +241,23 @@ def summarize(
         exceed = ~(v <= NEES_BOUND)  # NaN (singular P̂) counts as exceeding
         t_run = float(np.mean(t))
         filters[name] = {
-            "terminal_rmse_m": _finite_or_none(float(rmse_k[-1])),
-            "armse_m": _finite_or_none(float(np.mean(rmse_k))),
+            "terminal_rmse_m": finite_or_none(float(rmse_k[-1])),
+            "armse_m": finite_or_none(float(np.mean(rmse_k))),
             "time_per_run_s": t_run,
             "time_per_step_s": t_run / N_STEPS,
-            "mean_mixtures": _finite_or_none(float(np.mean(c))),
+            "mean_mixtures": finite_or_none(float(np.mean(c))),
             "nees_exceed_frac": float(np.mean(exceed)),
         }
-        rmse[name] = _floats(rmse_k)
+        rmse[name] = floats(rmse_k)
         # a NaN NEES (singular P̂) ranks as +inf: the median is inf (JSON null) when
         # more than half of the runs have a singular covariance at that step
         med = np.median(np.where(np.isnan(v), np.inf, v), axis=0)
         per[name] = {
-            "nees_exceed_frac_k": _floats(np.mean(exceed, axis=0)),
-            "nees_median_k": _floats(med),
+            "nees_exceed_frac_k": floats(np.mean(exceed, axis=0)),
+            "nees_median_k": floats(med),
             "nees_nan_frac": float(np.mean(np.isnan(v))),
-            "mixtures_k": _floats(np.mean(c, axis=0)),
-            "time_s_runs": _floats(t),
+            "mixtures_k": floats(np.mean(c, axis=0)),
+            "time_s_runs": floats(t),
         }
     return {
         "filters": filters,
@@ -388,9 +320,9 @@ def run_tricyclist_study(
     succeeded (``failed_runs`` in the message).
     """
     filters = list(filters)
-    _check_positive_int("runs", n_runs)
+    check_positive_int("runs", n_runs)
     if workers is not None:
-        _check_positive_int("workers", workers)
+        check_positive_int("workers", workers)
     resolved = validate_setup(filters, n_particles, options)
     run_fn = functools.partial(
         tricyclist_run, filters=tuple(filters), n_particles=int(n_particles), options=resolved
@@ -449,19 +381,7 @@ def format_table(report: Mapping[str, Any]) -> str:
     rows = [[title for title, _ in _COLUMNS]]
     for name, m in report["filters"].items():
         rows.append([name] + [_fmt(key, m[key]) for _, key in _COLUMNS[1:]])
-    widths = [max(len(r[j]) for r in rows) for j in range(len(_COLUMNS))]
-
-    def line(cells: list[str]) -> str:
-        parts = [
-            c.ljust(w) if j == 0 else c.rjust(w)
-            for j, (c, w) in enumerate(zip(cells, widths, strict=True))
-        ]
-        return "| " + " | ".join(parts) + " |"
-
-    sep = "|" + "|".join(
-        ("-" * (w + 2)) if j == 0 else ("-" * (w + 1) + ":") for j, w in enumerate(widths)
-    ) + "|"
-    return "\n".join([line(rows[0]), sep, *(line(r) for r in rows[1:])])
+    return markdown_table(rows)
 
 
 def describe_runs(report: Mapping[str, Any]) -> str:

@@ -52,11 +52,12 @@ _LN10 = math.log(10.0)
 
 #: documented defaults (see the module docstring for where the fitted ones come from)
 DEFAULTS: dict[str, float] = {
-    "p1_los": -20.0,
-    "p2_los": 60.0,
-    "p1_nlos": -30.0,
-    "p2_nlos": 55.0,
-    "d_th": 12.0,
+    # fitted: python benchmarks/fit_radio_model.py --runs 40 --seed 2026 (43 764 readings)
+    "p1_los": -22.14,  # dB per decade of distance
+    "p2_los": 59.23,  # dB at 1 m
+    "p1_nlos": -25.52,
+    "p2_nlos": 51.99,
+    "d_th": 15.5,  # m
     "pi_los_near": 0.95,
     "pi_los_far": 0.05,
     "d_min": 0.5,
