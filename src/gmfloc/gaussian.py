@@ -171,6 +171,28 @@ def _cholesky_ok(P: NDArray) -> NDArray:
         return cholesky_pivots(P) > 1e-12
 
 
+#: smallest accepted relative pivot of the closed-form 2×2 kernels (else: the LAPACK path)
+_PIVOT_2X2 = 1e-10
+
+
+def _cholesky_2x2(P: NDArray) -> NDArray | None:
+    """Closed-form ``L`` of a stack of symmetric 2×2 matrices, ``None`` if any pivot is
+    not safely positive: ``L = [[√a, 0], [b/√a, √(d − b²/a)]]`` for ``P = [[a, b], [b, d]]``.
+    (Batched LAPACK on 2×2 blocks costs far more than these few operations.)"""
+    a, b, d = P[..., 0, 0], P[..., 0, 1], P[..., 1, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l11 = np.sqrt(a)
+        l21 = b / l11
+        s = d - l21 * l21
+    if not (np.all(a > 0) and np.all(s > _PIVOT_2X2 * d)):
+        return None
+    L = np.zeros(P.shape)
+    L[..., 0, 0] = l11
+    L[..., 1, 0] = l21
+    L[..., 1, 1] = np.sqrt(s)
+    return L
+
+
 def cholesky(P: ArrayLike, max_tries: int = 10) -> NDArray:
     """Batched lower Cholesky factor ``L`` with ``L Lᵀ = P`` and a jitter fallback.
 
@@ -184,6 +206,10 @@ def cholesky(P: ArrayLike, max_tries: int = 10) -> NDArray:
     P = symmetrize(np.asarray(P, dtype=float))
     if not np.all(np.isfinite(P)):
         raise NotPositiveDefiniteError("covariance contains NaN or inf")
+    if P.shape[-1] == 2:
+        L = _cholesky_2x2(P)
+        if L is not None:
+            return L
     try:
         return np.linalg.cholesky(P)
     except np.linalg.LinAlgError:
@@ -220,10 +246,33 @@ def log_gaussian(r: ArrayLike, S: ArrayLike) -> NDArray:
     m = r.shape[-1]
     if m == 0:
         return np.zeros(r.shape[:-1])
+    if m <= 2 and S.shape[-1] == m:  # closed forms (same value, far cheaper than LAPACK)
+        out = _log_gaussian_small(r, S)
+        if out is not None:
+            return out
     L = cholesky(S)
     y = (np.linalg.inv(L) @ r[..., None])[..., 0]
     logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
     return -0.5 * (np.sum(y * y, axis=-1) + logdet + m * LOG_2PI)
+
+
+def _log_gaussian_small(r: NDArray, S: NDArray) -> NDArray | None:
+    """``log N(r; 0, S)`` for ``m = 1`` (``r²/s``) and ``m = 2`` (the explicit inverse,
+    ``rᵀ S⁻¹ r = (d r0² − 2b r0 r1 + a r1²)/det``); ``None`` unless every ``S`` is safely
+    positive definite (the caller then takes the Cholesky path with its jitter)."""
+    if S.shape[-1] == 1:
+        s = S[..., 0, 0]
+        if not np.all(s > 0):
+            return None
+        return -0.5 * (r[..., 0] ** 2 / s + np.log(s) + LOG_2PI)
+    a, d = S[..., 0, 0], S[..., 1, 1]
+    b = 0.5 * (S[..., 0, 1] + S[..., 1, 0])
+    det = a * d - b * b
+    if not (np.all(a > 0) and np.all(det > _PIVOT_2X2 * a * d)):
+        return None
+    r0, r1 = r[..., 0], r[..., 1]
+    quad = (d * r0 * r0 - 2.0 * b * r0 * r1 + a * r1 * r1) / det
+    return -0.5 * (quad + np.log(det) + 2.0 * LOG_2PI)
 
 
 def mixture_log_pdf(x: NDArray, log_w: NDArray, means: NDArray, covs: NDArray) -> NDArray:

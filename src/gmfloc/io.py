@@ -154,7 +154,10 @@ def write_log(path: str | os.PathLike, log: RadioLog) -> tuple[Path, Path]:
     for t, r, (x, y), s in zip(log.t, log.robot, log.xy, log.snr, strict=True):
         w.writerow((_fmt(t), r, repr(float(x)), repr(float(y)), _fmt(s)))
     data = buf.getvalue().encode()
-    meta = (json.dumps(log.meta, indent=1, default=_json_default) + "\n").encode()
+    try:
+        meta = (json.dumps(log.meta, indent=1, default=_json_default) + "\n").encode()
+    except (TypeError, ValueError) as exc:
+        raise GmflocError(f"meta: cannot be written as JSON: {exc}") from None
     atomic_write(path, lambda fh: fh.write(data))
     atomic_write(side_file(path), lambda fh: fh.write(meta))
     return path, side_file(path)
@@ -196,17 +199,29 @@ def read_log(path: str | os.PathLike, truth: str | os.PathLike | None = None) ->
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise LogFormatError(f"{path}: cannot read the log: {exc}") from None
-    rows = list(csv.reader(_io.StringIO(text)))
-    if not rows:
-        raise LogFormatError(f"{path}: empty file (expected the header {','.join(COLUMNS)})")
-    header = [c.strip() for c in rows[0]]
+    reader = csv.reader(_io.StringIO(text))
+    try:
+        header = [c.strip() for c in next(reader)]
+    except StopIteration:
+        raise LogFormatError(
+            f"{path}: empty file (expected the header {','.join(COLUMNS)})"
+        ) from None
+    except csv.Error as exc:
+        raise LogFormatError(f"{path}:1: malformed CSV: {exc}") from None
     if header != list(COLUMNS):
         raise LogFormatError(
             f"{path}:1: expected the header {','.join(COLUMNS)}, got {','.join(header)}"
         )
     t, robot, xy, snr = [], [], [], []
     last_t: dict[str, float] = {}
-    for lineno, row in enumerate(rows[1:], start=2):
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:
+            raise LogFormatError(f"{path}:{reader.line_num}: malformed CSV: {exc}") from None
+        lineno = reader.line_num
         if not row or (len(row) == 1 and not row[0].strip()):
             continue  # blank line
         where = f"{path}:{lineno}"
@@ -218,6 +233,8 @@ def read_log(path: str | os.PathLike, truth: str | os.PathLike | None = None) ->
         r = row[1].strip()
         if not r:
             raise LogFormatError(f"{where}: empty robot id")
+        if not r.isprintable():
+            raise LogFormatError(f"{where}: robot id {r!r} contains control characters")
         x = _number(row[2], "x", where)
         y = _number(row[3], "y", where)
         s = _number(row[4], "snr", where, allow_empty=True)
@@ -246,7 +263,7 @@ def _read_meta(path: Path) -> dict[str, Any]:
         meta = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise LogFormatError(f"{path}: cannot read the truth file: {exc}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise LogFormatError(f"{path}: not valid JSON: {exc}") from None
     if not isinstance(meta, dict):
         raise LogFormatError(f"{path}: expected a JSON object at the top level")
@@ -256,10 +273,16 @@ def _read_meta(path: Path) -> dict[str, Any]:
             raise LogFormatError(f"{path}: 'sources' must map source ids to [x, y]")
         for sid, xy in sources.items():
             ok = isinstance(xy, list) and len(xy) in (2, 3)
-            ok = ok and all(isinstance(v, int | float) and math.isfinite(v) for v in xy)
+            ok = ok and all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                for v in xy
+            )
             if not ok:
                 raise LogFormatError(f"{path}: source {sid!r}: expected [x, y] numbers, got {xy!r}")
     assignment = meta.get("assignment")
-    if assignment is not None and not isinstance(assignment, dict):
-        raise LogFormatError(f"{path}: 'assignment' must map robot ids to source ids")
+    if assignment is not None and not (
+        isinstance(assignment, dict)
+        and all(isinstance(v, str) for v in assignment.values())
+    ):
+        raise LogFormatError(f"{path}: 'assignment' must map robot ids to source ids (strings)")
     return meta

@@ -64,6 +64,8 @@ def ekf_update(
     ``H (N, m, n)``, ``R (m, m)``. Returns ``(x, P, S)``.
     """
     n = P.shape[-1]
+    if H.shape[-2] == 1:
+        return _ekf_update_scalar(x, P, nu, H, R)
     PHt = P @ mT(H)  # (N, n, m)
     S = symmetrize(H @ PHt + R)  # (N, m, m)
     K = mT(_solve_spd_small(S, mT(PHt)))  # S symmetric: K = (S⁻¹ H P)ᵀ
@@ -72,6 +74,27 @@ def ekf_update(
     A[:, np.arange(n), np.arange(n)] += 1.0  # I − K H
     P_new = symmetrize(congruence(A, P, symmetric=False) + congruence(K, R, symmetric=False))
     return x_new, P_new, S
+
+
+def _ekf_update_scalar(
+    x: NDArray, P: NDArray, nu: NDArray, H: NDArray, R: NDArray
+) -> tuple[NDArray, NDArray, NDArray]:
+    """:func:`ekf_update` for one measured channel (``m = 1``), with vectors only.
+
+    With ``h = H[0]``, ``u = P h``, ``S = hᵀu + R``, ``K = u / S``, the Joseph form
+    (eq. 13) expands exactly to ``P − K uᵀ − u Kᵀ + (hᵀu + R) K Kᵀ`` — the same
+    expression for any gain ``K`` (it keeps Joseph's first-order insensitivity to
+    errors in ``K``), computed with outer products instead of ``N`` small matrix
+    products.
+    """
+    h = H[:, 0, :]  # (N, n)
+    u = np.einsum("nij,nj->ni", P, h)  # P h (P symmetric)
+    s = np.einsum("ni,ni->n", h, u) + R[0, 0]  # S, eq. (9)
+    K = u / s[:, None]  # eq. (10)
+    x_new = x + K * nu  # eq. (12)
+    Ku = K[:, :, None] * u[:, None, :]
+    P_new = P - Ku - np.swapaxes(Ku, 1, 2) + s[:, None, None] * (K[:, :, None] * K[:, None, :])
+    return x_new, symmetrize(P_new), s[:, None, None]
 
 
 def gain_update(

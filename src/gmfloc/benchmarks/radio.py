@@ -220,7 +220,7 @@ def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
 # --- the study -----------------------------------------------------------------
 def _snapshot_steps(K: int) -> list[int]:
     """Steps of the belief snapshots: early (ring), middle, late."""
-    return sorted({min(K, s) for s in (3, 15, max(1, K // 2), K)})
+    return sorted({min(K, s) for s in (3, 40, max(1, K // 2), K)})
 
 
 def _frame_steps(K: int, n_frames: int = 60) -> list[int]:

@@ -37,6 +37,7 @@ a smaller sample and checks these values. They are not tuned per scenario.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 import numpy as np
@@ -90,7 +91,7 @@ class RadioSNR(Model):
             raise GmflocError(f"dim: expected 2 or 3, got {dim!r}")
         p = {**DEFAULTS, **params}
         for name, v in p.items():
-            if not (isinstance(v, int | float) and math.isfinite(v)) or isinstance(v, bool):
+            if isinstance(v, bool) or not (isinstance(v, numbers.Real) and math.isfinite(v)):
                 raise GmflocError(f"{name}: expected a finite number, got {v!r}")
         p = {k: float(v) for k, v in p.items()}
         for name in ("d_th", "d_min", "R_min", "R_max", "q_var"):
@@ -99,6 +100,8 @@ class RadioSNR(Model):
         for name in ("pi_los_near", "pi_los_far"):
             if not 0.0 < p[name] < 1.0:
                 raise GmflocError(f"{name}: expected a probability in (0, 1), got {p[name]}")
+        if p["d_min"] >= p["d_th"]:
+            raise GmflocError(f"d_min ({p['d_min']}) must be below d_th ({p['d_th']})")
         if p["R_min"] > p["R_max"]:
             raise GmflocError(f"R_min ({p['R_min']}) must not exceed R_max ({p['R_max']})")
         if not p["z_lo"] < p["z_hi"]:
@@ -109,9 +112,8 @@ class RadioSNR(Model):
             setattr(self, name, v)
 
     def __repr__(self) -> str:
-        changed = {k: v for k, v in self.params.items() if v != DEFAULTS[k]}
-        args = ", ".join(f"{k}={v:g}" for k, v in changed.items())
-        return f"RadioSNR({'dim=3, ' if self.n == 3 else ''}{args})"
+        args = [f"{k}={v!r}" for k, v in self.params.items() if v != DEFAULTS[k]]
+        return f"RadioSNR({', '.join((['dim=3'] if self.n == 3 else []) + args)})"
 
     def to_dict(self) -> dict[str, Any]:
         """The parameters as a JSON-able dict (``RadioSNR(**d)`` rebuilds the model)."""
