@@ -1,5 +1,5 @@
 # Two commands do all set-up on a fresh machine (see README):
-#   make demo   — create .venv, install gmfloc, run the main job
+#   make demo   — create .venv, install gmfloc, run the main job (gmfloc demo)
 #   make test   — create .venv, install gmfloc[dev], run ruff and the default test suite
 PYTHON ?= python3
 VENV ?= .venv
@@ -14,7 +14,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 demo: $(VENV)/.installed
-	$(PY) examples/quickstart.py
+	$(VENV)/bin/gmfloc demo
 
 lint: $(VENV)/.installed
 	$(PY) -m ruff check src tests examples benchmarks

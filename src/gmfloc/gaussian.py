@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import logsumexp
 
 from gmfloc.errors import NotPositiveDefiniteError
 
@@ -40,6 +39,7 @@ __all__ = [
     "congruence",
     "floor_eigenvalues",
     "log_gaussian",
+    "logsumexp",
     "mT",
     "make_spd",
     "mi_project",
@@ -61,6 +61,19 @@ LOG_2PI = float(np.log(2.0 * np.pi))
 EIG_REL_FLOOR = 1e-12
 #: Absolute eigenvalue floor (in squared state units), guards all-zero matrices.
 EIG_ABS_FLOOR = 1e-300
+
+
+def logsumexp(a: ArrayLike, axis: int | None = None) -> NDArray | float:
+    """``log Σ exp(a)`` (over ``axis``, or all entries), shifted by the maximum so it never
+    overflows; ``−inf`` where every entry is ``−inf``. (A few NumPy calls: scipy's
+    version costs ~100 µs per call in array-API dispatch, too much per filter step.)"""
+    a = np.asarray(a, dtype=float)
+    m = np.max(a, axis=axis, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0.0)
+    with np.errstate(divide="ignore"):
+        out = np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True)) + m
+    out = out.reshape(()) if axis is None else np.squeeze(out, axis=axis)
+    return float(out) if axis is None else out
 
 
 def symmetrize(P: NDArray) -> NDArray:

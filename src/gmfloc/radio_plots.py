@@ -52,11 +52,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import logsumexp
 
 from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError
 from gmfloc.filters.base import Mixture
-from gmfloc.gaussian import mixture_log_pdf
+from gmfloc.gaussian import logsumexp, mixture_log_pdf
 from gmfloc.plots import save_figure
 
 __all__ = [

@@ -26,9 +26,9 @@ from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import logsumexp
 
 from gmfloc.errors import GmflocError
+from gmfloc.gaussian import logsumexp
 
 __all__ = [
     "SCHEMES",

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import logsumexp
 
 from gmfloc.filters.base import (
     Filter,
@@ -53,6 +52,7 @@ from gmfloc.gaussian import (
     cholesky,
     congruence,
     log_gaussian,
+    logsumexp,
     mi_project,
     mi_replace,
     mT,

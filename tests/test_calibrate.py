@@ -1,0 +1,83 @@
+"""Calibration of the bimodal SNR model, and the provenance of RadioSNR's defaults."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gmfloc.calibrate import fit_log_distance, fit_radio_model, fit_threshold
+from gmfloc.errors import GmflocError
+from gmfloc.models.radio import DEFAULTS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def two_lines(rng, n=4000, d_th=12.0, sigma=2.0):
+    d = rng.uniform(1.0, 60.0, n)
+    los = np.where(d <= d_th, rng.random(n) < 0.95, rng.random(n) < 0.05)
+    z = np.where(los, -20.0 * np.log10(d) + 60.0, -30.0 * np.log10(d) + 45.0)
+    return d, z + sigma * rng.standard_normal(n), los
+
+
+def test_log_distance_fit_is_exact_without_noise():
+    d = np.linspace(1, 50, 40)
+    p1, p2, s = fit_log_distance(d, -23.5 * np.log10(d) + 57.0)
+    assert (p1, p2) == pytest.approx((-23.5, 57.0), abs=1e-9) and s < 1e-9
+
+
+def test_log_distance_fit_weights_and_bad_input():
+    d = np.linspace(1, 50, 40)
+    z = -20 * np.log10(d) + 60
+    z2 = np.r_[z, -40 * np.log10(d) + 10]
+    w = np.r_[np.ones(40), np.zeros(40)]
+    assert fit_log_distance(np.r_[d, d], z2, w)[:2] == pytest.approx((-20, 60), abs=1e-9)
+    with pytest.raises(GmflocError, match="same length"):
+        fit_log_distance(d, z[:-1])
+    with pytest.raises(GmflocError, match="finite"):
+        fit_log_distance(np.r_[d, np.nan], np.r_[z, 1.0])
+    with pytest.raises(GmflocError, match="different distances"):
+        fit_log_distance(np.full(5, 3.0), np.arange(5.0))
+
+
+def test_labelled_fit_and_threshold_recover_the_truth():
+    d, z, los = two_lines(np.random.default_rng(0))
+    fit = fit_radio_model(d, z, los)
+    p = fit["params"]
+    assert p["p1_los"] == pytest.approx(-20, abs=0.6) and p["p2_los"] == pytest.approx(60, abs=0.6)
+    assert p["p1_nlos"] == pytest.approx(-30, abs=0.6)
+    assert p["p2_nlos"] == pytest.approx(45, abs=0.9)
+    assert abs(p["d_th"] - 12.0) <= 1.0
+    assert fit["sigma_los"] == pytest.approx(2.0, rel=0.1)
+    # the likelihood scan picks the true threshold when given the true lines
+    assert fit_threshold(d, z, (-20, 60), (-30, 45), 2.0) == pytest.approx(12.0, abs=1.0)
+
+
+def test_em_without_labels_finds_both_branches():
+    d, z, _ = two_lines(np.random.default_rng(1))
+    fit = fit_radio_model(d, z)  # no labels: EM on the two-line mixture regression
+    p = fit["params"]
+    assert "EM" in fit["method"]
+    assert p["p1_los"] == pytest.approx(-20, abs=1.5) and p["p2_los"] == pytest.approx(60, abs=1.5)
+    assert p["p1_nlos"] == pytest.approx(-30, abs=1.5) and p["p2_nlos"] == pytest.approx(45, abs=2)
+
+
+def _fit_script():
+    spec = importlib.util.spec_from_file_location("fit_radio_model",
+                                                  ROOT / "benchmarks" / "fit_radio_model.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_radio_defaults_are_the_fit_to_the_simulator():
+    """RadioSNR's p1/p2/d_th come from benchmarks/fit_radio_model.py (40 runs per scenario);
+    a fresh 6-run sample with other seeds must land close to them."""
+    mod = _fit_script()
+    d, z, los = mod.simulated_readings(runs=6, seed=99)
+    p = fit_radio_model(d, z, los)["params"]
+    for key, tol in (("p1_los", 1.5), ("p2_los", 1.5), ("p1_nlos", 1.5), ("p2_nlos", 1.5),
+                     ("d_th", 3.0)):
+        assert abs(p[key] - DEFAULTS[key]) <= tol, (key, p[key], DEFAULTS[key])
