@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import functools
 import json
 import math
@@ -267,7 +266,7 @@ def test_line_number_counts_physical_lines(tmp_path):
     with pytest.raises(LogFormatError, match=":4: x is not a number"):
         read_log(p)
     p = write_text(tmp_path, H + '0,"r\n1",1,2,3\n')  # a robot id spanning lines 2-3
-    with pytest.raises(LogFormatError, match=":3: robot id .* control characters"):
+    with pytest.raises(LogFormatError, match=r":3: robot id .* control characters"):
         read_log(p)
 
 

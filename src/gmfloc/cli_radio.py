@@ -16,9 +16,12 @@ status 2, with nothing written.
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import json
 import sys
 import time
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -54,9 +57,12 @@ def _load_model(path: str | None):
     if not isinstance(params, dict):
         raise _cli().UsageError(f"--model: {path!r}: expected a JSON object of model parameters")
     try:
-        return RadioSNR(**params), params
+        model = RadioSNR(**params)
     except (GmflocError, TypeError) as exc:
         raise _cli().UsageError(f"--model: {path!r}: {exc}") from None
+    if model.n != 2:
+        raise _cli().UsageError(f"--model: {path!r}: dim must be 2 (logs are 2-D), got {model.n}")
+    return model, params
 
 
 # --- simulate --------------------------------------------------------------------
@@ -127,7 +133,8 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     try:
         opts = validate_setup([args.filter], args.particles, {args.filter: options}, model)
         log = read_log(args.log, truth=args.truth)
-        robots = log.robots() if not args.robot else args.robot.split(",")
+        robots = log.robots() if not args.robot else list(dict.fromkeys(
+            r.strip() for r in args.robot.split(",") if r.strip()))
         tracks = [log.track(r) for r in robots]
         for tr in tracks:
             if tr.n_readings == 0:
@@ -136,28 +143,31 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     except GmflocError as exc:
         raise cli.UsageError(str(exc)) from None
     per: dict[str, Any] = {}
-    lines = ["t,robot,x,y,snr,est_x,est_y,cov_xx,cov_xy,cov_yy,n_components,iteration_time_s,"
-             "error_m"]
-    for j, (tr, prior) in enumerate(zip(tracks, priors, strict=True)):
-        rng = np.random.default_rng([args.seed, j])
+    buf = io.StringIO()
+    rows = csv.writer(buf, lineterminator="\n")
+    rows.writerow(["t", "robot", "x", "y", "snr", "est_x", "est_y", "cov_xx", "cov_xy", "cov_yy",
+                   "n_components", "iteration_time_s", "error_m"])
+    for tr, prior in zip(tracks, priors, strict=True):
+        # each robot's seed depends on its id only, not on which other robots are selected
+        rng = np.random.default_rng([args.seed, zlib.crc32(tr.robot.encode())])
         res = localize_track(tr, args.filter, args.particles, rng, prior, model,
                              opts[args.filter])
         per[tr.robot] = {"filter": args.filter, **summarize_localization(res)}
         err = res["error"]
         for k in range(len(tr)):
             c = res["cov"][k]
-            lines.append(",".join([
+            rows.writerow([
                 repr(float(tr.t[k])), tr.robot, repr(float(tr.xy[k, 0])), repr(float(tr.xy[k, 1])),
                 "" if not np.isfinite(tr.snr[k]) else f"{tr.snr[k]:g}",
                 f"{res['mean'][k, 0]:.6g}", f"{res['mean'][k, 1]:.6g}",
                 f"{c[0, 0]:.6g}", f"{c[0, 1]:.6g}", f"{c[1, 1]:.6g}",
                 str(int(res["n_components"][k])), f"{res['iter_s'][k]:.6g}",
                 "" if err is None else f"{err[k]:.6g}",
-            ]))
+            ])
     summary = per[tracks[0].robot] if len(tracks) == 1 else {"robots": per}
     try:
         out.mkdir(parents=True, exist_ok=True)
-        cli._write_text(out / "estimates.csv", "\n".join(lines) + "\n")
+        cli._write_text(out / "estimates.csv", buf.getvalue())
         cli._write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     except OSError as exc:
         cli._err(f"cannot write results to {str(out)!r}: {exc}")

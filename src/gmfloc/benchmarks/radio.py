@@ -26,7 +26,9 @@ filter:
 - ``final_error_m``: mean over pairs of the error at the last step;
 - ``iteration_time_s`` / ``iteration_time_std_s``: mean / standard deviation of
   the wall time of the iterations that had a reading (predict + update);
-- ``mean_mixtures``: mean number of components over pairs and steps.
+- ``mean_mixtures``: mean number of components over pairs and steps;
+- ``ring_circular_variance`` / ``ring_radial_cv``: how ring-shaped the belief is
+  at ``t = RING_STEP`` s (:func:`ring_statistics`), mean over pairs.
 
 Seeds as in every benchmark (:mod:`gmfloc.benchmarks.common`). Python use::
 
@@ -61,6 +63,7 @@ from gmfloc.benchmarks.common import (
 )
 from gmfloc.errors import GmflocError
 from gmfloc.filters.base import FILTERS, Mixture, make_filter
+from gmfloc.gaussian import cholesky, sample_gaussian
 from gmfloc.io import RadioLog, Track
 from gmfloc.models.radio import RadioSNR
 from gmfloc.montecarlo import default_workers, run_study
@@ -74,6 +77,7 @@ __all__ = [
     "localize_track",
     "prior_for",
     "radio_run",
+    "ring_statistics",
     "run_radio_bench",
     "summarize_localization",
     "validate_setup",
@@ -96,6 +100,8 @@ FILTER_METRICS = (
     "iteration_time_s",
     "iteration_time_std_s",
     "mean_mixtures",
+    "ring_circular_variance",
+    "ring_radial_cv",
 )
 
 #: prior standard deviation (m) around the first robot position when a log has no prior
@@ -130,6 +136,35 @@ def prior_for(
     if not (math.isfinite(prior_std) and prior_std > 0):
         raise GmflocError(f"prior_std: expected a positive number of metres, got {prior_std!r}")
     return track.xy[0].astype(float), prior_std**2 * np.eye(2)
+
+
+#: step (s after the start) at which every run measures how ring-shaped each belief is
+RING_STEP = 10
+
+
+def ring_statistics(
+    belief: Mixture, robot_xy: NDArray, rng: np.random.Generator, n_samples: int = 4000
+) -> dict[str, float]:
+    """How ring-shaped a 2-D belief is around the robot, from ``n_samples`` draws of it.
+
+    With bearings ``φ_j`` and distances ``r_j`` of the draws from the robot:
+    ``circular_variance = 1 − |mean(exp(iφ_j))|`` (0: one direction, 1: all directions
+    equally) and ``radial_cv = std(r_j) / mean(r_j)`` (small: a thin ring). A ring has a
+    large circular variance and a small radial CV; one Gaussian blob away from the robot
+    has a small circular variance.
+    """
+    w = belief.weights
+    a = rng.choice(len(belief), size=n_samples, p=w / w.sum())
+    x = belief.means[a, :2]
+    if belief.covs is not None:
+        x = sample_gaussian(rng, x, cholesky(belief.covs[a, :2, :2]))
+    v = x - np.asarray(robot_xy, dtype=float)[:2]
+    phi = np.arctan2(v[:, 1], v[:, 0])
+    r = np.hypot(v[:, 0], v[:, 1])
+    return {
+        "circular_variance": float(1.0 - np.abs(np.mean(np.exp(1j * phi)))),
+        "radial_cv": float(np.std(r) / max(np.mean(r), 1e-12)),
+    }
 
 
 def _copy_belief(b: Mixture) -> Mixture:
@@ -220,7 +255,7 @@ def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
 # --- the study -----------------------------------------------------------------
 def _snapshot_steps(K: int) -> list[int]:
     """Steps of the belief snapshots: early (ring), middle, late."""
-    return sorted({min(K, s) for s in (3, 40, max(1, K // 2), K)})
+    return sorted({min(K, s) for s in (3, RING_STEP, 40, K)})
 
 
 def _frame_steps(K: int, n_frames: int = 60) -> list[int]:
@@ -264,7 +299,7 @@ def radio_run(
         frames = _frame_steps(K) if capture else []
         per: dict[str, Any] = {}
         for name in filters:
-            steps = set(snaps) | (set(frames) if name == "gmf" else set())
+            steps = set(snaps) | {min(K, RING_STEP)} | (set(frames) if name == "gmf" else set())
             res = localize_track(
                 track,
                 name,
@@ -275,7 +310,13 @@ def radio_run(
                 options.get(name, {}),
                 capture_steps=sorted(steps),
             )
+            ring = ring_statistics(
+                res["beliefs"][min(K, RING_STEP)],
+                track.xy[min(K, RING_STEP) - 1],
+                np.random.default_rng(filter_seed(seed_seq, f"{robot}/{name}/ring")),
+            )
             per[name] = {
+                "ring": ring,
                 "error": res["error"],
                 "iter_s": res["iter_s"][res["measured"]],
                 "n_components": res["n_components"],
@@ -321,6 +362,12 @@ def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[
             "iteration_time_s": float(np.mean(it_all)),
             "iteration_time_std_s": float(np.std(it_all)),
             "mean_mixtures": float(np.mean(mix)),
+            "ring_circular_variance": float(
+                np.mean([v["filters"][name]["ring"]["circular_variance"] for _, _, v in pairs])
+            ),
+            "ring_radial_cv": float(
+                np.mean([v["filters"][name]["ring"]["radial_cv"] for _, _, v in pairs])
+            ),
         }
         K = max(len(v["filters"][name]["error"]) for _, _, v in pairs)
         traces = np.full((len(pairs), K), np.nan)
