@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gmfloc import kernels
 from gmfloc.errors import NotPositiveDefiniteError
 
 __all__ = [
@@ -48,6 +49,7 @@ __all__ = [
     "mi_violated",
     "mixture_log_pdf",
     "mixture_moments",
+    "propagate_cov",
     "sample_gaussian",
     "scaled_sample_covariance",
     "sqrt_psd",
@@ -100,9 +102,22 @@ def congruence(A: NDArray, P: NDArray, symmetric: bool = True) -> NDArray:
     if A.ndim == 2 and P.ndim == 3:
         m = A.shape[0]
         out = (P.reshape(-1, n * n) @ np.kron(A, A).T).reshape(-1, m, m)
+    elif kernels.ENABLED and A.ndim == 3 and P.ndim in (2, 3):
+        return kernels.congruence_stack(A, np.broadcast_to(P, (A.shape[0], n, n)))
     else:
         out = A @ P @ mT(A)
     return symmetrize(out) if symmetric else out
+
+
+def propagate_cov(F: NDArray, P: NDArray, G: NDArray, Q: NDArray) -> NDArray:
+    """The covariance time update (paper eq. 7) of a stack: ``F_i P_i F_iᵀ + Γ_i Q Γ_iᵀ``.
+
+    ``P`` ``(N, n, n)``; ``F`` ``(N, n, n)`` or shared ``(n, n)``; ``G`` ``(N, n, q)`` or
+    shared ``(n, q)``; ``Q`` ``(q, q)``. Symmetric result.
+    """
+    if kernels.ENABLED and F.ndim == 3 and G.ndim == 3 and P.ndim == 3:
+        return kernels.propagate_cov(F, P, G, Q)
+    return congruence(F, P) + congruence(G, Q)
 
 
 def floor_eigenvalues(
@@ -149,6 +164,13 @@ def cholesky_pivots(A: NDArray) -> NDArray:
     says that one does.
     """
     A = np.asarray(A, dtype=float)
+    if kernels.ENABLED:
+        return kernels.cholesky_pivots(A)
+    return _cholesky_pivots_numpy(A)
+
+
+def _cholesky_pivots_numpy(A: NDArray) -> NDArray:
+    """The NumPy reference of :func:`cholesky_pivots` (also used without numba)."""
     batch, n = A.shape[:-2], A.shape[-1]
     with np.errstate(all="ignore"):
         M = np.ascontiguousarray(A.reshape(-1, n, n).transpose(1, 2, 0))  # (n, n, B)

@@ -26,6 +26,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from gmfloc import kernels
 from gmfloc.gaussian import cholesky, congruence, mT, symmetrize
 
 __all__ = ["ekf_update", "gain_update", "sigma_points", "unscented_measurement"]
@@ -87,6 +88,15 @@ def _ekf_update_scalar(
     errors in ``K``), computed with outer products instead of ``N`` small matrix
     products.
     """
+    if kernels.ENABLED:
+        return kernels.ekf_update_scalar(x, P, nu, H, R)
+    return _ekf_update_scalar_numpy(x, P, nu, H, R)
+
+
+def _ekf_update_scalar_numpy(
+    x: NDArray, P: NDArray, nu: NDArray, H: NDArray, R: NDArray
+) -> tuple[NDArray, NDArray, NDArray]:
+    """The NumPy reference of :func:`_ekf_update_scalar` (also used without numba)."""
     h = H[:, 0, :]  # (N, n)
     u = np.einsum("nij,nj->ni", P, h)  # P h (P symmetric)
     s = np.einsum("ni,ni->n", h, u) + R[0, 0]  # S, eq. (9)

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.filters.base import SingleGaussian, register
-from gmfloc.gaussian import congruence
+from gmfloc.gaussian import propagate_cov
 from gmfloc.kalman import ekf_update
 from gmfloc.models.base import Model
 
@@ -35,7 +35,7 @@ class EKF(SingleGaussian):
     def _predict(self, k: int) -> None:
         model, x, P = self.model, self._x, self._P
         F, G = model.F(x, k), model.Gamma(x, k)
-        self._P = congruence(F, P) + congruence(G, model.Q(k))  # eq. (7), one component
+        self._P = propagate_cov(F, P, G, model.Q(k))  # eq. (7), one component
         self._x = model.f(x, k, None)
 
     def _update(self, k: int, z: NDArray, context: object) -> None:

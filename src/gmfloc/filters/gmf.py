@@ -50,12 +50,12 @@ from gmfloc.filters.base import (
 )
 from gmfloc.gaussian import (
     cholesky,
-    congruence,
     log_gaussian,
     logsumexp,
     mi_project,
     mi_replace,
     mT,
+    propagate_cov,
     sample_gaussian,
     scaled_sample_covariance,
     symmetrize,
@@ -131,7 +131,7 @@ class GMF(Filter):
         F = model.F(x, k)
         G = model.Gamma(x, k)
         Q = model.Q(k)
-        P = congruence(F, P) + congruence(G, Q)  # eq. (7)
+        P = propagate_cov(F, P, G, Q)  # eq. (7)
         w = self._noise(k, self.N) if self.mean_noise else None
         x = model.f(x, k, w)  # eq. (6)
         if self.mi_bound != "off":

@@ -1,0 +1,235 @@
+"""Optional compiled kernels for the small-matrix work of every component.
+
+NumPy runs ``(N, n, n)`` stacks of 7×7 matrices as a sequence of whole-stack
+operations, each with its own temporaries; for the GMF's covariance
+propagation (eq. 7), its MI test (eq. 8) and its scalar-channel Kalman update
+(eq. 9–13) that costs several times the arithmetic. These kernels do the same
+arithmetic one component at a time in compiled loops (`numba
+<https://numba.pydata.org>`_, the optional extra ``gmfloc[fast]``):
+
+- :func:`congruence_stack` — ``A_i P_i A_iᵀ`` (symmetric result) for stacks
+  ``A`` ``(N, m, n)``, ``P`` ``(N, n, n)``, and :func:`propagate_cov`,
+  ``F_i P_i F_iᵀ + G_i Q G_iᵀ`` in one pass (eq. 7); both skip the zeros of the
+  Jacobians, which are mostly sparse;
+- :func:`cholesky_pivots` — the smallest scale-free Cholesky pivot of each
+  matrix (the test behind :func:`gmfloc.gaussian.mi_violated`);
+- :func:`ekf_update_scalar` — the Joseph-form update for one measured channel.
+
+Each has a NumPy reference in :mod:`gmfloc.gaussian` / :mod:`gmfloc.kalman`
+with the same semantics, and those modules call the kernel only when
+:data:`ENABLED`. The environment variable ``GMFLOC_KERNELS`` chooses:
+``auto`` (default: numba when it imports), ``numpy`` (always the reference),
+``numba`` (fail at import if numba is missing). The kernels are serial (one
+thread), like every Monte Carlo worker, and deterministic; results agree with
+the references to round-off (tests check both on random input).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "ENABLED",
+    "cholesky_pivots",
+    "congruence_stack",
+    "ekf_update_scalar",
+    "propagate_cov",
+]
+
+_CHOICE = os.environ.get("GMFLOC_KERNELS", "auto").strip().lower()
+if _CHOICE not in ("auto", "numpy", "numba"):
+    raise ImportError(f"GMFLOC_KERNELS: expected auto, numpy or numba, got {_CHOICE!r}")
+
+try:
+    if _CHOICE == "numpy":
+        raise ImportError("GMFLOC_KERNELS=numpy")
+    import numba
+except ImportError:
+    if _CHOICE == "numba":
+        raise
+    numba = None
+
+#: True when the compiled kernels are in use
+ENABLED = numba is not None
+
+if ENABLED:
+    _jit = numba.njit(cache=True, nogil=True, fastmath=False)
+
+    @_jit
+    def _congruence_stack(A, P):  # pragma: no cover - compiled
+        # zeros of A are skipped: Jacobians are mostly sparse (the tricyclist's F is I plus
+        # 4 entries), so this does a fraction of the dense 2·m·n² multiply-adds
+        N, m, n = A.shape
+        out = np.empty((N, m, m))
+        tmp = np.empty((m, n))
+        acc = np.empty((m, m))
+        for i in range(N):
+            tmp[:, :] = 0.0
+            for r in range(m):  # tmp = A P
+                for k in range(n):
+                    a = A[i, r, k]
+                    if a != 0.0:
+                        for c in range(n):
+                            tmp[r, c] += a * P[i, k, c]
+            acc[:, :] = 0.0
+            for c in range(m):  # acc = tmp Aᵀ, lower triangle
+                for k in range(n):
+                    a = A[i, c, k]
+                    if a != 0.0:
+                        for r in range(c, m):
+                            acc[r, c] += tmp[r, k] * a
+            for r in range(m):
+                for c in range(r + 1):
+                    out[i, r, c] = acc[r, c]
+                    out[i, c, r] = acc[r, c]
+        return out
+
+    @_jit
+    def _propagate_cov(F, P, G, Q):  # pragma: no cover - compiled
+        # F_i P_i F_iᵀ + G_i Q G_iᵀ, zeros of F and G skipped (see _congruence_stack)
+        N, n, _ = P.shape
+        q = Q.shape[0]
+        out = np.empty((N, n, n))
+        tmp = np.empty((n, n))
+        tq = np.empty((n, q))
+        acc = np.empty((n, n))
+        for i in range(N):
+            tmp[:, :] = 0.0
+            tq[:, :] = 0.0
+            for r in range(n):
+                for k in range(n):
+                    a = F[i, r, k]
+                    if a != 0.0:
+                        for c in range(n):
+                            tmp[r, c] += a * P[i, k, c]
+                for k in range(q):
+                    g = G[i, r, k]
+                    if g != 0.0:
+                        for c in range(q):
+                            tq[r, c] += g * Q[k, c]
+            acc[:, :] = 0.0
+            for c in range(n):
+                for k in range(n):
+                    a = F[i, c, k]
+                    if a != 0.0:
+                        for r in range(c, n):
+                            acc[r, c] += tmp[r, k] * a
+                for k in range(q):
+                    g = G[i, c, k]
+                    if g != 0.0:
+                        for r in range(c, n):
+                            acc[r, c] += tq[r, k] * g
+            for r in range(n):
+                for c in range(r + 1):
+                    out[i, r, c] = acc[r, c]
+                    out[i, c, r] = acc[r, c]
+        return out
+
+    @_jit
+    def _cholesky_pivots(A):  # pragma: no cover - compiled
+        B, n = A.shape[0], A.shape[1]
+        out = np.empty(B)
+        L = np.zeros((n, n))
+        s = np.empty(n)
+        tiny = np.finfo(np.float64).tiny
+        for b in range(B):
+            ok = True
+            for j in range(n):
+                dj = A[b, j, j]
+                if not dj > tiny:
+                    ok = False
+                    break
+                s[j] = 1.0 / np.sqrt(dj)
+            if not ok:
+                out[b] = -1.0
+                continue
+            piv = np.inf
+            for j in range(n):
+                d = 1.0
+                for k in range(j):
+                    d -= L[j, k] * L[j, k]
+                if d != d:  # NaN
+                    piv = -1.0
+                    break
+                if d < piv:
+                    piv = d
+                if not d > 0.0:  # a failed pivot: the verdict (≤ 0) cannot change
+                    break
+                ljj = np.sqrt(d)
+                for r in range(j + 1, n):
+                    acc = A[b, r, j] * s[r] * s[j]
+                    for k in range(j):
+                        acc -= L[r, k] * L[j, k]
+                    L[r, j] = acc / ljj
+            out[b] = piv
+        return out
+
+    @_jit
+    def _ekf_update_scalar(x, P, nu, H, R):  # pragma: no cover - compiled
+        N, n = x.shape
+        x_new = np.empty((N, n))
+        P_new = np.empty((N, n, n))
+        S = np.empty(N)
+        u = np.empty(n)
+        K = np.empty(n)
+        for i in range(N):
+            for r in range(n):
+                acc = 0.0
+                for c in range(n):
+                    acc += P[i, r, c] * H[i, c]
+                u[r] = acc
+            s = R
+            for r in range(n):
+                s += H[i, r] * u[r]
+            S[i] = s
+            for r in range(n):
+                K[r] = u[r] / s
+                x_new[i, r] = x[i, r] + K[r] * nu[i]
+            for r in range(n):
+                for c in range(r + 1):
+                    v = P[i, r, c] - K[r] * u[c] - u[r] * K[c] + s * K[r] * K[c]
+                    w = P[i, c, r] - K[c] * u[r] - u[c] * K[r] + s * K[c] * K[r]
+                    v = 0.5 * (v + w)
+                    P_new[i, r, c] = v
+                    P_new[i, c, r] = v
+        return x_new, P_new, S
+
+
+def congruence_stack(A: NDArray, P: NDArray) -> NDArray:
+    """``A_i P_i A_iᵀ`` (exactly symmetric) for ``A`` ``(N, m, n)``, ``P`` ``(N, n, n)``."""
+    return _congruence_stack(np.ascontiguousarray(A, dtype=float),
+                             np.ascontiguousarray(P, dtype=float))
+
+
+def propagate_cov(F: NDArray, P: NDArray, G: NDArray, Q: NDArray) -> NDArray:
+    """``F_i P_i F_iᵀ + G_i Q G_iᵀ`` (exactly symmetric): ``F`` ``(N, n, n)``, ``P``
+    ``(N, n, n)``, ``G`` ``(N, n, q)``, ``Q`` ``(q, q)``."""
+    c = np.ascontiguousarray
+    return _propagate_cov(c(F, dtype=float), c(P, dtype=float), c(G, dtype=float),
+                          c(Q, dtype=float))
+
+
+def cholesky_pivots(A: NDArray) -> NDArray:
+    """Smallest scale-free Cholesky pivot per matrix of ``A`` ``(..., n, n)`` (lower
+    triangle read), ``−1`` for a non-positive diagonal or NaN; see
+    :func:`gmfloc.gaussian.cholesky_pivots`."""
+    A = np.asarray(A, dtype=float)
+    batch, n = A.shape[:-2], A.shape[-1]
+    out = _cholesky_pivots(np.ascontiguousarray(A.reshape(-1, n, n)))
+    return out.reshape(batch)
+
+
+def ekf_update_scalar(
+    x: NDArray, P: NDArray, nu: NDArray, H: NDArray, R: NDArray
+) -> tuple[NDArray, NDArray, NDArray]:
+    """:func:`gmfloc.kalman.ekf_update` for one channel: ``H`` ``(N, 1, n)``, ``ν`` ``(N, 1)``,
+    ``R`` ``(1, 1)``; returns ``(x, P, S (N, 1, 1))``."""
+    xn, Pn, S = _ekf_update_scalar(
+        np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(P, dtype=float),
+        np.ascontiguousarray(nu[:, 0], dtype=float), np.ascontiguousarray(H[:, 0, :], dtype=float),
+        float(R[0, 0]),
+    )
+    return xn, Pn, S[:, None, None]

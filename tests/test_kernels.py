@@ -1,0 +1,73 @@
+"""The compiled kernels (gmfloc[fast], numba) agree with their NumPy references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gmfloc import kernels
+from gmfloc.gaussian import _cholesky_pivots_numpy, congruence, make_spd
+from gmfloc.kalman import _ekf_update_scalar_numpy
+
+pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba not installed")
+
+
+def spd_stack(rng, N, n, scale=1.0):
+    A = rng.normal(size=(N, n, n))
+    return scale * (A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(n))
+
+
+@pytest.mark.parametrize("n,m", [(2, 2), (7, 7), (7, 5), (3, 1)])
+def test_congruence_stack_matches_matmul(n, m):
+    rng = np.random.default_rng(n * 10 + m)
+    A = rng.normal(size=(50, m, n))
+    P = spd_stack(rng, 50, n)
+    ref = A @ P @ np.swapaxes(A, 1, 2)
+    out = kernels.congruence_stack(A, P)
+    assert np.allclose(out, ref, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(out, np.swapaxes(out, 1, 2))  # exactly symmetric
+    assert np.allclose(congruence(A, P[0]), A @ P[0] @ np.swapaxes(A, 1, 2))  # shared P
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 7])
+def test_cholesky_pivots_match_the_numpy_reference(n):
+    rng = np.random.default_rng(n)
+    P = spd_stack(rng, 200, n)
+    D = P - rng.uniform(0, 2, size=(200, 1, 1)) * np.eye(n)  # some definite, some not
+    D[0, 0, 0] = np.nan
+    D[1, 0, 0] = -1.0
+    ref = _cholesky_pivots_numpy(D)
+    out = kernels.cholesky_pivots(D)
+    assert np.array_equal(out > 0, ref > 0)  # the same verdict for every matrix
+    ok = ref > 1e-9
+    assert np.allclose(out[ok], ref[ok], rtol=1e-9)
+    assert out[0] == -1.0 and out[1] == -1.0
+
+
+def test_ekf_update_scalar_matches_the_numpy_reference():
+    rng = np.random.default_rng(3)
+    N, n = 300, 7
+    x = rng.normal(size=(N, n))
+    P = make_spd(spd_stack(rng, N, n, 0.3))
+    H = rng.normal(size=(N, 1, n))
+    nu = rng.normal(size=(N, 1))
+    R = np.array([[0.05]])
+    for a, b in zip(kernels.ekf_update_scalar(x, P, nu, H, R),
+                    _ekf_update_scalar_numpy(x, P, nu, H, R), strict=True):
+        assert np.allclose(a, b, rtol=1e-10, atol=1e-12)
+
+
+def test_propagate_cov_matches_the_numpy_formula():
+    from gmfloc.gaussian import propagate_cov
+
+    rng = np.random.default_rng(5)
+    N, n, q = 100, 7, 5
+    F = np.eye(n) + rng.normal(size=(N, n, n)) * (rng.random((N, n, n)) < 0.2)  # sparse
+    G = rng.normal(size=(N, n, q)) * (rng.random((N, n, q)) < 0.3)
+    P = spd_stack(rng, N, n)
+    Q = np.diag([0.05, 0.0, 0.006, 0.006, 0.0])
+    ref = F @ P @ np.swapaxes(F, 1, 2) + G @ Q @ np.swapaxes(G, 1, 2)
+    out = kernels.propagate_cov(F, P, G, Q)
+    assert np.allclose(out, ref, rtol=1e-12, atol=1e-12)
+    assert np.allclose(propagate_cov(F, P, G, Q), ref, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(out, np.swapaxes(out, 1, 2))
