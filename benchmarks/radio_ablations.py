@@ -1,8 +1,9 @@
 """GMF variants on the radio study (SPEC §3, issue: radio source localisation).
 
 Runs the radio study (both scenarios, same master seed as the committed bench, so every
-variant sees the same simulated runs) for the GMF with each option set below and the PF
-as the reference, and writes a table of average / final position error and iteration
+variant sees the same simulated runs) for the GMF with each option set below — applied on
+top of the paper's GMF (``PAPER_GMF``), not of the benchmark's default — and the PF as
+the reference, and writes a table of average / final position error and iteration
 time to ``docs/results/radio_ablations.md`` plus the raw JSON. No figures.
 
     python benchmarks/radio_ablations.py --runs 20 --particles 3000 --workers 2
@@ -15,11 +16,11 @@ import json
 import shlex
 from pathlib import Path
 
-from gmfloc.benchmarks.radio import run_radio_bench
+from gmfloc.benchmarks.radio import PAPER_GMF, run_radio_bench
 from gmfloc.plots import atomic_write
 
 VARIANTS: dict[str, dict[str, object]] = {
-    "default (the paper: resample always, mean noise, weight R)": {},
+    "the paper's GMF (resample always, mean noise, weight R)": {},
     "branches=split": {"branches": "split"},
     "weight_cov=S": {"weight_cov": "S"},
     "mean_noise=false": {"mean_noise": False},
@@ -46,7 +47,8 @@ def main() -> int:
     for label, opts in VARIANTS.items():
         report, _ = run_radio_bench(
             ["los", "nlos"], ["gmf", "pf"], n_particles=args.particles, n_runs=args.runs,
-            seed=args.seed, workers=args.workers, options={"gmf": opts}, progress=False,
+            seed=args.seed, workers=args.workers, options={"gmf": {**PAPER_GMF, **opts}},
+            progress=False,
         )
         results[label] = {s: sc["filters"] for s, sc in report["scenarios"].items()}
         print(label, {s: round(f["gmf"]["mean_error_m"], 2) for s, f in results[label].items()})

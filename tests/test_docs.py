@@ -51,3 +51,21 @@ def test_committed_tricyclist_results_match_the_docs():
         cells = f"{f['terminal_rmse_m']:.2f} | {f['armse_m']:.2f}"
         assert f"| {label} | {cells} |" in readme, name
         assert f"| {name} | {cells} | {f['time_per_run_s']:.2f} |" in doc, name
+
+
+def test_committed_radio_results_match_the_docs():
+    """The numbers in docs/results/radio.md are those of docs/results/radio.json."""
+    import json
+
+    report = json.loads((ROOT / "docs/results/radio.json").read_text())
+    same = json.loads((ROOT / "docs/results/radio/results.json").read_text())
+    assert report == same
+    c = report["config"]
+    assert c["particles"] == 3000 and c["runs"] >= 20 and c["scenarios"] == ["los", "nlos"]
+    doc = (ROOT / "docs/results/radio.md").read_text()
+    readme = (ROOT / "README.md").read_text()
+    for s in ("los", "nlos"):
+        for name, m in report["scenarios"][s]["filters"].items():
+            cells = f"| {s} | {name} | {m['mean_error_m']:.2f} ± {m['std_error_m']:.2f} |"
+            assert cells in doc, cells
+            assert f"| {s} | {name} | {m['mean_error_m']:.2f} |" in readme, (s, name)

@@ -1,4 +1,4 @@
-"""``gmfloc radio simulate | localize | bench`` and ``gmfloc demo`` (SPEC §3).
+"""``gmfloc radio simulate | localize | bench | track`` and ``gmfloc demo`` (SPEC §3).
 
 ::
 
@@ -6,7 +6,11 @@
     gmfloc radio localize run.csv --filter gmf --particles 3000 --out DIR [--json]
     gmfloc radio bench --scenario both --runs 20 --particles 3000 \\
         --filters gmf,pgm-ds,pgm-du,pf --out DIR [--json]
+    gmfloc radio track --filter gmf [--model FILE] < lines.jsonl     # online, JSON lines
     gmfloc demo [--out DIR]
+
+``bench`` and ``demo`` checkpoint every finished run under ``DIR/.runs/``;
+``--resume DIR`` continues an interrupted study (see :mod:`gmfloc.montecarlo`).
 
 Bad input (unknown scenario or filter, a malformed log, a robot with no
 readings, an unwritable output) is one ``gmfloc: error: ...`` line and exit
@@ -19,6 +23,7 @@ import argparse
 import csv
 import io
 import json
+import math
 import sys
 import time
 import zlib
@@ -184,44 +189,196 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+# --- track -----------------------------------------------------------------------
+def _prior_mean(text: str | None) -> list[float] | None:
+    if text is None:
+        return None
+    parts = text.split(",")
+    try:
+        xy = [float(v) for v in parts]
+    except ValueError:
+        xy = []
+    if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
+        raise _cli().UsageError(f"--prior-mean: expected X,Y (two finite numbers), got {text!r}")
+    return xy
+
+
+def _track(args: argparse.Namespace, argv: list[str]) -> int:
+    """Online tracking: JSON lines in (stdin), one JSON line out per accepted input.
+
+    A refused line (malformed, non-finite, time going backwards) is one
+    ``gmfloc: line N: <problem>`` line on stderr and is skipped. EOF or SIGINT
+    ends it with a ``{"summary": {...}}`` line and exit 0; a filter that fails
+    on an accepted input ends it with an error line, the summary and exit 1.
+    """
+    import numpy as np
+
+    from gmfloc.tracking import Tracker, TrackInputError
+
+    cli = _cli()
+    _positive("particles", args.particles)
+    model, _ = _load_model(args.model)
+    options = _localize_options(args.option, args.filter)
+    mean = _prior_mean(args.prior_mean)
+    prior = None if mean is None else (np.array(mean), args.prior_std**2 * np.eye(2))
+    try:
+        tracker = Tracker(args.filter, args.particles, model=model,
+                          rng=np.random.default_rng(args.seed), prior=prior,
+                          prior_std=args.prior_std, **options)
+    except GmflocError as exc:
+        raise cli.UsageError(str(exc)) from None
+    binary = getattr(sys.stdin, "buffer", None)  # bytes: a line that is not UTF-8 is just bad
+    read = binary.readline if binary is not None else sys.stdin.readline
+    out = sys.stdout
+    lineno, end, status = 0, "eof", 0
+    try:
+        while True:
+            raw = read()
+            if not raw:
+                break
+            lineno += 1
+            line = raw.decode("utf-8", errors="replace") if isinstance(raw, bytes) else raw
+            try:
+                est = tracker.feed(line)
+            except TrackInputError as exc:
+                print(f"{cli.PROG}: line {lineno}: {exc}", file=sys.stderr, flush=True)
+                continue
+            except (ValueError, ArithmeticError) as exc:  # the filter itself failed
+                cli._err(f"line {lineno}: the {args.filter} filter failed: {exc}")
+                end, status = "error", 1
+                break
+            if est is not None:
+                out.write(json.dumps(est.to_dict(), allow_nan=False) + "\n")
+                out.flush()
+    except KeyboardInterrupt:
+        end = "interrupted"
+    except BrokenPipeError:
+        cli._err("stdout closed; stopped")
+        return 1
+    summary = {**tracker.summary(), "lines": lineno, "end": end}
+    out.write(json.dumps({"summary": summary}, allow_nan=False) + "\n")
+    out.flush()
+    return status
+
+
 # --- bench -----------------------------------------------------------------------
 _SCENARIO_SETS = {"both": ["los", "nlos"]}
 
 
 def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
                 title: str) -> int:
-    from gmfloc.benchmarks.radio import format_table, run_radio_bench, validate_setup
-    from gmfloc.montecarlo import default_workers
+    import shutil
+
+    from gmfloc.benchmarks.radio import (
+        BENCH_MANIFEST,
+        format_table,
+        run_radio_bench,
+        scenario_checkpoint_dir,
+        validate_setup,
+    )
+    from gmfloc.models.radio import RadioSNR
+    from gmfloc.montecarlo import completed_runs, default_workers
     from gmfloc.sim import load_scenario
 
     cli = _cli()
-    _positive("particles", args.particles)
-    _positive("runs", args.runs)
     _positive("workers", args.workers)
-    filters = [f.strip() for f in args.filters.split(",") if f.strip()]
-    options = cli.parse_filter_options(args.option)
-    out = Path(args.out)
+    me = args._study_parser.prog  # "gmfloc radio bench" or "gmfloc demo"
+    resume = args.resume is not None
+    if resume:  # the saved study; explicitly given study options must agree with it
+        out, manifest = cli._resume_manifest(args.resume, "radio")
+        path = out / cli.CHECKPOINT_DIR / BENCH_MANIFEST
+        cfg = cli._saved_fields(manifest.get("config"), path, {
+            "scenarios": list, "filters": list, "particles": int, "runs": int, "seed": int,
+            "options": dict, "model_params": dict})
+        given = cli._explicit_options(args, argv)
+        conflicts = []
+        if "scenario" in given and scenarios != cfg["scenarios"]:
+            conflicts.append(f"--scenario {args.scenario} "
+                             f"(the study's: {','.join(cfg['scenarios'])})")
+        if "filters" in given and [f.strip() for f in args.filters.split(",")
+                                   if f.strip()] != cfg["filters"]:
+            conflicts.append(f"--filters {args.filters} "
+                             f"(the study's: {','.join(cfg['filters'])})")
+        for flag in ("particles", "runs", "seed"):
+            if flag in given and getattr(args, flag) != cfg[flag]:
+                conflicts.append(f"--{flag} {getattr(args, flag)} (the study's: {cfg[flag]})")
+        if "model" in given:
+            try:
+                same = cli._same_json(RadioSNR(**_load_model(args.model)[1]).to_dict(),
+                                      RadioSNR(**cfg["model_params"]).to_dict())
+            except (GmflocError, TypeError, cli.UsageError):
+                same = False
+            if not same:
+                conflicts.append(f"--model {args.model} (the study's parameters: "
+                                 f"{json.dumps(cfg['model_params'])})")
+        if "option" in given:
+            try:
+                same = cli._same_json(validate_setup(
+                    cfg["filters"], cfg["particles"], cli.parse_filter_options(args.option),
+                    RadioSNR(**cfg["model_params"])), cfg["options"])
+            except (GmflocError, TypeError, cli.UsageError):
+                same = False
+            if not same:
+                conflicts.append("--option " + " --option ".join(args.option)
+                                 + f" (the study's options: {json.dumps(cfg['options'])})")
+        if "out" in given and Path(args.out).resolve() != out.resolve():
+            conflicts.append(f"--out {args.out} (a resumed study writes to {out})")
+        cli._refuse_conflicts(out, conflicts)
+        scenarios, filters = cfg["scenarios"], cfg["filters"]
+        particles, runs, seed = cfg["particles"], cfg["runs"], cfg["seed"]
+        options, model_params = cfg["options"], cfg["model_params"]
+        try:
+            model = RadioSNR(**model_params)
+        except (GmflocError, TypeError) as exc:
+            raise cli.UsageError(f"--resume: {path}: model parameters: {exc}") from None
+        meta = manifest.get("meta")
+        command = meta.get("command") if isinstance(meta, dict) else None
+        if not isinstance(command, str):
+            command = cli._command_line(argv)
+    else:
+        _positive("particles", args.particles)
+        _positive("runs", args.runs)
+        if args.out is None:
+            raise cli.UsageError("--out: the output directory is required (or --resume DIR)")
+        filters = [f.strip() for f in args.filters.split(",") if f.strip()]
+        particles, runs, seed = args.particles, args.runs, args.seed
+        options = cli.parse_filter_options(args.option)
+        out = Path(args.out)
+        model, model_params = _load_model(getattr(args, "model", None))
+        command = cli._command_line(argv)
     cli._check_out_dir(out)
-    model, model_params = _load_model(getattr(args, "model", None))
     try:
         for s in scenarios:
             load_scenario(s)
-        options = validate_setup(filters, args.particles, options, model)
+        options = validate_setup(filters, particles, options, model)
     except GmflocError as exc:
         raise cli.UsageError(str(exc)) from None
+    if not resume:
+        cli._refuse_unfinished(out, me, "radio")
     workers = args.workers if args.workers is not None else default_workers()
+    ckpt = out / cli.CHECKPOINT_DIR
+    new_dirs = cli._new_dirs(out)
+    if resume and not args.no_progress:
+        done = sum(len(completed_runs(scenario_checkpoint_dir(ckpt, scenarios, j)))
+                   for j in range(len(scenarios)))
+        print(f"{cli.PROG}: resuming {out}: {done} of {runs * len(scenarios)} runs done",
+              file=sys.stderr)
     try:
         report, captures = run_radio_bench(
-            scenarios, filters, n_particles=args.particles, n_runs=args.runs, seed=args.seed,
+            scenarios, filters, n_particles=particles, n_runs=runs, seed=seed,
             workers=workers, scheduler=args.scheduler, options=options,
             model_params=model_params, progress=not args.no_progress,
+            checkpoint_dir=ckpt, checkpoint_meta={"command": command},
         )
     except GmflocError as exc:
+        if not resume:
+            cli._discard(ckpt, new_dirs)
         if "runs failed" in str(exc):
             cli._err(f"{exc}; nothing written")
             return 1
         raise cli.UsageError(str(exc)) from None
-    command = cli._command_line(argv)
+    except KeyboardInterrupt:
+        return cli._interrupted(ckpt, out, me, None if resume else new_dirs)
     report["config"]["command"] = command
     for f in report["failed_runs"]:
         print(f"{cli.PROG}: scenario {f['scenario']} run {f['run']} failed (seed {f['seed']}): "
@@ -233,8 +390,10 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
 
         write_report(out, report, captures, table, command, title=title)
     except OSError as exc:
-        cli._err(f"cannot write results to {str(out)!r}: {exc}")
+        cli._err(f"cannot write results to {str(out)!r}: {exc}; the runs are kept in {ckpt} "
+                 f"('{me} --resume {out}' writes them)")
         return 1
+    shutil.rmtree(ckpt, ignore_errors=True)
     if args.json:
         print(json.dumps(report, indent=2, allow_nan=False))
     else:
@@ -264,12 +423,19 @@ def _common_study_arguments(p: argparse.ArgumentParser, runs: int, out: str | No
     p.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
                    help="a filter option, e.g. gmf.branches=split (repeatable)")
     p.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
-    if out is None:
-        p.add_argument("--out", required=True, help="output directory")
+    ckpt = "; finished runs are checkpointed in OUT/.runs/ until the results are written"
+    if out is None:  # required unless --resume (checked when run)
+        p.add_argument("--out", default=None, help=f"output directory (required){ckpt}")
     else:
-        p.add_argument("--out", default=out, help="output directory (default: %(default)s)")
+        p.add_argument("--out", default=out, help=f"output directory{ckpt} "
+                                                  "(default: %(default)s)")
+    p.add_argument("--resume", metavar="DIR", default=None,
+                   help="continue the interrupted study whose checkpoints are in DIR/.runs/, "
+                        "with its saved settings, and write its results to DIR (only "
+                        "--workers, --scheduler, --json, --no-progress may be given too)")
     p.add_argument("--json", action="store_true", help="print the JSON report instead")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(_study_parser=p)
 
 
 def add_radio_arguments(p: argparse.ArgumentParser) -> None:
@@ -300,11 +466,25 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     b.add_argument("--scenario", default="both", help="los, nlos, both, or a scenario file")
     _common_study_arguments(b, runs=20, out=None)
     b.set_defaults(_radio=_bench)
+    tr = sub.add_parser("track", help="online tracking: JSON lines in (stdin), estimates out")
+    tr.add_argument("--filter", default="gmf", help="filter name (default: %(default)s)")
+    tr.add_argument("--particles", type=int, default=3000, help="N (default: %(default)s)")
+    tr.add_argument("--seed", type=cli._nonneg_int, default=1)
+    tr.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                    help="a filter option, e.g. branches=split (repeatable)")
+    tr.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
+    tr.add_argument("--prior-std", type=float, default=30.0,
+                    help="prior std (m): around --prior-mean, else the first position")
+    tr.add_argument("--prior-mean", default=None, metavar="X,Y",
+                    help="prior mean (m) (default: the first robot position)")
+    tr.set_defaults(_radio=_track)
 
 
 def run_radio(args: argparse.Namespace, argv: list[str]) -> int:
     if getattr(args, "_radio", None) is None:
-        raise _cli().UsageError("radio: expected an action: simulate, localize or bench")
+        raise _cli().UsageError(
+            "radio: expected an action: simulate, localize, bench or track"
+        )
     return args._radio(args, argv)
 
 

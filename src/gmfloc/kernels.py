@@ -37,6 +37,7 @@ __all__ = [
     "congruence_stack",
     "ekf_update_scalar",
     "propagate_cov",
+    "warm_up",
 ]
 
 _CHOICE = os.environ.get("GMFLOC_KERNELS", "auto").strip().lower()
@@ -196,6 +197,23 @@ if ENABLED:
                     P_new[i, r, c] = v
                     P_new[i, c, r] = v
         return x_new, P_new, S
+
+
+_WARM = False
+
+
+def warm_up() -> None:
+    """Load (or compile) every kernel now, once per process, so that the first filter step
+    of a timed loop does not pay for it (loading the cache takes ~0.1 s per kernel)."""
+    global _WARM
+    if _WARM or not ENABLED:
+        return
+    P = np.eye(2)[None].repeat(2, axis=0)
+    congruence_stack(P, P)
+    propagate_cov(P, P, P, np.eye(2))
+    cholesky_pivots(P)
+    ekf_update_scalar(np.zeros((2, 2)), P, np.zeros((2, 1)), np.ones((2, 1, 2)), np.eye(1))
+    _WARM = True
 
 
 def congruence_stack(A: NDArray, P: NDArray) -> NDArray:

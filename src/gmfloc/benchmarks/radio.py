@@ -30,12 +30,23 @@ filter:
 - ``ring_circular_variance`` / ``ring_radial_cv``: how ring-shaped the belief is
   at ``t = RING_STEP`` s (:func:`ring_statistics`), mean over pairs.
 
+Per-filter defaults (:data:`DEFAULT_OPTIONS`, also used by ``gmfloc radio localize``):
+PGM-DS/DU at the paper's DBSCAN and UT settings; GMF with ``resample="ess"``,
+``mean_noise=False``, ``weight_cov="S"`` — a documented departure from the paper's GMF
+(:data:`PAPER_GMF`), justified by the ablations in ``docs/results/radio_ablations.md``.
+
 Seeds as in every benchmark (:mod:`gmfloc.benchmarks.common`). Python use::
 
     from gmfloc.benchmarks.radio import run_radio_bench, format_table
 
     report = run_radio_bench(["nlos"], ["gmf", "pf"], n_particles=1000, n_runs=2, seed=1)
     print(format_table(report))
+
+Crash-safe: ``run_radio_bench(..., checkpoint_dir="ck")`` writes the study's
+configuration to ``ck/bench.json`` (:data:`BENCH_MANIFEST`, :func:`bench_config`)
+and each scenario's runs to ``ck/<scenario>/`` (:func:`scenario_checkpoint_dir`)
+as they finish; called again with the same arguments it loads those runs
+instead of re-running them (:mod:`gmfloc.montecarlo`).
 """
 
 from __future__ import annotations
@@ -44,14 +55,17 @@ import functools
 import math
 import os
 import platform
+import re
 import time
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 import gmfloc
+from gmfloc import kernels
 from gmfloc.benchmarks import common
 from gmfloc.benchmarks.common import (
     check_positive_int,
@@ -66,19 +80,23 @@ from gmfloc.filters.base import FILTERS, Mixture, make_filter
 from gmfloc.gaussian import cholesky, sample_gaussian
 from gmfloc.io import RadioLog, Track
 from gmfloc.models.radio import RadioSNR
-from gmfloc.montecarlo import default_workers, run_study
+from gmfloc.montecarlo import claim_manifest, default_workers, run_study
 
 __all__ = [
+    "BENCH_MANIFEST",
     "DEFAULT_FILTERS",
     "DEFAULT_OPTIONS",
     "FILTER_METRICS",
+    "PAPER_GMF",
     "PRIOR_STD_M",
+    "bench_config",
     "format_table",
     "localize_track",
     "prior_for",
     "radio_run",
     "ring_statistics",
     "run_radio_bench",
+    "scenario_checkpoint_dir",
     "summarize_localization",
     "validate_setup",
 ]
@@ -86,8 +104,16 @@ __all__ = [
 #: the paper's four filters (the CLI default)
 DEFAULT_FILTERS = ("gmf", "pgm-ds", "pgm-du", "pf")
 
-#: the paper's settings (SPEC §3.7): DBSCAN minPts = 4, eps = 1.0 m; UT α = 0.001, β = 2, κ = 0
+#: PGM: the paper's settings (SPEC §3.7), DBSCAN minPts = 4, eps = 1.0 m, UT α = 0.001,
+#: β = 2, κ = 0. GMF: resampling when N_eff < N/2 instead of after every reading, the
+#: classic Gaussian-sum mean propagation and the S-weights — not the paper's defaults: in
+#: this simulator the paper-literal GMF is second to the PF in ``nlos`` (10.75 vs 9.19 m),
+#: this one is the best filter in both scenarios (docs/results/radio.md and
+#: radio_ablations.md; ``--option gmf.resample=always --option gmf.mean_noise=true
+#: --option gmf.weight_cov=R`` gives the paper's GMF back).
+PAPER_GMF: dict[str, Any] = {"resample": "always", "mean_noise": True, "weight_cov": "R"}
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    "gmf": {"resample": "ess", "mean_noise": False, "weight_cov": "S"},
     "pgm-ds": {"eps": 1.0, "min_pts": 4},
     "pgm-du": {"eps": 1.0, "min_pts": 4, "alpha": 0.001, "beta": 2.0, "kappa": 0.0},
 }
@@ -209,6 +235,7 @@ def localize_track(
     capture = set(int(s) for s in capture_steps)
     beliefs: dict[int, Mixture] = {}
     filt.initialize(*prior)
+    kernels.warm_up()  # not part of any iteration's time
     clock = time.perf_counter
     for k in range(1, K + 1):
         z = track.snr[k - 1]
@@ -389,6 +416,50 @@ def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[
     }
 
 
+#: the bench's manifest in a checkpoint directory: ``{"format", "config", "meta"}``
+BENCH_MANIFEST = "bench.json"
+_BENCH_FORMAT = "gmfloc-radio-bench/1"
+
+
+def bench_config(
+    scenarios: Sequence[str],
+    filters: Sequence[str],
+    n_particles: int,
+    n_runs: int,
+    seed: int,
+    options: Mapping[str, Mapping[str, Any]],
+    model_params: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The study a checkpoint holds (JSON-able; ``options``: the resolved ones)."""
+    return {
+        "benchmark": "radio",
+        "scenarios": list(scenarios),
+        "filters": list(filters),
+        "particles": int(n_particles),
+        "runs": int(n_runs),
+        "seed": int(seed),
+        "options": {k: dict(v) for k, v in options.items()},
+        "model_params": dict(model_params or {}),
+        "gmfloc_version": gmfloc.__version__,
+    }
+
+
+def scenario_checkpoint_dir(
+    checkpoint_dir: str | os.PathLike, scenarios: Sequence[str], index: int
+) -> Path:
+    """Scenario ``scenarios[index]``'s run files: ``checkpoint_dir/nlos/`` (a scenario
+    file's name made safe; a name taken twice gets its index appended)."""
+
+    def safe(s: str) -> str:
+        return re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(s).name).lstrip(".") or "scenario"
+
+    names = [safe(s) for s in scenarios]
+    name = names[index]
+    if names.count(name) > 1:
+        name = f"{name}-{index}"
+    return Path(checkpoint_dir) / name
+
+
 def run_radio_bench(
     scenarios: Sequence[str],
     filters: Sequence[str] = DEFAULT_FILTERS,
@@ -401,13 +472,18 @@ def run_radio_bench(
     model_params: Mapping[str, Any] | None = None,
     progress: bool = True,
     on_failure=None,
+    checkpoint_dir: str | os.PathLike | None = None,
+    checkpoint_meta: Any = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run the study for each scenario on the Monte Carlo harness.
 
     Returns ``(report, captures)``: the JSON report ``{"config", "scenarios":
     {s: {"filters": {f: {metric: value}}, ...}}, "failed_runs"}`` and, per
     scenario, run 0's capture (tracks, sources, beliefs) for the figures.
-    Raises :class:`GmflocError` for bad input, before any run.
+    ``checkpoint_dir``: write each finished run there and resume from the runs
+    already there (``checkpoint_meta``: free JSON data kept in its manifest).
+    Raises :class:`GmflocError` for bad input or a checkpoint of another study,
+    before any run.
     """
     from gmfloc.sim import load_scenario
 
@@ -421,11 +497,19 @@ def run_radio_bench(
         check_positive_int("workers", workers)
     model = RadioSNR(**dict(model_params or {}))
     resolved = validate_setup(filters, n_particles, options, model)
+    if checkpoint_dir is not None:
+        config = bench_config(scenarios, filters, n_particles, n_runs, seed, resolved,
+                              model_params)
+        claim_manifest(
+            Path(checkpoint_dir) / BENCH_MANIFEST,
+            {"format": _BENCH_FORMAT, "config": config, "meta": checkpoint_meta},
+            ("format", "config"),
+        )
     report: dict[str, Any] = {"scenarios": {}, "failed_runs": []}
     captures: dict[str, Any] = {}
     t_start = time.perf_counter()
     backend = None
-    for s in scenarios:
+    for j, s in enumerate(scenarios):
         run_fn = functools.partial(
             radio_run,
             scenario=s,
@@ -443,6 +527,20 @@ def run_radio_bench(
             progress=progress,
             desc=f"radio {s} runs",
             on_failure=on_failure,
+            checkpoint_dir=(
+                None if checkpoint_dir is None
+                else scenario_checkpoint_dir(checkpoint_dir, scenarios, j)
+            ),
+            fingerprint={
+                "benchmark": "radio",
+                "scenario": s,
+                "scenario_spec": loaded[s].to_dict(),
+                "filters": list(filters),
+                "particles": int(n_particles),
+                "options": {k: dict(v) for k, v in resolved.items()},
+                "model": model.to_dict(),
+                "gmfloc_version": gmfloc.__version__,
+            },
         )
         backend = study.backend
         report["failed_runs"] += [{"scenario": s, **f} for f in study.failures]

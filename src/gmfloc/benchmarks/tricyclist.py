@@ -42,6 +42,12 @@ GMF, EKF, UKF their own defaults. Python use::
 
     report = run_tricyclist_study(["gmf", "pf"], n_particles=1000, n_runs=4, seed=1)
     print(format_table(report))
+
+Crash-safe: ``run_tricyclist_study(..., checkpoint_dir="ck")`` writes each run to
+``ck/`` as it finishes and, called again with the same arguments, loads those
+runs instead of re-running them (:mod:`gmfloc.montecarlo`); the study's
+fingerprint (:func:`study_fingerprint`: filters, particles, resolved options,
+gmfloc version) and ``runs``/``seed`` must match the checkpoint's.
 """
 
 from __future__ import annotations
@@ -58,6 +64,7 @@ from numpy.typing import NDArray
 from scipy.special import chdtri
 
 import gmfloc
+from gmfloc import kernels
 from gmfloc.benchmarks import common
 from gmfloc.benchmarks.common import (
     check_positive_int,
@@ -86,6 +93,7 @@ __all__ = [
     "nees",
     "resolve_options",
     "run_tricyclist_study",
+    "study_fingerprint",
     "summarize",
     "tricyclist_run",
     "validate_setup",
@@ -193,6 +201,7 @@ def tricyclist_run(
         covs = np.empty((K + 1, model.n, model.n))
         ncomp = np.empty(K + 1, dtype=np.int64)
         filt.initialize(x0_hat, P0)
+        kernels.warm_up()  # not part of the timed loop
         means[0], covs[0] = filt.estimate()
         ncomp[0] = filt.n_components
         t0 = time.perf_counter()
@@ -303,6 +312,20 @@ def build_report(
     return {"config": config, **summary}
 
 
+def study_fingerprint(
+    filters: Sequence[str], n_particles: int, options: Mapping[str, Mapping[str, Any]]
+) -> dict[str, Any]:
+    """What a tricyclist study's results depend on besides runs and seed (JSON-able):
+    the checkpoint fingerprint (``options``: the resolved ones, :func:`validate_setup`)."""
+    return {
+        "benchmark": "tricyclist",
+        "filters": list(filters),
+        "particles": int(n_particles),
+        "options": {k: dict(v) for k, v in options.items()},
+        "gmfloc_version": gmfloc.__version__,
+    }
+
+
 def run_tricyclist_study(
     filters: Sequence[str] = DEFAULT_FILTERS,
     n_particles: int = 7000,
@@ -313,11 +336,15 @@ def run_tricyclist_study(
     options: Mapping[str, Mapping[str, Any]] | None = None,
     progress: bool = True,
     on_failure=None,
+    checkpoint_dir: str | os.PathLike | None = None,
+    checkpoint_meta: Any = None,
 ) -> dict[str, Any]:
     """Validate, run the study on the harness and return :func:`build_report`'s dict.
 
-    Raises :class:`GmflocError` for bad input (before any run) or when no run
-    succeeded (``failed_runs`` in the message).
+    ``checkpoint_dir``: write each finished run there and resume from the runs
+    already there (``checkpoint_meta``: free JSON data kept in its manifest).
+    Raises :class:`GmflocError` for bad input or a checkpoint of another study
+    (before any run) or when no run succeeded (``failed_runs`` in the message).
     """
     filters = list(filters)
     check_positive_int("runs", n_runs)
@@ -336,6 +363,9 @@ def run_tricyclist_study(
         progress=progress,
         desc="tricyclist runs",
         on_failure=on_failure,
+        checkpoint_dir=checkpoint_dir,
+        fingerprint=study_fingerprint(filters, n_particles, resolved),
+        checkpoint_meta=checkpoint_meta,
     )
     if study.n_ok == 0:
         raise _AllRunsFailed(study)

@@ -1,0 +1,413 @@
+"""Online tracking: ``gmfloc.tracking.Tracker`` and ``gmfloc radio track`` (JSON lines)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from gmfloc.benchmarks.radio import localize_track, validate_setup
+from gmfloc.cli import main
+from gmfloc.errors import GmflocError
+from gmfloc.io import Track
+from gmfloc.sim import load_scenario, simulate
+from gmfloc.tracking import Tracker, TrackEstimate, TrackInputError, parse_line
+
+N = 150  # particles: small, these tests check plumbing, not accuracy
+ROOT = Path(__file__).resolve().parents[1]
+OUT_KEYS = {"t", "k", "estimate", "cov", "n_components", "iteration_time_s", "measured"}
+SUMMARY_KEYS = {"filter", "inputs", "steps", "readings", "rejected", "iteration_time_s",
+                "mean_mixtures", "last", "lines", "end"}
+
+
+@pytest.fixture(scope="module")
+def track() -> Track:
+    """Robot 1's rows of one simulated nlos run (cut to 80 steps)."""
+    log = simulate(load_scenario("nlos"), np.random.default_rng(7)).log
+    tr = log.track(log.robots()[0])
+    K = 80
+    return Track(tr.robot, tr.t[:K], tr.xy[:K], tr.snr[:K], tr.source_xy)
+
+
+def _rows(tr: Track) -> list[dict]:
+    """The track as the JSON objects of the line format (snr null for no reading)."""
+    return [
+        {"t": float(t), "x": float(x), "y": float(y),
+         "snr": float(s) if math.isfinite(s) else None}
+        for t, (x, y), s in zip(tr.t, tr.xy, tr.snr, strict=True)
+    ]
+
+
+def _run_tracker(tracker: Tracker, tr: Track) -> list[TrackEstimate]:
+    return [tracker.step(t, x, y, s) for t, (x, y), s in zip(tr.t, tr.xy, tr.snr, strict=True)]
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    src = str(ROOT / "src")
+    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def _cmd(*extra: str) -> list[str]:
+    return [sys.executable, "-m", "gmfloc.cli", "radio", "track", "--particles", str(N), *extra]
+
+
+# --- the Python API ------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["gmf", "pf", "pgm-ds", "ekf"])
+def test_tracker_equals_localize_track(track, name):
+    """Same prior and generator: the same numbers as localize_track, step by step."""
+    prior = (np.array([30.0, 20.0]), np.diag([30.0, 20.0]) ** 2)
+    opts = validate_setup([name], N, None)[name]
+    ref = localize_track(track, name, N, np.random.default_rng(3), prior, None, opts)
+    tracker = Tracker(name, N, rng=np.random.default_rng(3), prior=prior)
+    got = _run_tracker(tracker, track)
+    assert [e.k for e in got] == list(range(1, len(track) + 1))
+    np.testing.assert_array_equal(np.array([e.mean for e in got]), ref["mean"])
+    np.testing.assert_array_equal(np.array([e.cov for e in got]), ref["cov"])
+    np.testing.assert_array_equal([e.n_components for e in got], ref["n_components"])
+    np.testing.assert_array_equal([e.measured for e in got], ref["measured"])
+    assert all(e.iteration_time_s > 0 for e in got)
+
+
+def test_tracker_default_prior_is_around_the_first_position(track):
+    """No prior: N(p_1, prior_std² I), the rule of prior_for for a log without a prior."""
+    for std in (30.0, 12.5):
+        prior = (track.xy[0].astype(float), std**2 * np.eye(2))
+        opts = validate_setup(["gmf"], N, None)["gmf"]  # the study's defaults, as Tracker's
+        ref = localize_track(track, "gmf", N, np.random.default_rng(5), prior, None, opts)
+        tracker = Tracker("gmf", N, rng=5, prior_std=std)  # an int seed = default_rng(seed)
+        got = _run_tracker(tracker, track)
+        np.testing.assert_array_equal(np.array([e.mean for e in got]), ref["mean"])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"t": float("nan")}, "t"),
+        ({"t": "1.0"}, "t"),
+        ({"t": None}, "t"),
+        ({"x": True}, "x"),
+        ({"x": float("inf")}, "x"),
+        ({"y": [1.0]}, "y"),
+        ({"y": 10**400}, "y"),
+        ({"snr": "NaN"}, "snr"),
+        ({"snr": float("-inf")}, "snr"),
+        ({"snr": False}, "snr"),
+        ({"snr": 1e300}, "snr"),  # finite, but no radio: it would only break the filter
+        ({"x": -1e300}, "x"),
+        ({"t": 0.5}, "backwards"),
+    ],
+)
+def test_bad_input_is_refused_and_changes_nothing(track, kwargs, field):
+    a = Tracker("gmf", N, rng=1)
+    b = Tracker("gmf", N, rng=1)
+    for tracker in (a, b):
+        tracker.step(0.0, 1.0, 2.0, 40.0)
+        tracker.step(1.0, 1.5, 2.0, None)
+    row = {"t": 2.0, "x": 1.0, "y": 2.0, "snr": 35.0, **kwargs}
+    with pytest.raises(TrackInputError, match=field) as info:
+        a.step(**row)
+    assert isinstance(info.value, GmflocError) and isinstance(info.value, ValueError)
+    assert (a.k, a.last_t, a.rejected) == (2, 1.0, 1)
+    ea, eb = a.step(2.0, 2.0, 2.0, 30.0), b.step(2.0, 2.0, 2.0, 30.0)
+    assert ea.k == eb.k == 3
+    np.testing.assert_array_equal(ea.mean, eb.mean)
+    np.testing.assert_array_equal(ea.cov, eb.cov)
+    s = a.summary()
+    assert (s["inputs"], s["steps"], s["readings"], s["rejected"]) == (4, 3, 2, 1)
+
+
+def test_no_reading_equal_times_and_numpy_scalars():
+    tracker = Tracker("pf", N, rng=2)
+    e1 = tracker.step(np.float32(0.0), np.int64(3), 4.0, float("nan"))  # NaN snr: no reading
+    e2 = tracker.step(0.0, 3.0, 4.0, np.float64(41.0))  # the same time again is fine
+    assert (e1.measured, e2.measured) == (False, True)
+    assert (e1.k, e2.k) == (1, 2)
+    assert tracker.summary()["readings"] == 1
+
+
+def test_estimate_is_frozen_and_json_able():
+    e = Tracker("gmf", N, rng=4).step(0.0, 10.0, 5.0, 38.0)
+    assert e.mean.shape == (2,) and e.cov.shape == (2, 2)
+    with pytest.raises(ValueError):
+        e.mean[0] = 1.0
+    with pytest.raises(AttributeError):
+        e.k = 7  # type: ignore[misc]
+    d = json.loads(json.dumps(e.to_dict(), allow_nan=False))
+    assert set(d) == OUT_KEYS
+    assert d["estimate"] == e.mean.tolist() and d["cov"] == e.cov.tolist()
+    assert d["k"] == 1 and d["measured"] is True and d["n_components"] == e.n_components
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"filter": "nope"},
+        {"n_particles": 0},
+        {"n_particles": 1},
+        {"bogus_option": 1},
+        {"prior_std": 0.0},
+        {"prior_std": float("nan")},
+        {"prior": ([0.0, 0.0, 0.0], np.eye(3))},
+        {"prior": ([0.0, 0.0], -np.eye(2))},
+        {"rng": "seed"},
+        {"model": "3d"},
+    ],
+)
+def test_bad_settings_fail_at_construction(kwargs):
+    if kwargs.get("model") == "3d":
+        from gmfloc.models.radio import RadioSNR
+
+        kwargs = {"model": RadioSNR(dim=3)}
+    with pytest.raises(GmflocError):
+        Tracker(**{"filter": "gmf", "n_particles": N, "rng": 1, **kwargs})
+
+
+def test_parse_line_and_feed():
+    assert parse_line("   \n") is None
+    assert parse_line('{"t": 1, "x": 2, "y": 3, "robot": "r1"}\n') == {
+        "t": 1, "x": 2, "y": 3, "snr": None}
+    for bad, problem in [("nope", "JSON"), ("[1, 2]", "object"), ('{"t": 1, "x": 2}', "'y'"),
+                         ("[" * 100_000, "JSON")]:
+        with pytest.raises(TrackInputError, match=problem):
+            parse_line(bad)
+    tracker = Tracker("ekf", rng=None)
+    assert tracker.feed("") is None
+    assert tracker.feed('{"t": 0, "x": 1, "y": 1, "snr": null}').measured is False
+    with pytest.raises(TrackInputError):
+        tracker.feed("{")
+    s = tracker.summary()
+    assert (s["inputs"], s["steps"], s["rejected"], s["readings"]) == (2, 1, 1, 0)
+    assert s["iteration_time_s"] is None and s["last"]["k"] == 1
+
+
+# --- the command: in-process ---------------------------------------------------------
+def _track_main(argv: list[str], stdin_text: str) -> tuple[int, list[str], list[str]]:
+    out, err = io.StringIO(), io.StringIO()
+    old = sys.stdin
+    sys.stdin = io.StringIO(stdin_text)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            rc = main(["radio", "track", *argv])
+    finally:
+        sys.stdin = old
+    return rc, out.getvalue().splitlines(), err.getvalue().splitlines()
+
+
+def _classify(line: str, last_t: float | None) -> str:
+    """An independent oracle: 'blank', 'valid' or 'bad' (given the last accepted time)."""
+    if not line.strip():
+        return "blank"
+    try:
+        obj = json.loads(line)
+    except (ValueError, RecursionError):
+        return "bad"
+    if not isinstance(obj, dict) or not {"t", "x", "y"} <= set(obj):
+        return "bad"
+
+    def real(v):
+        return isinstance(v, int | float) and not isinstance(v, bool)
+
+    for key in ("t", "x", "y"):
+        v = obj[key]
+        if not real(v) or not math.isfinite(float(v)):
+            return "bad"
+    s = obj.get("snr")
+    if s is not None and (not real(s) or math.isinf(float(s))):
+        return "bad"
+    if last_t is not None and float(obj["t"]) < last_t:
+        return "bad"
+    return "valid"
+
+
+_bad_value = st.one_of(
+    st.text(max_size=5), st.booleans(), st.none(), st.lists(st.integers(), max_size=2),
+    st.sampled_from([float("nan"), float("inf"), "NaN", {}]),
+)
+_garbage = st.one_of(
+    st.text(alphabet=st.characters(blacklist_characters="\n\r"), max_size=30),
+    st.dictionaries(st.sampled_from(["t", "x", "y", "snr", "robot"]), _bad_value,
+                    max_size=5).map(json.dumps),
+    st.builds(lambda t: json.dumps({"t": t, "x": 1.0, "y": 2.0}),
+              st.sampled_from([-1.0, 0.5, 3.0])),  # time going backwards, or not
+    st.sampled_from(["", "   ", "{", "null", "[]", '{"t": 1, "x": 2}', "NaN"]),
+)
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.integers(0, 12), _garbage), max_size=8))
+def test_garbage_never_stops_it(track, inserts):
+    lines = [json.dumps(r) for r in _rows(track)[:12]]
+    for pos, g in sorted(inserts, key=lambda p: -p[0]):
+        lines.insert(pos, g)
+    expect_out, expect_err, last_t = 0, [], None
+    for i, line in enumerate(lines, start=1):
+        kind = _classify(line, last_t)
+        if kind == "valid":
+            expect_out += 1
+            last_t = float(json.loads(line)["t"])
+        elif kind == "bad":
+            expect_err.append(i)
+    rc, out, err = _track_main(["--particles", "50", "--filter", "gmf"], "\n".join(lines) + "\n")
+    assert rc == 0, err
+    assert len(out) == expect_out + 1
+    assert [json.loads(o)["k"] for o in out[:-1]] == list(range(1, expect_out + 1))
+    summary = json.loads(out[-1])["summary"]
+    assert summary["steps"] == expect_out and summary["rejected"] == len(expect_err)
+    assert summary["end"] == "eof" and summary["lines"] == len(lines)
+    assert [int(e.split()[2].rstrip(":")) for e in err] == expect_err
+    assert all(e.startswith("gmfloc: line ") for e in err)
+
+
+class _NoRead(io.StringIO):
+    def readline(self, *args):  # type: ignore[override]
+        raise AssertionError("stdin read before the arguments were checked")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--filter", "nope"],
+        ["--particles", "0"],
+        ["--option", "bogus=1"],
+        ["--option", "pf.ess_threshold=0.5"],
+        ["--option", "mi_bound=nope"],
+        ["--model", "/nonexistent/model.json"],
+        ["--model", "BADJSON"],
+        ["--prior-mean", "1"],
+        ["--prior-mean", "1,nan"],
+        ["--prior-std", "-3"],
+        ["--seed", "-1"],
+    ],
+)
+def test_bad_arguments_exit_2_before_reading(argv, tmp_path):
+    if "BADJSON" in argv:
+        (tmp_path / "m.json").write_text("{nope")
+        argv = [a if a != "BADJSON" else str(tmp_path / "m.json") for a in argv]
+    out, err = io.StringIO(), io.StringIO()
+    old = sys.stdin
+    sys.stdin = _NoRead()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            rc = main(["radio", "track", *argv])
+    finally:
+        sys.stdin = old
+    lines = err.getvalue().splitlines()
+    assert rc == 2 and out.getvalue() == ""
+    assert len(lines) == 1 and lines[0].startswith("gmfloc: error: "), lines
+
+
+def test_model_file_and_prior_mean(track, tmp_path):
+    (tmp_path / "model.json").write_text(json.dumps({"model": {"d_th": 10.0, "R_min": 6.0}}))
+    text = "".join(json.dumps(r) + "\n" for r in _rows(track)[:10])
+    argv = ["--model", str(tmp_path / "model.json"), "--prior-mean", "30,20", "--prior-std",
+            "15", "--seed", "9", "--filter", "pf", "--particles", str(N)]
+    rc, out, err = _track_main(argv, text)
+    assert rc == 0 and err == []
+    from gmfloc.models.radio import RadioSNR
+
+    tracker = Tracker("pf", N, model=RadioSNR(d_th=10.0, R_min=6.0),
+                      rng=np.random.default_rng(9),
+                      prior=(np.array([30.0, 20.0]), 15.0**2 * np.eye(2)))
+    ref = _run_tracker(tracker, Track("r", track.t[:10], track.xy[:10], track.snr[:10]))
+    assert [json.loads(o)["estimate"] for o in out[:-1]] == [e.mean.tolist() for e in ref]
+
+
+def test_a_failing_filter_ends_with_the_summary_and_exit_1(monkeypatch):
+    calls = []
+
+    def boom(self, t, x, y, snr=None):
+        calls.append(t)
+        raise FloatingPointError("overflow in the update")
+
+    monkeypatch.setattr(Tracker, "step", boom)
+    rc, out, err = _track_main(["--filter", "ekf"], '{"t": 0, "x": 0, "y": 0}\n' * 3)
+    assert rc == 1 and calls == [0]
+    assert err == ["gmfloc: error: line 1: the ekf filter failed: overflow in the update"]
+    assert json.loads(out[-1])["summary"]["end"] == "error"
+
+
+# --- the command: a real process ------------------------------------------------------
+def test_command_streams_one_line_per_valid_input(track):
+    rows = _rows(track)[:30]
+    good = [json.dumps(r).encode() for r in rows]
+    bad = {
+        3: b"this is not json",
+        6: json.dumps({"t": 99.0, "x": 1.0}).encode(),  # missing y
+        9: b'{"t": 99.0, "x": "NaN", "y": 1.0}',  # NaN as a string
+        12: json.dumps({**rows[0], "t": -5.0}).encode(),  # time going backwards
+        15: json.dumps({**rows[5], "snr": "41"}).encode(),  # snr a string
+        18: b"\xff\xfe not utf-8",
+        21: b"[1, 2, 3]",
+    }
+    lines: list[bytes] = []
+    it = iter(good)
+    bad_numbers = []
+    while len(lines) < len(good) + len(bad):
+        n = len(lines) + 1
+        if n in bad:
+            lines.append(bad[n])
+            bad_numbers.append(n)
+        else:
+            lines.append(next(it))
+    lines.insert(1, b"")  # a blank line: no output, no error, but it is a line
+    bad_numbers = [n + 1 for n in bad_numbers]
+    proc = subprocess.run(_cmd("--seed", "4"), input=b"\n".join(lines) + b"\n",
+                          capture_output=True, timeout=120, env=_env(), check=False)
+    assert proc.returncode == 0, proc.stderr.decode()
+    out = proc.stdout.decode().splitlines()
+    err = proc.stderr.decode().splitlines()
+    assert len(out) == len(good) + 1
+    outs = [json.loads(o) for o in out[:-1]]
+    assert all(set(o) == OUT_KEYS for o in outs)
+    assert [o["t"] for o in outs] == [r["t"] for r in rows]
+    assert [o["measured"] for o in outs] == [r["snr"] is not None for r in rows]
+    assert [int(e.split()[2].rstrip(":")) for e in err] == bad_numbers, err
+    assert "backwards" in err[3] and "snr" in err[4] and "'y'" in err[1]
+    summary = json.loads(out[-1])["summary"]
+    assert set(summary) == SUMMARY_KEYS
+    assert summary["steps"] == len(good) and summary["rejected"] == len(bad)
+    assert summary["lines"] == len(lines) and summary["end"] == "eof"
+    assert summary["last"] == outs[-1]
+    # the same numbers as the Python API with default_rng(seed) and the default prior
+    ref = _run_tracker(Tracker("gmf", N, rng=np.random.default_rng(4)),
+                       Track("r", track.t[:30], track.xy[:30], track.snr[:30]))
+    assert [o["estimate"] for o in outs] == [e.mean.tolist() for e in ref]
+    assert [o["cov"] for o in outs] == [e.cov.tolist() for e in ref]
+
+
+def test_sigint_prints_the_summary_and_exits_0(track):
+    proc = subprocess.Popen(_cmd(), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=_env())
+    try:
+        assert proc.stdin is not None and proc.stdout is not None
+        for r in _rows(track)[:3]:
+            proc.stdin.write((json.dumps(r) + "\n").encode())
+            proc.stdin.flush()
+            got = json.loads(proc.stdout.readline())  # answered before the next input
+            assert got["t"] == r["t"]
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err.decode()
+    lines = out.decode().splitlines()
+    assert len(lines) == 1
+    summary = json.loads(lines[0])["summary"]
+    assert summary["end"] == "interrupted" and summary["steps"] == 3
+    assert err.decode() == ""
