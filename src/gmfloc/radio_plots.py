@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError
+from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError, check_array
 from gmfloc.filters.base import Mixture
 from gmfloc.gaussian import logsumexp, mixture_log_pdf
 from gmfloc.plots import save_figure
@@ -142,16 +142,7 @@ def cov_ellipse(mean: ArrayLike, cov: ArrayLike, nsig: float = 2.0, n: int = 101
 
 
 # --- input checks -------------------------------------------------------------------
-def _finite(name: str, value: object, shape: tuple[int, ...]) -> NDArray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ShapeError(f"{name}: expected numbers of shape {shape}, got {value!r}") from None
-    if arr.shape != shape:
-        raise ShapeError(f"{name}: expected shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ShapeError(f"{name}: contains NaN or inf")
-    return arr
+_finite = check_array  # one definition of "finite numbers of this shape" (gmfloc.errors)
 
 
 def _mapping(name: str, value: object, allow_empty: bool = False) -> Mapping:
