@@ -26,7 +26,10 @@ the references to round-off (tests check both on random input).
 
 from __future__ import annotations
 
+import functools
+import importlib.util
 import os
+from types import SimpleNamespace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,19 +47,18 @@ _CHOICE = os.environ.get("GMFLOC_KERNELS", "auto").strip().lower()
 if _CHOICE not in ("auto", "numpy", "numba"):
     raise ImportError(f"GMFLOC_KERNELS: expected auto, numpy or numba, got {_CHOICE!r}")
 
-try:
-    if _CHOICE == "numpy":
-        raise ImportError("GMFLOC_KERNELS=numpy")
+#: True when the compiled kernels are in use (numba is importable and not switched off);
+#: numba itself is imported, and the kernels loaded, on first use (importing it costs ~1.7 s)
+ENABLED = _CHOICE != "numpy" and importlib.util.find_spec("numba") is not None
+if _CHOICE == "numba" and not ENABLED:
+    raise ImportError("GMFLOC_KERNELS=numba, but numba is not installed (pip install gmfloc[fast])")
+
+
+@functools.cache
+def _compiled() -> SimpleNamespace:
+    """Import numba and define the kernels (once per process)."""
     import numba
-except ImportError:
-    if _CHOICE == "numba":
-        raise
-    numba = None
 
-#: True when the compiled kernels are in use
-ENABLED = numba is not None
-
-if ENABLED:
     _jit = numba.njit(cache=True, nogil=True, fastmath=False)
 
     @_jit
@@ -199,6 +201,14 @@ if ENABLED:
         return x_new, P_new, S
 
 
+    return SimpleNamespace(
+        congruence_stack=_congruence_stack,
+        propagate_cov=_propagate_cov,
+        cholesky_pivots=_cholesky_pivots,
+        ekf_update_scalar=_ekf_update_scalar,
+    )
+
+
 _WARM = False
 
 
@@ -218,7 +228,7 @@ def warm_up() -> None:
 
 def congruence_stack(A: NDArray, P: NDArray) -> NDArray:
     """``A_i P_i A_iᵀ`` (exactly symmetric) for ``A`` ``(N, m, n)``, ``P`` ``(N, n, n)``."""
-    return _congruence_stack(np.ascontiguousarray(A, dtype=float),
+    return _compiled().congruence_stack(np.ascontiguousarray(A, dtype=float),
                              np.ascontiguousarray(P, dtype=float))
 
 
@@ -226,7 +236,7 @@ def propagate_cov(F: NDArray, P: NDArray, G: NDArray, Q: NDArray) -> NDArray:
     """``F_i P_i F_iᵀ + G_i Q G_iᵀ`` (exactly symmetric): ``F`` ``(N, n, n)``, ``P``
     ``(N, n, n)``, ``G`` ``(N, n, q)``, ``Q`` ``(q, q)``."""
     c = np.ascontiguousarray
-    return _propagate_cov(c(F, dtype=float), c(P, dtype=float), c(G, dtype=float),
+    return _compiled().propagate_cov(c(F, dtype=float), c(P, dtype=float), c(G, dtype=float),
                           c(Q, dtype=float))
 
 
@@ -236,7 +246,7 @@ def cholesky_pivots(A: NDArray) -> NDArray:
     :func:`gmfloc.gaussian.cholesky_pivots`."""
     A = np.asarray(A, dtype=float)
     batch, n = A.shape[:-2], A.shape[-1]
-    out = _cholesky_pivots(np.ascontiguousarray(A.reshape(-1, n, n)))
+    out = _compiled().cholesky_pivots(np.ascontiguousarray(A.reshape(-1, n, n)))
     return out.reshape(batch)
 
 
@@ -245,7 +255,7 @@ def ekf_update_scalar(
 ) -> tuple[NDArray, NDArray, NDArray]:
     """:func:`gmfloc.kalman.ekf_update` for one channel: ``H`` ``(N, 1, n)``, ``ν`` ``(N, 1)``,
     ``R`` ``(1, 1)``; returns ``(x, P, S (N, 1, 1))``."""
-    xn, Pn, S = _ekf_update_scalar(
+    xn, Pn, S = _compiled().ekf_update_scalar(
         np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(P, dtype=float),
         np.ascontiguousarray(nu[:, 0], dtype=float), np.ascontiguousarray(H[:, 0, :], dtype=float),
         float(R[0, 0]),
