@@ -29,7 +29,13 @@ from numpy.typing import NDArray
 from gmfloc import kernels
 from gmfloc.gaussian import cholesky, congruence, mT, symmetrize
 
-__all__ = ["ekf_update", "gain_update", "sigma_points", "unscented_measurement"]
+__all__ = [
+    "ekf_update",
+    "gain_update",
+    "innovation_covariance",
+    "sigma_points",
+    "unscented_measurement",
+]
 
 Residual = Callable[[NDArray, NDArray], NDArray]
 
@@ -105,6 +111,16 @@ def _ekf_update_scalar_numpy(
     Ku = K[:, :, None] * u[:, None, :]
     P_new = P - Ku - np.swapaxes(Ku, 1, 2) + s[:, None, None] * (K[:, :, None] * K[:, None, :])
     return x_new, symmetrize(P_new), s[:, None, None]
+
+
+def innovation_covariance(H: NDArray, P: NDArray, R: NDArray) -> NDArray:
+    """``S = H P Hᵀ + R`` (eq. 9) for a stack: ``H`` ``(N, m, n)``, ``P`` ``(N, n, n)`` →
+    ``(N, m, m)``; one channel (``m = 1``) by vector products, not ``N`` small matmuls."""
+    if H.shape[-2] == 1:
+        h = H[:, 0, :]
+        u = np.einsum("nij,nj->ni", P, h)
+        return (np.einsum("ni,ni->n", h, u) + R[0, 0])[:, None, None]
+    return symmetrize(H @ (P @ mT(H)) + R)
 
 
 def gain_update(

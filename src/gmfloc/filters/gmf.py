@@ -54,13 +54,11 @@ from gmfloc.gaussian import (
     logsumexp,
     mi_project,
     mi_replace,
-    mT,
     propagate_cov,
     sample_gaussian,
     scaled_sample_covariance,
-    symmetrize,
 )
-from gmfloc.kalman import ekf_update
+from gmfloc.kalman import ekf_update, innovation_covariance
 from gmfloc.models.base import Model
 from gmfloc.resampling import SCHEMES, ess, normalize_log_weights, resample
 
@@ -193,6 +191,6 @@ def _branch_log_likelihood(
     ``z`` under each component ``N(x_i, P_i)`` (``weight_cov="S"``)."""
     terms = []
     for b in model.branches(x, k, context):
-        S = symmetrize(b.H @ (P @ mT(b.H)) + R)  # as in ekf_update's eq. (9)
+        S = innovation_covariance(b.H, P, R)  # eq. (9)
         terms.append(b.log_prior + log_gaussian(model.residual(z, b.zhat), S))
     return terms[0] if len(terms) == 1 else logsumexp(np.stack(terms), axis=0)
