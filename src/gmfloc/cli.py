@@ -518,6 +518,18 @@ def _demo_run(args: argparse.Namespace, argv: list[str]) -> int:
     return run_demo(args, argv)
 
 
+def _bench_arguments(p: argparse.ArgumentParser) -> None:
+    from gmfloc.cli_bench import add_bench_arguments
+
+    add_bench_arguments(p)
+
+
+def _bench_run(args: argparse.Namespace, argv: list[str]) -> int:
+    from gmfloc.cli_bench import run_bench
+
+    return run_bench(args, argv)
+
+
 SUBCOMMANDS: list[Subcommand] = [
     Subcommand(
         "demo",
@@ -536,6 +548,12 @@ SUBCOMMANDS: list[Subcommand] = [
         "Monte Carlo study of the blind tricyclist benchmark (SPEC §2)",
         _tricyclist_arguments,
         _tricyclist_run,
+    ),
+    Subcommand(
+        "bench",
+        "speed benchmark: time per filter step vs N, a floor, peers (bench speed)",
+        _bench_arguments,
+        _bench_run,
     ),
 ]
 
