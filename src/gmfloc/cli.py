@@ -431,11 +431,30 @@ def _tricyclist_run(args: argparse.Namespace, argv: list[str]) -> int:
     report["config"]["command"] = command
     _report_failures(report["failed_runs"])
     table = format_table(report)
+    return finish_study(
+        args, out, ckpt, f"{PROG} tricyclist", lambda: _write_outputs(out, report, table, command),
+        report, table, lambda: describe_runs(report) + f"; written to {out}",
+    )
+
+
+def finish_study(
+    args: argparse.Namespace,
+    out: Path,
+    ckpt: Path,
+    command_name: str,
+    write: Callable[[], object],
+    report: dict[str, Any],
+    table: str,
+    done_line: Callable[[], str],
+) -> int:
+    """Write a finished study's outputs (``write()``), drop its checkpoints, print the table
+    (or the JSON with ``--json``) and, unless ``--no-progress``, ``done_line()`` on stderr.
+    Exit status 1 if the outputs cannot be written (the checkpoints are kept for --resume)."""
     try:
-        _write_outputs(out, report, table, command)
+        write()
     except OSError as exc:
         _err(f"cannot write results to {str(out)!r}: {exc}; the runs are kept in {ckpt} "
-             f"('{PROG} tricyclist --resume {out}' writes them)")
+             f"('{command_name} --resume {out}' writes them)")
         return 1
     shutil.rmtree(ckpt, ignore_errors=True)
     if args.json:
@@ -443,7 +462,7 @@ def _tricyclist_run(args: argparse.Namespace, argv: list[str]) -> int:
     else:
         print(table)
     if not args.no_progress:
-        print(describe_runs(report) + f"; written to {out}", file=sys.stderr)
+        print(done_line(), file=sys.stderr)
     return 0
 
 

@@ -267,7 +267,6 @@ _SCENARIO_SETS = {"both": ["los", "nlos"]}
 
 def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
                 title: str) -> int:
-    import shutil
 
     from gmfloc.benchmarks.radio import (
         BENCH_MANIFEST,
@@ -384,24 +383,15 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         print(f"{cli.PROG}: scenario {f['scenario']} run {f['run']} failed (seed {f['seed']}): "
               f"{f['error']}", file=sys.stderr)
     table = format_table(report)
-    t0 = time.perf_counter()
-    try:
-        from gmfloc.benchmarks.radio_report import write_report
+    from gmfloc.benchmarks.radio_report import write_report
 
-        write_report(out, report, captures, table, command, title=title)
-    except OSError as exc:
-        cli._err(f"cannot write results to {str(out)!r}: {exc}; the runs are kept in {ckpt} "
-                 f"('{me} --resume {out}' writes them)")
-        return 1
-    shutil.rmtree(ckpt, ignore_errors=True)
-    if args.json:
-        print(json.dumps(report, indent=2, allow_nan=False))
-    else:
-        print(table)
-    if not args.no_progress:
-        print(f"study {report['config']['study_wall_s']:.1f} s, figures "
-              f"{time.perf_counter() - t0:.1f} s; written to {out}", file=sys.stderr)
-    return 0
+    t0 = time.perf_counter()
+    return cli.finish_study(
+        args, out, ckpt, me, lambda: write_report(out, report, captures, table, command,
+                                                  title=title),
+        report, table, lambda: f"study {report['config']['study_wall_s']:.1f} s, figures "
+                               f"{time.perf_counter() - t0:.1f} s; written to {out}",
+    )
 
 
 def _bench(args: argparse.Namespace, argv: list[str]) -> int:
