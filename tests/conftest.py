@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 import numpy as np
 import pytest
 
@@ -57,3 +60,14 @@ def run_filter(filt, zs, steps, mu0=MU0, cov0=P0):
         filt.update(k, zs[k])
         out.append(filt.estimate())
     return out
+
+
+def run_cli(argv) -> tuple[int, str, str]:
+    """``gmfloc.cli.main(argv)`` in this process with stdout and stderr captured:
+    ``(exit status, stdout, stderr)``; arguments are converted with ``str``."""
+    from gmfloc.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in argv])
+    return rc, out.getvalue(), err.getvalue()

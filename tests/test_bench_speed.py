@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 
 import numpy as np
 import pytest
 
+from conftest import run_cli
 from gmfloc.benchmarks import peers
 from gmfloc.benchmarks.speed import floor_time, scaling_exponent, steps_for
-from gmfloc.cli import main
 from gmfloc.filters import make_filter
 from gmfloc.kalman import ekf_update
 from gmfloc.models.radio import RadioSNR
@@ -21,11 +19,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 RESULT_KEYS = {"model", "filter", "N", "median_s", "iqr_s", "floor_s", "floor_ratio", "peak_mib"}
 
 
-def _main(argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(argv)
-    return rc, out.getvalue(), err.getvalue()
+_main = run_cli  # conftest: main(argv) with stdout/stderr captured
 
 
 @pytest.fixture(scope="module")

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import io
 import json
 import math
 import shlex
@@ -13,6 +11,7 @@ import shutil
 import numpy as np
 import pytest
 
+from conftest import run_cli
 from gmfloc.benchmarks.radio import FILTER_METRICS
 from gmfloc.cli import build_parser, main
 from gmfloc.io import COLUMNS, read_log
@@ -31,12 +30,7 @@ BENCH_KEYS = {"mean_error_m", "std_error_m", "iteration_time_s", "iteration_time
               "mean_mixtures"}
 
 
-def _main(argv):
-    """``main(argv)`` with stdout and stderr captured: ``(rc, out, err)``."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(argv)
-    return rc, out.getvalue(), err.getvalue()
+_main = run_cli  # conftest: main(argv) with stdout/stderr captured
 
 
 @pytest.fixture(scope="module")

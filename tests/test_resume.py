@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import io
 import json
 import os
 import pickle
@@ -20,7 +18,7 @@ import pytest
 
 import gmfloc.benchmarks.radio as radio
 import gmfloc.benchmarks.tricyclist as tri
-from gmfloc.cli import main
+from conftest import run_cli
 from gmfloc.errors import GmflocError
 from gmfloc.montecarlo import MANIFEST, completed_runs, run_file, run_study
 
@@ -232,11 +230,7 @@ def _strip(obj):
     return obj
 
 
-def _main(argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main([str(a) for a in argv])
-    return rc, out.getvalue(), err.getvalue()
+_main = run_cli  # conftest: main(argv) with stdout/stderr captured
 
 
 def _usage_error(argv, *needles):

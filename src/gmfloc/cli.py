@@ -320,6 +320,44 @@ def _tricyclist_arguments(p: argparse.ArgumentParser) -> None:
     p.set_defaults(_study_parser=p)
 
 
+def run_conflicts(args: argparse.Namespace, given: set[str], cfg: dict[str, Any]) -> list[str]:
+    """``--filters``, ``--particles``, ``--runs``, ``--seed`` given explicitly with ``--resume``
+    that disagree with the saved study ``cfg`` (one message each)."""
+    conflicts = []
+    if "filters" in given:
+        filters = [f.strip() for f in args.filters.split(",") if f.strip()]
+        if filters != cfg["filters"]:
+            conflicts.append(f"--filters {args.filters} (the study's: {','.join(cfg['filters'])})")
+    for flag in ("particles", "runs", "seed"):
+        if flag in given and getattr(args, flag) != cfg[flag]:
+            conflicts.append(f"--{flag} {getattr(args, flag)} (the study's: {cfg[flag]})")
+    return conflicts
+
+
+def option_out_conflicts(
+    args: argparse.Namespace,
+    given: set[str],
+    cfg: dict[str, Any],
+    out: Path,
+    resolve: Callable[[dict[str, dict[str, Any]]], dict[str, dict[str, Any]]],
+    errors: tuple[type[BaseException], ...],
+) -> list[str]:
+    """``--option`` (resolved by ``resolve``; a failure of type ``errors`` counts as a
+    conflict) and ``--out`` given with ``--resume`` that disagree with the saved study."""
+    conflicts = []
+    if "option" in given:
+        try:
+            same = _same_json(resolve(parse_filter_options(args.option)), cfg["options"])
+        except errors:
+            same = False
+        if not same:
+            conflicts.append("--option " + " --option ".join(args.option)
+                             + f" (the study's options: {json.dumps(cfg['options'])})")
+    if "out" in given and Path(args.out).resolve() != out.resolve():
+        conflicts.append(f"--out {args.out} (a resumed study writes to {out})")
+    return conflicts
+
+
 def _tricyclist_resume_config(
     args: argparse.Namespace, argv: list[str]
 ) -> tuple[Path, dict[str, Any], str]:
@@ -336,27 +374,11 @@ def _tricyclist_resume_config(
     cfg = {"filters": fp["filters"], "particles": fp["particles"], "runs": top["n_runs"],
            "seed": top["master_seed"], "options": fp["options"]}
     given = _explicit_options(args, argv)
-    conflicts = []
-    if "filters" in given:
-        filters = [f.strip() for f in args.filters.split(",") if f.strip()]
-        if filters != cfg["filters"]:
-            conflicts.append(f"--filters {args.filters} (the study's: {','.join(cfg['filters'])})")
-    for flag, key in (("particles", "particles"), ("runs", "runs"), ("seed", "seed")):
-        if flag in given and getattr(args, flag) != cfg[key]:
-            conflicts.append(f"--{flag} {getattr(args, flag)} (the study's: {cfg[key]})")
-    if "option" in given:
-        try:
-            same = _same_json(
-                validate_setup(cfg["filters"], cfg["particles"], parse_filter_options(args.option)),
-                cfg["options"],
-            )
-        except GmflocError:
-            same = False
-        if not same:
-            conflicts.append("--option " + " --option ".join(args.option)
-                             + f" (the study's options: {json.dumps(cfg['options'])})")
-    if "out" in given and Path(args.out).resolve() != out.resolve():
-        conflicts.append(f"--out {args.out} (a resumed study writes to {out})")
+    conflicts = run_conflicts(args, given, cfg)
+    conflicts += option_out_conflicts(
+        args, given, cfg, out,
+        lambda opts: validate_setup(cfg["filters"], cfg["particles"], opts), (GmflocError,),
+    )
     _refuse_conflicts(out, conflicts)
     meta = manifest.get("meta")
     command = meta.get("command") if isinstance(meta, dict) else None

@@ -294,13 +294,7 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         if "scenario" in given and scenarios != cfg["scenarios"]:
             conflicts.append(f"--scenario {args.scenario} "
                              f"(the study's: {','.join(cfg['scenarios'])})")
-        if "filters" in given and [f.strip() for f in args.filters.split(",")
-                                   if f.strip()] != cfg["filters"]:
-            conflicts.append(f"--filters {args.filters} "
-                             f"(the study's: {','.join(cfg['filters'])})")
-        for flag in ("particles", "runs", "seed"):
-            if flag in given and getattr(args, flag) != cfg[flag]:
-                conflicts.append(f"--{flag} {getattr(args, flag)} (the study's: {cfg[flag]})")
+        conflicts += cli.run_conflicts(args, given, cfg)
         if "model" in given:
             try:
                 same = cli._same_json(RadioSNR(**_load_model(args.model)[1]).to_dict(),
@@ -310,18 +304,12 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
             if not same:
                 conflicts.append(f"--model {args.model} (the study's parameters: "
                                  f"{json.dumps(cfg['model_params'])})")
-        if "option" in given:
-            try:
-                same = cli._same_json(validate_setup(
-                    cfg["filters"], cfg["particles"], cli.parse_filter_options(args.option),
-                    RadioSNR(**cfg["model_params"])), cfg["options"])
-            except (GmflocError, TypeError, cli.UsageError):
-                same = False
-            if not same:
-                conflicts.append("--option " + " --option ".join(args.option)
-                                 + f" (the study's options: {json.dumps(cfg['options'])})")
-        if "out" in given and Path(args.out).resolve() != out.resolve():
-            conflicts.append(f"--out {args.out} (a resumed study writes to {out})")
+        conflicts += cli.option_out_conflicts(
+            args, given, cfg, out,
+            lambda opts: validate_setup(cfg["filters"], cfg["particles"], opts,
+                                        RadioSNR(**cfg["model_params"])),
+            (GmflocError, TypeError, cli.UsageError),
+        )
         cli._refuse_conflicts(out, conflicts)
         scenarios, filters = cfg["scenarios"], cfg["filters"]
         particles, runs, seed = cfg["particles"], cfg["runs"], cfg["seed"]
