@@ -1,9 +1,13 @@
-"""``gmfloc radio simulate | localize | bench | track`` and ``gmfloc demo`` (SPEC §3).
+"""``gmfloc radio simulate | localize | calibrate | evaluate | bench | track``, ``gmfloc demo``.
 
 ::
 
     gmfloc radio simulate --scenario nlos --seed 1 --out run.csv
-    gmfloc radio localize run.csv --filter gmf --particles 3000 --out DIR [--json]
+    gmfloc radio localize run.csv --filter gmf --particles 3000 --out DIR [--json] \\
+        [--model FILE] [--estimate-offset] [--option KEY=VALUE]
+    gmfloc radio calibrate run.csv [--truth TRUTH.json] --out model.json
+    gmfloc radio evaluate danis-ble-tracks [--protocol loo|generic] [--estimate-offset] \\
+        [--out DIR] [--json]                                              # real data
     gmfloc radio bench --scenario both --runs 20 --particles 3000 \\
         --filters gmf,pgm-ds,pgm-du,pf --out DIR [--json]
     gmfloc radio track --filter gmf [--model FILE] < lines.jsonl     # online, JSON lines
@@ -128,6 +132,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         validate_setup,
     )
     from gmfloc.io import read_log
+    from gmfloc.models.offset import WithOffset
 
     cli = _cli()
     _positive("particles", args.particles)
@@ -145,6 +150,10 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
             if tr.n_readings == 0:
                 raise GmflocError(f"{args.log}: robot {tr.robot!r} has no readings at all")
         priors = [prior_for(log, tr, args.prior_std) for tr in tracks]
+        if args.estimate_offset:  # state (x, y, b): the source's SNR offset b (dB)
+            model = WithOffset(model)
+            std = _offset_std(args)
+            priors = [model.prior(m, P, 0.0, std) for m, P in priors]
     except GmflocError as exc:
         raise cli.UsageError(str(exc)) from None
     per: dict[str, Any] = {}
@@ -158,6 +167,8 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         res = localize_track(tr, args.filter, args.particles, rng, prior, model,
                              opts[args.filter])
         per[tr.robot] = {"filter": args.filter, **summarize_localization(res)}
+        if res["offset"] is not None:
+            per[tr.robot]["final_offset_db"] = float(res["offset"][-1])
         err = res["error"]
         for k in range(len(tr)):
             c = res["cov"][k]
@@ -186,6 +197,122 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
             print(f"{r}: {args.filter} N={args.particles}, {s['steps']} steps, mean error {e}, "
                   f"final error {fe}, {1e3 * s['iteration_time_s']:.3f} ms/iteration, "
                   f"final estimate ({s['final_estimate'][0]:.2f}, {s['final_estimate'][1]:.2f})")
+    return 0
+
+
+def _offset_std(args: argparse.Namespace) -> float:
+    """``--offset-std``, else the model file's ``calibration.offset_std_db``, else 10 dB."""
+    from gmfloc.models.offset import DEFAULT_OFFSET_STD
+
+    if args.offset_std is not None:
+        if not (math.isfinite(args.offset_std) and args.offset_std > 0):
+            raise _cli().UsageError(f"--offset-std: expected a positive number of dB, got "
+                                    f"{args.offset_std}")
+        return float(args.offset_std)
+    if args.model is not None:
+        doc = json.loads(Path(args.model).read_text(encoding="utf-8"))  # read by _load_model
+        cal = doc.get("calibration") if isinstance(doc, dict) else None
+        std = cal.get("offset_std_db") if isinstance(cal, dict) else None
+        if isinstance(std, int | float) and math.isfinite(std) and std > 0:
+            return max(float(std), 3.0)
+    return DEFAULT_OFFSET_STD
+
+
+# --- calibrate -------------------------------------------------------------------
+def _calibrate(args: argparse.Namespace, argv: list[str]) -> int:
+    from gmfloc.calibrate import calibrate_log
+    from gmfloc.io import read_log
+
+    cli = _cli()
+    out = Path(args.out)
+    cli._check_out_dir(out.parent if str(out.parent) else Path("."))
+    try:
+        log = read_log(args.log, truth=args.truth)
+        robots = None if not args.robot else list(dict.fromkeys(
+            r.strip() for r in args.robot.split(",") if r.strip()))
+        for r in robots or []:
+            log.track(r)  # an unknown robot is an error, not an empty fit
+        doc = calibrate_log(log, robots, per_source_offset=args.per_source_offset)
+    except GmflocError as exc:
+        raise cli.UsageError(f"{args.log}: {exc}") from None
+    doc["calibration"]["log"] = str(args.log)
+    doc["calibration"]["command"] = cli._command_line(argv)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        cli._write_text(out, json.dumps(doc, indent=2) + "\n")
+    except OSError as exc:
+        cli._err(f"cannot write {str(out)!r}: {exc}")
+        return 1
+    if args.json:
+        print(json.dumps(doc, indent=2))
+        return 0
+    m, c = doc["model"], doc["calibration"]
+    print(f"{args.log}: {c['n_readings']} readings of {c['n_sources']} source(s), "
+          f"{c['distance_range_m'][0]:.1f}–{c['distance_range_m'][1]:.1f} m; {c['method']}")
+    print(f"  LOS  z = {m['p1_los']:.2f} log10 d + {m['p2_los']:.2f}  "
+          f"(σ {c['sigma_los_db']:.1f} dB, {100 * c['los_fraction']:.0f} % of readings)")
+    print(f"  NLOS z = {m['p1_nlos']:.2f} log10 d + {m['p2_nlos']:.2f}  "
+          f"(σ {c['sigma_nlos_db']:.1f} dB)")
+    print(f"  d_th {m['d_th']:.1f} m, R {m['R_min']:.1f}…{m['R_max']:.1f} dB² for readings "
+          f"{m['z_hi']:.1f}…{m['z_lo']:.1f} dB"
+          + (f", offset spread {c['offset_std_db']:.1f} dB" if "offset_std_db" in c else ""))
+    print(f"written {out} (use it with --model {out})")
+    return 0
+
+
+# --- evaluate --------------------------------------------------------------------
+def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
+    from gmfloc.benchmarks.real import evaluate_dataset, format_table
+    from gmfloc.datasets import load_dataset
+
+    cli = _cli()
+    _positive("particles", args.particles)
+    out = None if args.out is None else Path(args.out)
+    if out is not None:
+        cli._check_out_dir(out)
+    filters = [f.strip() for f in args.filters.split(",") if f.strip()]
+    sources = None if not args.sources else [s.strip() for s in args.sources.split(",")
+                                              if s.strip()]
+    options = cli.parse_filter_options(args.option)
+    progress = None
+    if not (args.json or args.no_progress):
+        def progress(sid: str) -> None:
+            print(f"  {sid} …", file=sys.stderr, flush=True)
+    try:
+        ds = load_dataset(args.dataset, root=args.data_root)
+        report = evaluate_dataset(
+            ds, filters, args.particles, seed=args.seed, protocol=args.protocol,
+            estimate_offset=args.estimate_offset, options=options, sources=sources,
+            keep_tracks=out is not None and not args.no_figures, progress=progress)
+    except GmflocError as exc:
+        raise cli.UsageError(str(exc)) from None
+    tracks = report.pop("tracks", None)
+    report["command"] = cli._command_line(argv)
+    text = json.dumps(report, indent=2) + "\n"
+    if out is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            cli._write_text(out / "results.json", text)
+            cli._write_text(out / "table.md", format_table(report) + "\n")
+            if tracks is not None:
+                from gmfloc.real_plots import plot_dataset
+
+                plot_dataset({**report, "tracks": tracks}, ds, out)
+        except OSError as exc:
+            cli._err(f"cannot write results to {str(out)!r}: {exc}")
+            return 1
+    if args.json:
+        print(text, end="")
+        return 0
+    print(f"{ds.name}: protocol {args.protocol}"
+          f"{' + estimated offset' if args.estimate_offset else ''}, N={args.particles}, "
+          f"{len(report['sources'])} sources, {report['elapsed_s']:.1f} s"
+          + (f"; dropped readings: {report['dropped']}" if report["dropped"] else ""))
+    print("time-averaged position error (m); batch-ls is an oracle-ish batch fit, not a filter")
+    print(format_table(report))
+    if out is not None:
+        figs = "" if tracks is None else ", map.png, error_vs_time.png, errors.png"
+        print(f"written {out}/results.json, table.md{figs}")
     return 0
 
 
@@ -437,9 +564,44 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     loc.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
     loc.add_argument("--prior-std", type=float, default=30.0,
                      help="prior std (m) around the first position when the log has no prior")
+    _offset_arguments(loc)
     loc.add_argument("--out", required=True, help="output directory")
     loc.add_argument("--json", action="store_true", help="print the JSON summary")
     loc.set_defaults(_radio=_localize)
+    cal = sub.add_parser("calibrate", help="fit the radio model to a log with known sources")
+    cal.add_argument("log", help="CSV log t,robot,x,y,snr")
+    cal.add_argument("--truth", default=None, help="JSON truth file (default: the side file)")
+    cal.add_argument("--robot", default=None, help="comma-separated robot ids (default: all)")
+    cal.add_argument("--per-source-offset", action="store_true",
+                     help="shift each source's readings by its own intercept first (a model "
+                          "of an average radio, for --estimate-offset)")
+    cal.add_argument("--out", default="model.json",
+                     help="the model file to write (default: %(default)s)")
+    cal.add_argument("--json", action="store_true", help="print the model file")
+    cal.set_defaults(_radio=_calibrate)
+    ev = sub.add_parser("evaluate", help="every filter on a real data set, leave-one-out")
+    ev.add_argument("dataset", help="kolakowski-ble-flat, danis-ble-tracks or powder-frs-walking")
+    ev.add_argument("--data-root", default=None,
+                    help="folder of the data sets (default: $GMFLOC_REAL_DATA or "
+                         "../shared/data/real)")
+    ev.add_argument("--filters", default="gmf,pf,pgm-ds,pgm-du",
+                    help="comma-separated filters (default: %(default)s)")
+    ev.add_argument("--particles", type=int, default=3000, help="N (default: %(default)s)")
+    ev.add_argument("--seed", type=cli._nonneg_int, default=1)
+    ev.add_argument("--protocol", choices=("loo", "generic"), default="loo",
+                    help="loo: calibrate on the other sources; generic: no calibration "
+                         "(needs --estimate-offset) (default: %(default)s)")
+    ev.add_argument("--estimate-offset", action="store_true",
+                    help="estimate each source's SNR offset online (state x, y, b)")
+    ev.add_argument("--sources", default=None, help="comma-separated source ids (default: all)")
+    ev.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
+                    help="a filter option (repeatable)")
+    ev.add_argument("--out", default=None,
+                    help="output directory: results.json, table.md and figures")
+    ev.add_argument("--no-figures", action="store_true", help="no figures in --out")
+    ev.add_argument("--json", action="store_true", help="print the JSON report")
+    ev.add_argument("--no-progress", action="store_true", help="no progress lines")
+    ev.set_defaults(_radio=_evaluate)
     b = sub.add_parser("bench", help="the paper's Tables III/IV on simulated scenarios")
     b.add_argument("--scenario", default="both", help="los, nlos, both, or a scenario file")
     _common_study_arguments(b, runs=20, out=None)
@@ -458,10 +620,18 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     tr.set_defaults(_radio=_track)
 
 
+def _offset_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--estimate-offset", action="store_true",
+                   help="estimate the source's SNR offset online (state x, y, b)")
+    p.add_argument("--offset-std", type=float, default=None,
+                   help="prior std (dB) of the offset (default: the model file's "
+                        "calibration.offset_std_db, else 10)")
+
+
 def run_radio(args: argparse.Namespace, argv: list[str]) -> int:
     if getattr(args, "_radio", None) is None:
         raise _cli().UsageError(
-            "radio: expected an action: simulate, localize, bench or track"
+            "radio: expected an action: simulate, localize, calibrate, evaluate, bench or track"
         )
     return args._radio(args, argv)
 

@@ -79,6 +79,7 @@ from gmfloc.errors import GmflocError
 from gmfloc.filters.base import FILTERS, Mixture, make_filter
 from gmfloc.gaussian import cholesky, sample_gaussian
 from gmfloc.io import RadioLog, Track
+from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.montecarlo import claim_manifest, default_workers, run_study
 
@@ -203,15 +204,19 @@ def localize_track(
     n_particles: int,
     rng: np.random.Generator | None,
     prior: tuple[NDArray, NDArray],
-    model: RadioSNR | None = None,
+    model: RadioSNR | WithOffset | None = None,
     options: Mapping[str, Any] | None = None,
     capture_steps: Sequence[int] = (),
 ) -> dict[str, Any]:
     """Run one filter over one robot's track (see the module docstring).
 
+    ``model`` may be a :class:`~gmfloc.models.offset.WithOffset` radio model (the
+    prior then has 3 entries: position and SNR offset).
+
     Returns ``{"mean" (K, 2), "cov" (K, 2, 2), "error" (K,) or None,
     "n_components" (K,), "iter_s" (K,), "measured" (K,) bool, "beliefs"
-    {step: Mixture}}`` for the 1-based steps in ``capture_steps``.
+    {step: Mixture}, "offset" (K,) dB or None}`` — ``beliefs`` for the 1-based
+    steps in ``capture_steps``, ``offset`` the offset estimate with ``WithOffset``.
     """
     model = model or RadioSNR()
     stochastic = FILTERS[filter_name].stochastic if filter_name in FILTERS else True
@@ -234,6 +239,7 @@ def localize_track(
     measured = np.isfinite(track.snr)
     capture = set(int(s) for s in capture_steps)
     beliefs: dict[int, Mixture] = {}
+    offset = np.empty(K) if isinstance(model, WithOffset) else None  # state (x, y, b)
     filt.initialize(*prior)
     kernels.warm_up()  # not part of any iteration's time
     clock = time.perf_counter
@@ -245,7 +251,9 @@ def localize_track(
             filt.update(k, z, context=track.xy[k - 1])
         m, P = filt.estimate()
         iter_s[k - 1] = clock() - t0
-        mean[k - 1], cov[k - 1] = m, P
+        mean[k - 1], cov[k - 1] = m[:2], P[:2, :2]  # the position (state may add an offset)
+        if offset is not None:
+            offset[k - 1] = m[2]
         ncomp[k - 1] = filt.n_components
         if k in capture:
             beliefs[k] = _copy_belief(filt.belief)
@@ -260,6 +268,7 @@ def localize_track(
         "iter_s": iter_s,
         "measured": measured,
         "beliefs": beliefs,
+        "offset": offset,
     }
 
 

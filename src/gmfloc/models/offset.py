@@ -1,0 +1,155 @@
+"""Unknown transmit power: a model's state augmented with a measurement offset.
+
+A hidden radio's reference power is unknown in practice, so the intercept of
+its path-loss line (the radio model's ``p2``) is too. :class:`WithOffset`
+wraps any model with one measurement channel and appends the *offset* ``b``
+(dB) to its state, ``x' = (x, b)`` (n + 1), as a slowly varying random walk:
+
+    x_k = f(x_{k−1}, w_k),      b_k = b_{k−1} + u_k,   u_k ~ N(0, q_offset)
+
+    ẑ'_β(x, b) = ẑ_β(x) + b     for every likelihood branch β,
+    H'_β       = [H_β, 1],
+
+so ``p(z | x, b) = Σ_β π_β(x) N(z; ẑ_β(x) + b, R)``. The base model is not
+touched: every filter runs on the wrapper as on any model, the offset is
+estimated with the position, and the estimates' first ``n`` entries are the
+base state. ``b`` is a shift of the whole line (every branch by the same
+amount), i.e. of ``p2``; a different slope is not modelled (calibrate it).
+
+:meth:`WithOffset.prior` extends a base prior ``N(m, P)`` with
+``b ~ N(b0, offset_std²)``, independent of ``x``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gmfloc.errors import GmflocError
+from gmfloc.gaussian import log_gaussian
+from gmfloc.models.base import Branch, Model
+
+__all__ = ["DEFAULT_OFFSET_Q", "DEFAULT_OFFSET_STD", "WithOffset"]
+
+#: default random-walk variance of the offset per step (dB²): slowly varying
+DEFAULT_OFFSET_Q = 0.01
+#: default prior standard deviation of the offset (dB)
+DEFAULT_OFFSET_STD = 10.0
+
+
+def _block(A: NDArray, N: int | None, corner: float) -> NDArray:
+    """``[[A, 0], [0, corner]]`` for a shared (n, r) or per-row (N, n, r) matrix ``A``."""
+    A = np.asarray(A, dtype=float)
+    if A.ndim == 2:
+        out = np.zeros((A.shape[0] + 1, A.shape[1] + 1))
+        out[:-1, :-1] = A
+        out[-1, -1] = corner
+        return out
+    out = np.zeros((A.shape[0], A.shape[1] + 1, A.shape[2] + 1))
+    out[:, :-1, :-1] = A
+    out[:, -1, -1] = corner
+    return out
+
+
+def _append_ones(H: NDArray) -> NDArray:
+    """``[H, 1]``: a Jacobian (N, m, n) with ``∂ẑ/∂b = 1`` appended (N, m, n + 1)."""
+    return np.concatenate([H, np.ones((*H.shape[:2], 1))], axis=2)
+
+
+class WithOffset(Model):
+    """``base`` with its measurement offset ``b`` (dB) appended to the state (module
+    docstring). ``q_offset`` (dB² per step) is the offset's random-walk variance."""
+
+    def __init__(self, base: Model, q_offset: float = DEFAULT_OFFSET_Q) -> None:
+        if not isinstance(base, Model):
+            raise GmflocError(f"base: expected a gmfloc Model, got {base!r}")
+        if isinstance(base, WithOffset):
+            raise GmflocError("base: already has an offset state")
+        if base.m != 1:
+            raise GmflocError(f"base: expected one measurement channel, got m = {base.m}")
+        if isinstance(q_offset, bool) or not (
+            isinstance(q_offset, (int, float)) and math.isfinite(q_offset) and q_offset > 0
+        ):
+            raise GmflocError(f"q_offset: expected a positive number (dB²), got {q_offset!r}")
+        self.base = base
+        self.q_offset = float(q_offset)
+        self.n = base.n + 1
+        self.q = base.q + 1
+        self.m = 1
+
+    def __repr__(self) -> str:
+        return f"WithOffset({self.base!r}, q_offset={self.q_offset!r})"
+
+    def prior(
+        self, mean: ArrayLike, cov: ArrayLike, offset: float = 0.0,
+        offset_std: float = DEFAULT_OFFSET_STD,
+    ) -> tuple[NDArray, NDArray]:
+        """The base prior ``(mean (n,), cov (n, n))`` extended with ``b ~ N(offset,
+        offset_std²)``: ``(n + 1,)``, ``(n + 1, n + 1)``."""
+        if not (math.isfinite(offset) and math.isfinite(offset_std) and offset_std > 0):
+            raise GmflocError(
+                f"offset prior: expected a finite mean and a positive std (dB), got "
+                f"{offset!r}, {offset_std!r}"
+            )
+        mean = np.asarray(mean, dtype=float).reshape(-1)
+        cov = np.asarray(cov, dtype=float)
+        n0 = self.base.n
+        if mean.shape != (n0,) or cov.shape != (n0, n0):
+            raise GmflocError(
+                f"prior: expected mean ({n0},) and cov ({n0}, {n0}), got {mean.shape}, {cov.shape}"
+            )
+        return np.append(mean, offset), _block(cov, None, offset_std**2)
+
+    # --- dynamics --------------------------------------------------------------
+    def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
+        n0, q0 = self.base.n, self.base.q
+        xb = self.base.f(x[:, :n0], k, None if w is None else w[:, :q0])
+        b = x[:, n0:] if w is None else x[:, n0:] + w[:, q0:]
+        return np.concatenate([xb, b], axis=1)
+
+    def F(self, x: NDArray, k: int) -> NDArray:
+        return _block(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
+
+    def Gamma(self, x: NDArray, k: int) -> NDArray:
+        return _block(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
+
+    def Q(self, k: int) -> NDArray:
+        return _block(self.base.Q(k), None, self.q_offset)
+
+    # --- measurement -----------------------------------------------------------
+    def channels(self, k: int, context: object = None) -> NDArray:
+        return self.base.channels(k, context)
+
+    def h(self, x: NDArray, k: int, context: object = None) -> NDArray:
+        return self.base.h(x[:, : self.base.n], k, context) + x[:, self.base.n :]
+
+    def H(self, x: NDArray, k: int, context: object = None) -> NDArray:
+        return _append_ones(self.base.H(x[:, : self.base.n], k, context))
+
+    def R(self, k: int, z: NDArray, context: object = None) -> NDArray:
+        return self.base.R(k, z, context)
+
+    def residual(self, z: NDArray, zhat: NDArray) -> NDArray:
+        return self.base.residual(z, zhat)
+
+    def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
+        """The base branches, each shifted by ``b`` and with ``∂ẑ/∂b = 1`` appended."""
+        n0 = self.base.n
+        b = x[:, n0:]
+        out = []
+        for br in self.base.branches(x[:, :n0], k, context):
+            out.append(Branch(br.log_prior, br.zhat + b, _append_ones(br.H)))
+        return out
+
+    def log_likelihood(
+        self, z: NDArray, x: NDArray, k: int, context: object = None
+    ) -> NDArray:
+        """``log Σ_β π_β N(z; ẑ_β + b, R)`` (N,) by log-sum-exp over the branches."""
+        R = self.R(k, z, context)
+        terms = [
+            br.log_prior + log_gaussian(self.residual(z, br.zhat), R)
+            for br in self.branches(x, k, context)
+        ]
+        return np.logaddexp.reduce(np.stack(terms), axis=0)

@@ -1,0 +1,219 @@
+"""Calibration from logs, the references and the leave-one-out evaluation on real data
+(issue 5): numbers on synthetic data with a known answer, then the real data sets."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from gmfloc.benchmarks.real import (
+    METHODS,
+    baseline_strongest,
+    batch_ls,
+    evaluate_dataset,
+    format_table,
+    track_prior,
+)
+from gmfloc.calibrate import (
+    calibrate_log,
+    fit_noise_levels,
+    source_distances,
+    source_offsets,
+)
+from gmfloc.datasets import load_dataset
+from gmfloc.errors import GmflocError
+from gmfloc.io import RadioLog, Track, write_log
+from gmfloc.models import RadioSNR
+
+SOURCES = {"s1": [10.0, 5.0], "s2": [-8.0, 12.0], "s3": [3.0, -9.0]}
+SHIFT = {"s1": 0.0, "s2": -6.0, "s3": 4.0}  # each radio's own power (dB)
+
+
+def synthetic_log(seed: int = 0, K: int = 400) -> RadioLog:
+    """Three sources of one model, each 'heard' along its own random tour, each with
+    its own power shift; readings from the model itself (known answer)."""
+    rng = np.random.default_rng(seed)
+    model = RadioSNR(R_min=9.0, R_max=9.0)
+    t, robot, xy, snr = [], [], [], []
+    for sid, s in SOURCES.items():
+        ang = np.linspace(0, 4 * np.pi, K) + rng.uniform(0, 6)
+        p = np.column_stack([15 * np.cos(ang) + rng.normal(0, 2, K),
+                             15 * np.sin(0.7 * ang) + rng.normal(0, 2, K)])
+        z = model.simulate_readings(s, p, rng) + SHIFT[sid]
+        t.append(np.arange(K, dtype=float))
+        robot += [f"r{sid}"] * K
+        xy.append(p)
+        snr.append(z)
+    return RadioLog(np.concatenate(t), np.array(robot), np.concatenate(xy),
+                    np.concatenate(snr), {"sources": SOURCES,
+                                          "assignment": {f"r{s}": s for s in SOURCES}})
+
+
+def test_source_offsets_recover_each_radios_power():
+    log = synthetic_log()
+    d, z, src = source_distances(log)
+    assert set(src) == set(SOURCES) and len(z) == len(d) == 3 * 400
+    shifts = source_offsets(d, z, src)
+    truth = np.array([SHIFT[s] for s in sorted(SHIFT)])
+    got = np.array([shifts[s] for s in sorted(SHIFT)])
+    np.testing.assert_allclose(got, truth - truth.mean(), atol=1.0)
+
+
+def test_calibrate_log_with_per_source_offsets_explains_the_data():
+    """The fit is judged by what the filters use: the likelihood of the readings
+    (each shifted by its source's offset) is close to the true model's, d_th is found."""
+    log = synthetic_log(1)
+    cal = calibrate_log(log, per_source_offset=True)
+    m, c = cal["model"], cal["calibration"]
+    assert c["offset_std_db"] == pytest.approx(np.std(list(SHIFT.values())), abs=1.0)
+    assert m["d_th"] == pytest.approx(15.5, abs=2.0)
+    assert 1.0 <= m["R_min"] <= m["R_max"] and m["z_lo"] < m["z_hi"]
+    assert c["n_readings"] == 1200 and c["n_sources"] == 3
+    d, z, src = source_distances(log)
+    z = z - np.array([c["source_offsets_db"][s] for s in src])
+    mean_shift = float(np.mean(list(SHIFT.values())))
+    truth = RadioSNR(R_min=9.0, R_max=9.0, p2_los=RadioSNR().p2_los + mean_shift,
+                     p2_nlos=RadioSNR().p2_nlos + mean_shift)
+    x = np.column_stack([d, np.zeros_like(d)])
+
+    def mean_loglik(model):
+        return np.mean([model.log_likelihood(z[i:i + 1], x[i:i + 1], 0, np.zeros(2))[0]
+                        for i in range(len(z))])
+
+    assert mean_loglik(RadioSNR(**m)) > mean_loglik(truth) - 0.5  # nats per reading
+    off = RadioSNR(R_min=9.0, R_max=9.0, p2_los=truth.p2_los + 10, p2_nlos=truth.p2_nlos + 10)
+    assert mean_loglik(off) < mean_loglik(truth) - 1.0  # the measure tells a 10 dB error
+
+
+def test_noise_levels_are_the_residual_spread_of_strong_and_weak_readings():
+    rng = np.random.default_rng(3)
+    d = rng.uniform(1, 40, 4000)
+    params = {"p1_los": -20.0, "p2_los": 60.0, "p1_nlos": -20.0, "p2_nlos": 60.0}
+    clean = -20.0 * np.log10(d) + 60.0
+    sd = np.where(clean > 40, 2.0, 6.0)  # strong readings are precise
+    z = clean + sd * rng.standard_normal(4000)
+    lv = fit_noise_levels(d, z, params)
+    lo, hi = np.percentile(z, [10, 90])
+    r2 = (z - clean) ** 2  # both lines alike: the residual is exact
+    assert (lv["z_lo"], lv["z_hi"]) == pytest.approx((lo, hi))
+    assert lv["R_min"] == pytest.approx(r2[z >= hi].mean(), rel=1e-9)
+    assert lv["R_max"] == pytest.approx(r2[z <= lo].mean(), rel=1e-9)
+    assert lv["R_min"] < lv["R_max"]
+    with pytest.raises(GmflocError, match="need ≥ 10"):
+        fit_noise_levels(d[:5], z[:5], params)
+
+
+def test_calibrate_without_truth_is_an_error():
+    log = synthetic_log()
+    bare = RadioLog(log.t, log.robot, log.xy, log.snr, {})
+    with pytest.raises(GmflocError, match="true source positions"):
+        calibrate_log(bare)
+
+
+def test_baseline_strongest_is_the_position_of_the_running_maximum():
+    xy = np.arange(12, dtype=float).reshape(6, 2)
+    snr = np.array([np.nan, 3.0, 1.0, 5.0, 5.0, np.nan])
+    est = baseline_strongest(Track("r", np.arange(6.0), xy, snr), np.array([-1.0, -1.0]))
+    np.testing.assert_array_equal(est, [[-1, -1], [2, 3], [2, 3], [6, 7], [6, 7], [6, 7]])
+
+
+def test_batch_ls_recovers_a_noise_free_source():
+    rng = np.random.default_rng(4)
+    p = rng.uniform(-20, 20, (300, 2))
+    s = np.array([6.0, -4.0])
+    z = -27.0 * np.log10(np.linalg.norm(p - s, axis=1)) + 40.0
+    fit = batch_ls(p, z)
+    np.testing.assert_allclose(fit["position"], s, atol=1e-3)
+    assert fit["p1"] == pytest.approx(-27.0, abs=1e-3) and fit["rms_db"] < 1e-3
+
+
+def test_track_prior_uses_the_track_only():
+    tr = Track("r", np.arange(3.0), np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 8.0]]),
+               np.array([1.0, 2.0, 3.0]), np.array([100.0, 100.0]))
+    mean, cov = track_prior(tr)
+    np.testing.assert_array_equal(mean, [3.0, 4.0])
+    np.testing.assert_array_equal(cov, 25.0 * np.eye(2))
+
+
+@pytest.fixture(scope="module")
+def danis_report():
+    ds = load_dataset("danis-ble-tracks")
+    return evaluate_dataset(ds, ["gmf", "pf"], 300, seed=3, estimate_offset=True,
+                            sources=["sensor10", "sensor20", "sensor21"])
+
+
+def test_evaluate_report_has_the_issue_keys(danis_report):
+    r = danis_report
+    assert r["dataset"] == "danis-ble-tracks"
+    assert list(r["sources"]) == ["sensor10", "sensor20", "sensor21"]
+    for res in r["sources"].values():
+        assert set(res) == {"gmf", "pf", "baseline-strongest", "batch-ls"}
+        for v in res.values():
+            assert set(v) == {"mean_error_m", "final_error_m"}
+            assert 0 <= v["mean_error_m"] < 30
+    assert set(r["summary"]) <= set(METHODS)
+    # leave-one-out: the model of a source was calibrated on the others only
+    for sid, info in r["models"].items():
+        assert sid not in info["calibrated_on"] and len(info["calibrated_on"]) == 11
+    json.dumps(r)  # JSON-able
+    assert "| **mean** |" in format_table(r)
+
+
+def test_evaluate_is_reproducible_and_seeded(danis_report):
+    ds = load_dataset("danis-ble-tracks")
+    again = evaluate_dataset(ds, ["gmf", "pf"], 300, seed=3, estimate_offset=True,
+                             sources=["sensor20"])
+    assert again["sources"]["sensor20"] == danis_report["sources"]["sensor20"]
+
+
+def test_evaluate_bad_input():
+    ds = load_dataset("danis-ble-tracks")
+    with pytest.raises(GmflocError, match="unknown"):
+        evaluate_dataset(ds, ["gmf"], 100, sources=["nope"])
+    with pytest.raises(GmflocError, match="estimate_offset"):
+        evaluate_dataset(ds, ["gmf"], 100, protocol="generic")
+    with pytest.raises(GmflocError, match="protocol"):
+        evaluate_dataset(ds, ["gmf"], 100, protocol="cheat")
+    with pytest.raises(GmflocError, match="runs"):
+        evaluate_dataset(ds, ["gmf"], 100, runs=["nope"])
+    with pytest.raises(GmflocError, match="filter"):
+        evaluate_dataset(ds, ["kalman9"], 100)
+
+
+def test_cli_calibrate_then_localize_with_the_model_and_offset(tmp_path):
+    log = synthetic_log(5, K=150)
+    write_log(tmp_path / "run.csv", log)
+    rc, out, err = run_cli(["radio", "calibrate", str(tmp_path / "run.csv"),
+                            "--per-source-offset", "--out", str(tmp_path / "m.json")])
+    assert rc == 0, err
+    assert "written" in out and "offset spread" in out
+    doc = json.loads((tmp_path / "m.json").read_text())
+    assert set(doc) == {"model", "calibration"}
+    rc, out, err = run_cli(["radio", "localize", str(tmp_path / "run.csv"), "--model",
+                            str(tmp_path / "m.json"), "--estimate-offset", "--particles",
+                            "300", "--robot", "rs2", "--out", str(tmp_path / "loc"), "--json",
+                            "--option", "resample=ess"])
+    assert rc == 0, err
+    summary = json.loads(out)
+    assert summary["mean_error_m"] is not None and "final_offset_db" in summary
+    rc, out, err = run_cli(["radio", "calibrate", str(tmp_path / "run.csv"), "--robot", "zz",
+                            "--out", str(tmp_path / "x.json")])
+    assert rc == 2 and "zz" in err and not (tmp_path / "x.json").exists()
+
+
+def test_cli_evaluate_json_and_errors(tmp_path):
+    rc, out, err = run_cli(["radio", "evaluate", "danis-ble-tracks", "--filters", "gmf",
+                            "--particles", "200", "--sources", "sensor10", "--json",
+                            "--estimate-offset"])
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["dataset"] == "danis-ble-tracks"
+    assert set(doc["sources"]["sensor10"]) == {"gmf", "baseline-strongest", "batch-ls"}
+    assert doc["summary"]["gmf"]["mean_error_m"] > 0
+    rc, out, err = run_cli(["radio", "evaluate", "no-such-data"])
+    assert rc == 2 and "no-such-data" in err
+    rc, out, err = run_cli(["radio", "evaluate", "danis-ble-tracks", "--protocol", "generic"])
+    assert rc == 2 and "estimate-offset" in err
