@@ -273,6 +273,7 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
     filters = [f.strip() for f in args.filters.split(",") if f.strip()]
     sources = None if not args.sources else [s.strip() for s in args.sources.split(",")
                                               if s.strip()]
+    runs = None if not args.runs else [r.strip() for r in args.runs.split(",") if r.strip()]
     options = cli.parse_filter_options(args.option)
     progress = None
     if not (args.json or args.no_progress):
@@ -282,7 +283,7 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
         ds = load_dataset(args.dataset, root=args.data_root)
         report = evaluate_dataset(
             ds, filters, args.particles, seed=args.seed, protocol=args.protocol,
-            estimate_offset=args.estimate_offset, options=options, sources=sources,
+            estimate_offset=args.estimate_offset, options=options, sources=sources, runs=runs,
             keep_tracks=out is not None and not args.no_figures, progress=progress)
     except GmflocError as exc:
         raise cli.UsageError(str(exc)) from None
@@ -594,6 +595,8 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     ev.add_argument("--estimate-offset", action="store_true",
                     help="estimate each source's SNR offset online (state x, y, b)")
     ev.add_argument("--sources", default=None, help="comma-separated source ids (default: all)")
+    ev.add_argument("--runs", default=None,
+                    help="comma-separated test runs (default: the data set's test runs)")
     ev.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
                     help="a filter option (repeatable)")
     ev.add_argument("--out", default=None,

@@ -2,6 +2,7 @@
 
 from gmfloc.models.base import Branch, Model, check_model, wrap_angle
 from gmfloc.models.linear import LinearGaussian
+from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.models.tricyclist import Tricyclist
 
@@ -11,6 +12,7 @@ __all__ = [
     "Model",
     "RadioSNR",
     "Tricyclist",
+    "WithOffset",
     "check_model",
     "wrap_angle",
 ]
