@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -296,3 +297,20 @@ def test_missing_rosbags_names_the_extra(tmp_path, monkeypatch):
     monkeypatch.setattr(builtins, "__import__", fake_import)
     with pytest.raises(GmflocError, match=r"pip install 'gmfloc\[ros\]'"):
         read_bag(tmp_path / "x.bag", pose_topic="/odom", signal_topic="/rssi")
+
+
+def test_cli_localize_reads_a_bag_and_names_bad_topics(tmp_path):
+    from conftest import run_cli
+
+    bag = write_bag(_bag_path(tmp_path, 2), ros=2)
+    rc, out, err = run_cli(["radio", "localize", str(bag), "--pose-topic", "/odom",
+                            "--signal-topic", "/rssi", "--particles", "100", "--prior-std",
+                            "5", "--out", str(tmp_path / "loc"), "--json"])
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["steps"] == 4 and doc["readings"] == 4 and doc["mean_error_m"] is None
+    rc, out, err = run_cli(["radio", "localize", str(bag), "--pose-topic", "/nope",
+                            "--signal-topic", "/rssi", "--out", str(tmp_path / "x")])
+    assert rc == 2 and "/nope" in err and "/odom" in err  # names the topic and lists others
+    rc, out, err = run_cli(["radio", "localize", str(bag), "--out", str(tmp_path / "y")])
+    assert rc == 2 and "--pose-topic" in err

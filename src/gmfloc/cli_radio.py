@@ -74,6 +74,36 @@ def _load_model(path: str | None):
     return model, params
 
 
+def _is_bag(path: str) -> bool:
+    p = Path(path)
+    return p.suffix.lower() in (".bag", ".mcap", ".db3") or p.is_dir()
+
+
+def _read_log(args: argparse.Namespace):
+    """The log of ``args.log``: a CSV log, or a ROS bag read with ``--pose-topic`` /
+    ``--signal-topic`` / ``--signal-field`` (raises GmflocError)."""
+    from gmfloc.io import read_log
+
+    if args.pose_topic is None and args.signal_topic is None and not _is_bag(args.log):
+        return read_log(args.log, truth=args.truth)
+    if args.pose_topic is None or args.signal_topic is None:
+        raise GmflocError(f"{args.log}: a ROS bag needs --pose-topic and --signal-topic")
+    from gmfloc.rosbag import read_bag
+
+    return read_bag(args.log, pose_topic=args.pose_topic, signal_topic=args.signal_topic,
+                    signal_field=args.signal_field, truth=args.truth)
+
+
+def _log_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", help="CSV log t,robot,x,y,snr, or a ROS 1/2 bag (with the topics)")
+    p.add_argument("--truth", default=None, help="JSON truth file (default: the side file)")
+    p.add_argument("--pose-topic", default=None,
+                   help="bag: nav_msgs/Odometry or geometry_msgs/PoseStamped topic")
+    p.add_argument("--signal-topic", default=None, help="bag: the signal topic")
+    p.add_argument("--signal-field", default="data",
+                   help="bag: dotted numeric field of the signal message (default: %(default)s)")
+
+
 # --- simulate --------------------------------------------------------------------
 def _simulate(args: argparse.Namespace, argv: list[str]) -> int:
     import numpy as np
@@ -131,7 +161,6 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         summarize_localization,
         validate_setup,
     )
-    from gmfloc.io import read_log
     from gmfloc.models.offset import WithOffset
 
     cli = _cli()
@@ -142,7 +171,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     options = _localize_options(args.option, args.filter)
     try:
         opts = validate_setup([args.filter], args.particles, {args.filter: options}, model)
-        log = read_log(args.log, truth=args.truth)
+        log = _read_log(args)
         robots = log.robots() if not args.robot else list(dict.fromkeys(
             r.strip() for r in args.robot.split(",") if r.strip()))
         tracks = [log.track(r) for r in robots]
@@ -221,13 +250,12 @@ def _offset_std(args: argparse.Namespace) -> float:
 # --- calibrate -------------------------------------------------------------------
 def _calibrate(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.calibrate import calibrate_log
-    from gmfloc.io import read_log
 
     cli = _cli()
     out = Path(args.out)
     cli._check_out_dir(out.parent if str(out.parent) else Path("."))
     try:
-        log = read_log(args.log, truth=args.truth)
+        log = _read_log(args)
         robots = None if not args.robot else list(dict.fromkeys(
             r.strip() for r in args.robot.split(",") if r.strip()))
         for r in robots or []:
@@ -554,8 +582,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--out", required=True, help="the CSV log to write (side file: .json)")
     s.set_defaults(_radio=_simulate)
     loc = sub.add_parser("localize", help="localise each robot's source from a log")
-    loc.add_argument("log", help="CSV log t,robot,x,y,snr")
-    loc.add_argument("--truth", default=None, help="JSON truth file (default: the side file)")
+    _log_arguments(loc)
     loc.add_argument("--filter", default="gmf", help="filter name (default: %(default)s)")
     loc.add_argument("--particles", type=int, default=3000)
     loc.add_argument("--seed", type=cli._nonneg_int, default=1)
@@ -570,8 +597,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     loc.add_argument("--json", action="store_true", help="print the JSON summary")
     loc.set_defaults(_radio=_localize)
     cal = sub.add_parser("calibrate", help="fit the radio model to a log with known sources")
-    cal.add_argument("log", help="CSV log t,robot,x,y,snr")
-    cal.add_argument("--truth", default=None, help="JSON truth file (default: the side file)")
+    _log_arguments(cal)
     cal.add_argument("--robot", default=None, help="comma-separated robot ids (default: all)")
     cal.add_argument("--per-source-offset", action="store_true",
                      help="shift each source's readings by its own intercept first (a model "
