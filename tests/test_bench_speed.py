@@ -175,3 +175,27 @@ def test_loop_peer_follows_gmfloc_step_for_step(kind):
             np.testing.assert_allclose(second, filt.belief.covs, rtol=1e-8, atol=1e-10)
     m_vec, _ = filt.estimate()
     np.testing.assert_allclose(x.mean(axis=0), m_vec, rtol=1e-8, atol=1e-8)
+
+
+def test_stonesoup_peer_follows_the_radio_likelihood():
+    """Runs only where Stone Soup is installed (the optional extra ``peers``)."""
+    pytest.importorskip("stonesoup")
+    model, robot, zs = _radio_data(4, 12)
+    step, state = peers.make_stonesoup_pf(model, 400, robot[0], 30.0**2 * np.eye(2), 3)
+    x0 = np.asarray(state().state_vector, dtype=float).T.copy()
+    for k in range(4):
+        step(k + 1, float(zs[k]), robot[k])
+    st = state()
+    x = np.asarray(st.state_vector, dtype=float).T
+    assert x.shape == (400, 2) and np.all(np.isfinite(x))
+    assert not np.allclose(x, x0)
+    lw = np.asarray(st.log_weight, dtype=float)
+    assert np.isclose(np.logaddexp.reduce(lw), 0.0)
+    # the measurement model's logpdf is the radio model's likelihood
+    from stonesoup.types.array import StateVector
+    from stonesoup.types.detection import Detection
+
+    meas = st.hypothesis.measurement.measurement_model
+    det = Detection(StateVector([20.0]), measurement_model=meas)
+    np.testing.assert_allclose(meas.logpdf(det, st),
+                               model.log_likelihood(np.array([20.0]), x, 0, meas.robot))

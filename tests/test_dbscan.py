@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from sklearn.cluster import DBSCAN
 
-from gmfloc.dbscan import dbscan, grid_dbscan
+from gmfloc.dbscan import MAX_PAIRS, dbscan, expected_pairs, grid_dbscan, pairs_dbscan
 
 
 def assert_same_clustering(x, eps, min_pts, labels):
@@ -37,7 +37,29 @@ def test_grid_dbscan_matches_sklearn(seed, d, blobs, spread, min_pts):
     assert_same_clustering(x, 2.0, min_pts, grid_dbscan(x, 2.0, min_pts))
 
 
-@pytest.mark.parametrize("method", ["auto", "grid", "sklearn"])
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), d=st.integers(1, 7), blobs=st.integers(1, 4),
+       spread=st.floats(0.2, 6.0), min_pts=st.integers(2, 10))
+def test_pairs_dbscan_matches_sklearn_and_grid(seed, d, blobs, spread, min_pts):
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-15, 15, (blobs, d))
+    x = np.vstack([c + spread * rng.standard_normal((150, d)) for c in centres]
+                  + [rng.uniform(-25, 25, (30, d))])
+    labels = pairs_dbscan(x, 2.0, min_pts)
+    assert_same_clustering(x, 2.0, min_pts, labels)
+    # the same border rule (nearest core point) as the grid variant: identical labels
+    np.testing.assert_array_equal(labels, grid_dbscan(x, 2.0, min_pts))
+
+
+def test_auto_picks_pairs_for_sparse_and_stays_exact():
+    rng = np.random.default_rng(5)
+    x = rng.normal(0.0, 3.0, (3000, 2))
+    assert expected_pairs(x, 1.0) <= MAX_PAIRS
+    np.testing.assert_array_equal(dbscan(x, 1.0, 4), pairs_dbscan(x, 1.0, 4))
+    np.testing.assert_array_equal(dbscan(x, 1.0, 4, "pairs"), grid_dbscan(x, 1.0, 4))
+
+
+@pytest.mark.parametrize("method", ["auto", "grid", "pairs", "sklearn"])
 def test_dense_tricyclist_like_cloud(method):
     rng = np.random.default_rng(0)
     x = rng.standard_normal((3000, 7)) * [2.5, 2.5, 0.3, 0.5, 0.5, 0.02, 0.02]

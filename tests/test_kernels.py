@@ -71,3 +71,40 @@ def test_propagate_cov_matches_the_numpy_formula():
     assert np.allclose(out, ref, rtol=1e-12, atol=1e-12)
     assert np.allclose(propagate_cov(F, P, G, Q), ref, rtol=1e-12, atol=1e-12)
     assert np.array_equal(out, np.swapaxes(out, 1, 2))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 7])
+def test_mi_replace_shared_matches_the_numpy_reference(n):
+    rng = np.random.default_rng(10 + n)
+    P = 0.3 * spd_stack(rng, 400, n)
+    B = rng.normal(size=(n, n))
+    Pb = B @ B.T + np.eye(n)
+    P[0, 0, 0] = np.nan
+    out, bad = kernels.mi_replace_shared(P, Pb)
+    with np.errstate(invalid="ignore"):
+        ref_bad = _cholesky_pivots_numpy(Pb - P) <= 0.0
+    assert np.array_equal(bad, ref_bad) and bad[0]
+    ref = P.copy()
+    ref[ref_bad] = Pb
+    assert np.array_equal(out, ref)
+    if n == 2:  # the closed-form NumPy path gives the same verdict
+        from gmfloc.gaussian import _mi_violated_2x2
+
+        assert np.array_equal(_mi_violated_2x2(P, Pb), ref_bad)
+
+
+@pytest.mark.parametrize("n", [2, 7])
+def test_innovation_scalar_and_unrolled_ekf_match_the_numpy_reference(n):
+    rng = np.random.default_rng(20 + n)
+    N = 300
+    x = rng.normal(size=(N, n))
+    P = make_spd(spd_stack(rng, N, n, 0.3))
+    H = rng.normal(size=(N, 1, n))
+    nu = rng.normal(size=(N, 1))
+    R = np.array([[0.05]])
+    h = H[:, 0, :]
+    ref_S = np.einsum("ni,nij,nj->n", h, P, h) + R[0, 0]
+    assert np.allclose(kernels.innovation_scalar(P, H, R)[:, 0, 0], ref_S, rtol=1e-12)
+    for a, b in zip(kernels.ekf_update_scalar(x, P, nu, H, R),
+                    _ekf_update_scalar_numpy(x, P, nu, H, R), strict=True):
+        assert np.allclose(a, b, rtol=1e-10, atol=1e-12)

@@ -571,3 +571,64 @@ def test_split_with_certain_los_equals_dominant_gmf(pi_near):
         assert same.mean() > 0.98
         # MC error of the mean ≈ 1 m / √N ≈ 0.03 m; the few differing particles move it less
         assert np.linalg.norm(filts[0].estimate()[0] - filts[1].estimate()[0]) < 0.03
+
+
+# --- the fused measurement terms (an optimisation, never part of the protocol) ----------
+class _ProtocolOnly:
+    """The radio model seen through the protocol methods only (no fused method)."""
+
+    def __init__(self, model):
+        self._m = model
+        self.n, self.q, self.m = model.n, model.q, model.m
+
+    def __getattr__(self, name):
+        if name == "measurement_terms":
+            raise AttributeError(name)
+        return getattr(self._m, name)
+
+
+def test_fused_measurement_terms_equal_the_protocol_methods():
+    from gmfloc.models.base import generic_measurement_terms, measurement_terms
+
+    rng = np.random.default_rng(8)
+    x = rng.normal(0.0, 20.0, (500, 2))
+    x[0] = ROBOT
+    for z in (np.array([5.0]), np.array([33.0])):
+        fused = MODEL.measurement_terms(x, 1, ROBOT, z)
+        generic = generic_measurement_terms(MODEL, x, 1, ROBOT, z)
+        via = measurement_terms(_ProtocolOnly(MODEL), x, 1, ROBOT, z)
+        for t in (generic, via):
+            np.testing.assert_array_equal(fused.zhat, t.zhat)
+            np.testing.assert_array_equal(fused.H, t.H)
+            np.testing.assert_array_equal(fused.log_lik, t.log_lik)
+            for a, b in zip(fused.branches, t.branches, strict=True):
+                for u, v in zip(a, b, strict=True):
+                    np.testing.assert_array_equal(u, v)
+
+
+def test_subclass_overriding_h_gets_the_generic_path():
+    class Shifted(RadioSNR):
+        def h(self, x, k, context=None):
+            return super().h(x, k, context) + 1.0
+
+    m = Shifted()
+    x = np.random.default_rng(9).normal(0.0, 10.0, (50, 2))
+    np.testing.assert_array_equal(m.measurement_terms(x, 1, ROBOT).zhat, m.h(x, 1, ROBOT))
+
+
+@pytest.mark.parametrize("opts", [{}, {"weight_cov": "S", "resample": "ess", "mean_noise": False},
+                                  {"weight_cov": "R"}])
+def test_gmf_same_with_and_without_the_fused_path(opts):
+    K = 6
+    robot = 20.0 * np.column_stack([np.cos(np.arange(1, K + 1) / 9.0),
+                                    np.sin(np.arange(1, K + 1) / 9.0)])
+    zs = MODEL.simulate_readings(np.array([6.0, -4.0]), robot, np.random.default_rng(2))
+    out = []
+    for model in (MODEL, _ProtocolOnly(MODEL)):
+        f = gmfloc.make_filter("gmf", model, 300, rng=5, **opts)
+        f.initialize(robot[0], 30.0**2 * np.eye(2))
+        for k in range(K):
+            f.step(k + 1, np.array([zs[k]]), context=robot[k])
+        out.append(f.estimate())
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])

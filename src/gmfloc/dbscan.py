@@ -20,19 +20,26 @@ others, and scikit-learn's DBSCAN materialises those ``O(N²)`` neighbour lists.
 
 Core points, noise and the partition of core points are exactly DBSCAN's.
 Border points reachable from two clusters are the one place DBSCAN itself is
-order-dependent; here they go to the nearest core point. :func:`dbscan`
-chooses this variant for dense clouds and scikit-learn's otherwise.
+order-dependent; here they go to the nearest core point.
+
+:func:`pairs_dbscan` is the same algorithm on the point level: all pairs within
+``eps`` from a KD-tree, core points by counts, the components of the core–core
+pairs. :func:`dbscan` ``"auto"`` chooses it when few pairs are expected (the
+common case, several times faster than both others), the grid variant for
+dense clouds and scikit-learn's otherwise.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 from sklearn.cluster import DBSCAN
 
-__all__ = ["dbscan", "grid_dbscan"]
+__all__ = ["MAX_PAIRS", "dbscan", "expected_pairs", "grid_dbscan", "pairs_dbscan"]
 
 #: :func:`dbscan` uses the grid variant when the occupied cells hold at least
 #: this many points on average (dense clouds). Below it scikit-learn is faster:
@@ -41,10 +48,30 @@ __all__ = ["dbscan", "grid_dbscan"]
 DENSE_POINTS_PER_CELL = 6.5
 
 
+#: :func:`dbscan` ``"auto"`` uses :func:`pairs_dbscan` when at most this many point pairs
+#: within ``eps`` are expected (:func:`expected_pairs`): on the radio benchmark's 2-D clouds
+#: (N = 3000, ~10⁵ pairs) it takes ~10 ms where the grid variant and scikit-learn take
+#: 15–18 ms, on the tricyclist's 7-D clouds (N = 7000) ~90 ms against 0.7–2 s; beyond a
+#: few million pairs its memory (16 B a pair) and time grow with N², and the grid variant
+#: (dense clouds) or scikit-learn take over.
+MAX_PAIRS = 3_000_000
+
 def _cells(x: NDArray, eps: float) -> tuple[NDArray, NDArray, NDArray]:
-    """Integer cell coordinates of the occupied cells, each point's cell, cell counts."""
+    """Integer cell coordinates of the occupied cells (in lexicographic order), each
+    point's cell, cell counts.
+
+    The cells are found by sorting one int64 key per point (the row-major index of the
+    cell in the bounding grid) when the grid has fewer than 2⁶² cells, which orders the
+    cells exactly as ``np.unique(coords, axis=0)`` does at a fraction of its cost.
+    """
     side = eps / np.sqrt(x.shape[1])
     coords = np.floor((x - x.min(axis=0)) / side).astype(np.int64)
+    dims = coords.max(axis=0) + 1
+    if float(np.prod(dims.astype(float))) < 2.0**62:
+        key = np.ravel_multi_index(coords.T, dims)
+        ukey, cell_of, counts = np.unique(key, return_inverse=True, return_counts=True)
+        cells = np.column_stack(np.unravel_index(ukey, dims)).astype(np.int64)
+        return cells, cell_of.ravel(), counts
     cells, cell_of, counts = np.unique(coords, axis=0, return_inverse=True, return_counts=True)
     return cells, cell_of.ravel(), counts
 
@@ -74,24 +101,32 @@ def grid_dbscan(x: NDArray, eps: float, min_pts: int) -> NDArray:
     core_idx = np.flatnonzero(core)
     if core_idx.size == 0:
         return labels
-    # core cells and their core points
+    # core cells and their core points, grouped by cell
     core_cells, core_cell_of = np.unique(cell_of[core_idx], return_inverse=True)
     order = np.argsort(core_cell_of, kind="stable")
-    starts = np.searchsorted(core_cell_of[order], np.arange(core_cells.size + 1))
-    members = [core_idx[order[starts[c]:starts[c + 1]]] for c in range(core_cells.size)]
+    sizes = np.bincount(core_cell_of, minlength=core_cells.size)
+    starts = np.cumsum(sizes) - sizes
+    xc = x[core_idx[order]]
     # candidate cell pairs: boxes within eps  ⇔  ‖max(|Δc| − 1, 0)‖ ≤ √d
     cc = cells[core_cells].astype(float)
     pairs = cKDTree(cc).query_pairs(r=2.0 * np.sqrt(d) + 1e-9, output_type="ndarray")
     if pairs.size:
         gap = np.maximum(np.abs(cc[pairs[:, 0]] - cc[pairs[:, 1]]) - 1.0, 0.0)
         pairs = pairs[np.einsum("pi,pi->p", gap, gap) <= d + 1e-9]
+    # clusters of core points: union–find over the core cells, two cells joined when
+    # some pair of their core points is within eps; pairs already joined are skipped
+    # (on dense clouds most are, which a vectorised all-pairs test cannot exploit: one
+    # measuring every cross pair in chunks was 2× slower on the radio clouds, and far
+    # slower on dense 7-D ones)
     parent = np.arange(core_cells.size)
     eps2 = eps * eps
     for a, b in pairs:  # loop over neighbouring core cells
         ra, rb = _find(parent, a), _find(parent, b)
         if ra == rb:
             continue
-        if cdist(x[members[a]], x[members[b]], "sqeuclidean").min() <= eps2:
+        xa = xc[starts[a]:starts[a] + sizes[a]]
+        xb = xc[starts[b]:starts[b] + sizes[b]]
+        if cdist(xa, xb, "sqeuclidean").min() <= eps2:
             parent[max(ra, rb)] = min(ra, rb)
     roots = np.array([_find(parent, c) for c in range(core_cells.size)])
     _, comp = np.unique(roots, return_inverse=True)
@@ -100,6 +135,37 @@ def grid_dbscan(x: NDArray, eps: float, min_pts: int) -> NDArray:
     other = np.flatnonzero(~core)
     if other.size:
         dist, nearest = cKDTree(x[core_idx]).query(x[other], k=1)
+        near = dist <= eps
+        labels[other[near]] = labels[core_idx[nearest[near]]]
+    return _relabel_by_first_appearance(labels)
+
+
+def pairs_dbscan(
+    x: NDArray, eps: float, min_pts: int, tree: cKDTree | None = None
+) -> NDArray:
+    """DBSCAN labels (−1 = noise) from all point pairs within ``eps`` (a KD-tree's
+    :meth:`~scipy.spatial.cKDTree.query_pairs`): core points by neighbour counts, clusters
+    as the connected components of the core–core pairs
+    (:func:`scipy.sparse.csgraph.connected_components`), border points to their nearest
+    core point (as :func:`grid_dbscan`). Memory and time grow with the number of pairs:
+    :func:`dbscan` uses it only where few are expected (:data:`MAX_PAIRS`)."""
+    N = x.shape[0]
+    tree = cKDTree(x) if tree is None else tree
+    pairs = tree.query_pairs(eps, output_type="ndarray")
+    n_near = 1 + np.bincount(pairs.ravel(), minlength=N)  # itself included, as sklearn
+    core = n_near >= min_pts
+    labels = np.full(N, -1, dtype=np.intp)
+    core_idx = np.flatnonzero(core)
+    if core_idx.size == 0:
+        return labels
+    both = core[pairs[:, 0]] & core[pairs[:, 1]]
+    cc = pairs[both]
+    graph = coo_matrix((np.ones(cc.shape[0]), (cc[:, 0], cc[:, 1])), shape=(N, N))
+    _, comp = connected_components(graph, directed=False)
+    labels[core_idx] = comp[core_idx]
+    other = np.flatnonzero(~core)
+    if other.size:
+        dist, nearest = cKDTree(x[core_idx]).query(x[other], k=1, distance_upper_bound=eps)
         near = dist <= eps
         labels[other[near]] = labels[core_idx[nearest[near]]]
     return _relabel_by_first_appearance(labels)
@@ -118,19 +184,39 @@ def _relabel_by_first_appearance(labels: NDArray) -> NDArray:
     return out
 
 
-def dbscan(x: NDArray, eps: float, min_pts: int, method: str = "auto") -> NDArray:
-    """DBSCAN labels (−1 = noise): ``method`` ``"grid"``, ``"sklearn"`` or ``"auto"``.
+def expected_pairs(x: NDArray, eps: float, tree: cKDTree | None = None) -> float:
+    """Estimated number of point pairs within ``eps``: ``N/2`` times the mean neighbour
+    count of an evenly strided subset of at most 256 points (deterministic, no random
+    numbers drawn), by KD-tree radius counts."""
+    N = x.shape[0]
+    tree = cKDTree(x) if tree is None else tree
+    sub = x[:: max(1, N // 256)]
+    n_near = tree.query_ball_point(sub, eps, return_length=True)
+    return 0.5 * N * (float(np.mean(n_near)) - 1.0)
 
-    ``"auto"`` takes the grid variant when the cloud is dense (at least
-    :data:`DENSE_POINTS_PER_CELL` points per occupied cell on average), where
-    scikit-learn would build ``O(N²)`` neighbour lists, and scikit-learn's
-    DBSCAN otherwise.
+
+def dbscan(x: NDArray, eps: float, min_pts: int, method: str = "auto") -> NDArray:
+    """DBSCAN labels (−1 = noise): ``method`` ``"pairs"``, ``"grid"``, ``"sklearn"`` or
+    ``"auto"``.
+
+    ``"auto"`` takes :func:`pairs_dbscan` when at most :data:`MAX_PAIRS` pairs within
+    ``eps`` are expected (:func:`expected_pairs`), else the grid variant when the cloud
+    is dense (at least :data:`DENSE_POINTS_PER_CELL` points per occupied cell on
+    average), where scikit-learn would build ``O(N²)`` neighbour lists, and
+    scikit-learn's DBSCAN otherwise.
     """
+    tree = None
     if method == "auto":
-        _, _, counts = _cells(x, eps)
-        method = "grid" if x.shape[0] / counts.size >= DENSE_POINTS_PER_CELL else "sklearn"
+        tree = cKDTree(x)
+        if expected_pairs(x, eps, tree) <= MAX_PAIRS:
+            method = "pairs"
+        else:
+            _, _, counts = _cells(x, eps)
+            method = "grid" if x.shape[0] / counts.size >= DENSE_POINTS_PER_CELL else "sklearn"
     if method == "grid":
         return grid_dbscan(x, eps, min_pts)
+    if method == "pairs":
+        return pairs_dbscan(x, eps, min_pts, tree)
     return _relabel_by_first_appearance(
         DBSCAN(eps=eps, min_samples=min_pts).fit_predict(x).astype(np.intp)
     )

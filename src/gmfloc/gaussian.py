@@ -70,6 +70,10 @@ def logsumexp(a: ArrayLike, axis: int | None = None) -> NDArray | float:
     overflows; ``−inf`` where every entry is ``−inf``. (A few NumPy calls: scipy's
     version costs ~100 µs per call in array-API dispatch, too much per filter step.)"""
     a = np.asarray(a, dtype=float)
+    if axis is None and a.ndim == 1 and a.size:  # the per-step case: no keepdims, no where
+        m1 = a.max()
+        if np.isfinite(m1):
+            return float(np.log(np.sum(np.exp(a - m1))) + m1)
     m = np.max(a, axis=axis, keepdims=True)
     m = np.where(np.isfinite(m), m, 0.0)
     with np.errstate(divide="ignore"):
@@ -117,7 +121,49 @@ def propagate_cov(F: NDArray, P: NDArray, G: NDArray, Q: NDArray) -> NDArray:
     """
     if kernels.ENABLED and F.ndim == 3 and G.ndim == 3 and P.ndim == 3:
         return kernels.propagate_cov(F, P, G, Q)
+    if F.ndim == 2 and P.ndim == 3 and G.ndim == 2 and _is_identity(F):
+        # F = I (a random walk): F P Fᵀ is P itself, no product to form
+        return _add_shared_symmetrized(P, congruence(G, Q))
     return congruence(F, P) + congruence(G, Q)
+
+
+def _is_identity(F: NDArray) -> bool:
+    n = F.shape[0]
+    return F.shape == (n, n) and bool(np.all(F == np.eye(n)))
+
+
+def _add_shared_symmetrized(P: NDArray, M: NDArray) -> NDArray:
+    """``symmetrize(P) + M`` for a stack ``P`` (N, n, n) and one symmetric ``M`` (n, n);
+    for n ≤ 3 entry by entry (broadcasting over trailing axes of 2–3 costs several
+    passes; the same values: ``(p + p)/2 = p`` on the diagonal)."""
+    n = P.shape[-1]
+    if n > 3:
+        return symmetrize(P) + M
+    out = np.empty(P.shape)
+    for i in range(n):
+        np.add(P[:, i, i], M[i, i], out=out[:, i, i])
+        for j in range(i):
+            v = np.add(P[:, i, j], P[:, j, i], out=out[:, i, j])
+            v *= 0.5
+            v += M[i, j]
+            out[:, j, i] = v
+    return out
+
+
+def symmetrize_small(P: NDArray) -> NDArray:
+    """:func:`symmetrize` of a stack ``(N, n, n)``, for n ≤ 3 entry by entry (the diagonal
+    is kept as is: ``(p + p)/2 = p`` exactly); the same values as :func:`symmetrize`."""
+    n = P.shape[-1]
+    if P.ndim != 3 or n > 3:
+        return symmetrize(P)
+    out = np.empty(P.shape)
+    for i in range(n):
+        out[:, i, i] = P[:, i, i]
+        for j in range(i):
+            v = np.add(P[:, i, j], P[:, j, i], out=out[:, i, j])
+            v *= 0.5
+            out[:, j, i] = v
+    return out
 
 
 def floor_eigenvalues(
@@ -238,8 +284,8 @@ def cholesky(P: ArrayLike, max_tries: int = 10) -> NDArray:
     if ``max_tries`` jitters do not help (NaN entries, a clearly indefinite or
     zero matrix).
     """
-    P = symmetrize(np.asarray(P, dtype=float))
-    if not np.all(np.isfinite(P)):
+    P = symmetrize_small(np.asarray(P, dtype=float))
+    if not np.isfinite(P).all():
         raise NotPositiveDefiniteError("covariance contains NaN or inf")
     if P.shape[-1] == 2:
         L = _cholesky_2x2(P)
@@ -342,12 +388,24 @@ def weighted_mean_cov(x: NDArray, w: NDArray | None = None) -> tuple[NDArray, ND
     if w is None:
         w = np.full(N, 1.0 / N)
     mean = w @ x
-    d = x - mean
+    d = _center(x, mean)
     denom = 1.0 - float(w @ w)
     if denom <= 0.0:  # a single effective sample carries no spread
         denom = 1.0
     cov = (d.T * w) @ d / denom
     return mean, symmetrize(cov)
+
+
+def _center(x: NDArray, mean: NDArray) -> NDArray:
+    """``x − mean`` for ``x`` (N, n); for n ≤ 3 column by column (same values, a fraction of
+    the cost of broadcasting over a trailing axis of 2–3)."""
+    n = x.shape[1]
+    if n > 3:
+        return x - mean
+    d = np.empty(x.shape)
+    for j in range(n):
+        np.subtract(x[:, j], mean[j], out=d[:, j])
+    return d
 
 
 def mixture_moments(
@@ -400,7 +458,27 @@ def mi_violated(P: NDArray, P_bound: NDArray) -> NDArray:
     definite exactly when ``λ_max < 1``; its smallest scale-free Cholesky
     pivot (:func:`cholesky_pivots`, vectorised over components) decides.
     """
+    P = np.asarray(P, dtype=float)
+    P_bound = np.asarray(P_bound, dtype=float)
+    if P.ndim == 3 and P.shape[-1] == 2 and P_bound.shape == (2, 2):
+        return _mi_violated_2x2(P, P_bound)
     return cholesky_pivots(P_bound - P) <= 0.0
+
+
+def _mi_violated_2x2(P: NDArray, Pb: NDArray) -> NDArray:
+    """:func:`mi_violated` for 2×2 components and a shared bound: the scale-free pivots of
+    ``A = P_bound − P_i`` in closed form (the same arithmetic as :func:`cholesky_pivots`:
+    ``s = 1/√diag``, ``l = A₁₀ s₁ s₀``, pivots ``1`` and ``1 − l²``), without forming ``A``."""
+    tiny = np.finfo(float).tiny
+    with np.errstate(all="ignore"):
+        a = Pb[0, 0] - P[:, 0, 0]
+        d = Pb[1, 1] - P[:, 1, 1]
+        pos = (a > tiny) & (d > tiny)
+        s0 = 1.0 / np.sqrt(np.where(pos, a, 1.0))
+        s1 = 1.0 / np.sqrt(np.where(pos, d, 1.0))
+        l10 = (Pb[1, 0] - P[:, 1, 0]) * s1 * s0
+        ok = pos & (1.0 - l10 * l10 > 0.0)
+    return ~ok
 
 
 def mi_replace(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
@@ -410,7 +488,16 @@ def mi_replace(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
     replaced by ``P_bound``; the others are returned unchanged. Returns
     ``(P_new, violated_mask)``.
     """
+    if kernels.ENABLED and P.ndim == 3 and P_bound.shape == P.shape[-2:]:
+        return kernels.mi_replace_shared(P, P_bound)
     violated = mi_violated(P, P_bound)
+    n = P.shape[-1]
+    if P.ndim == 3 and n <= 3 and violated.any():  # entry by entry: no masked row copies
+        P_new = np.empty(P.shape)
+        for i in range(n):
+            for j in range(n):
+                np.copyto(P_new[:, i, j], np.where(violated, P_bound[i, j], P[:, i, j]))
+        return P_new, violated
     P_new = P.copy()
     P_new[violated] = P_bound
     return P_new, violated
@@ -452,4 +539,14 @@ def sample_gaussian(
     eps = rng.standard_normal(means.shape)
     if L.ndim == 2:
         return means + eps @ L.T
+    n = means.shape[-1]
+    if n <= 3 and means.ndim == 2 and L.shape == (means.shape[0], n, n):
+        # entry by entry (einsum over trailing axes of 2–3 costs several passes)
+        out = np.empty(means.shape)
+        for i in range(n):
+            acc = L[:, i, 0] * eps[:, 0]
+            for j in range(1, n):
+                acc += L[:, i, j] * eps[:, j]
+            np.add(means[:, i], acc, out=out[:, i])
+        return out
     return means + np.einsum("nij,nj->ni", L, eps)

@@ -117,7 +117,18 @@ def innovation_covariance(H: NDArray, P: NDArray, R: NDArray) -> NDArray:
     """``S = H P Hᵀ + R`` (eq. 9) for a stack: ``H`` ``(N, m, n)``, ``P`` ``(N, n, n)`` →
     ``(N, m, m)``; one channel (``m = 1``) by vector products, not ``N`` small matmuls."""
     if H.shape[-2] == 1:
+        if kernels.ENABLED and P.ndim == 3:
+            return kernels.innovation_scalar(P, H, R)
         h = H[:, 0, :]
+        n = h.shape[-1]
+        if n <= 3 and P.ndim == 3:  # entry by entry: s = R + Σ_r h_r (Σ_c P_rc h_c)
+            s = np.full(h.shape[0], float(R[0, 0]))
+            for r in range(n):
+                u = P[:, r, 0] * h[:, 0]
+                for c in range(1, n):
+                    u += P[:, r, c] * h[:, c]
+                s += h[:, r] * u
+            return s[:, None, None]
         u = np.einsum("nij,nj->ni", P, h)
         return (np.einsum("ni,ni->n", h, u) + R[0, 0])[:, None, None]
     return symmetrize(H @ (P @ mT(H)) + R)

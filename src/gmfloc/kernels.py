@@ -13,7 +13,10 @@ arithmetic one component at a time in compiled loops (`numba
   Jacobians, which are mostly sparse;
 - :func:`cholesky_pivots` — the smallest scale-free Cholesky pivot of each
   matrix (the test behind :func:`gmfloc.gaussian.mi_violated`);
-- :func:`ekf_update_scalar` — the Joseph-form update for one measured channel.
+- :func:`ekf_update_scalar` — the Joseph-form update for one measured channel
+  (unrolled for ``n = 2``), and :func:`innovation_scalar`, its ``S = H P Hᵀ + R``;
+- :func:`mi_replace_shared` — the MI test and replacement (eq. 8) against one bound,
+  without forming the ``N`` differences ``P_bound − P_i``.
 
 Each has a NumPy reference in :mod:`gmfloc.gaussian` / :mod:`gmfloc.kalman`
 with the same semantics, and those modules call the kernel only when
@@ -39,6 +42,8 @@ __all__ = [
     "cholesky_pivots",
     "congruence_stack",
     "ekf_update_scalar",
+    "innovation_scalar",
+    "mi_replace_shared",
     "propagate_cov",
     "warm_up",
 ]
@@ -178,6 +183,32 @@ def _compiled() -> SimpleNamespace:
         S = np.empty(N)
         u = np.empty(n)
         K = np.empty(n)
+        if n == 2:  # unrolled (the radio model): the same arithmetic in the same order
+            for i in range(N):
+                h0 = H[i, 0]
+                h1 = H[i, 1]
+                p00 = P[i, 0, 0]
+                p01 = P[i, 0, 1]
+                p10 = P[i, 1, 0]
+                p11 = P[i, 1, 1]
+                u0 = p00 * h0 + p01 * h1
+                u1 = p10 * h0 + p11 * h1
+                s = R + h0 * u0 + h1 * u1
+                S[i] = s
+                k0 = u0 / s
+                k1 = u1 / s
+                x_new[i, 0] = x[i, 0] + k0 * nu[i]
+                x_new[i, 1] = x[i, 1] + k1 * nu[i]
+                v = p00 - k0 * u0 - u0 * k0 + s * k0 * k0
+                P_new[i, 0, 0] = 0.5 * (v + v)
+                v = p10 - k1 * u0 - u1 * k0 + s * k1 * k0
+                w = p01 - k0 * u1 - u0 * k1 + s * k0 * k1
+                v = 0.5 * (v + w)
+                P_new[i, 1, 0] = v
+                P_new[i, 0, 1] = v
+                v = p11 - k1 * u1 - u1 * k1 + s * k1 * k1
+                P_new[i, 1, 1] = 0.5 * (v + v)
+            return x_new, P_new, S
         for i in range(N):
             for r in range(n):
                 acc = 0.0
@@ -201,7 +232,71 @@ def _compiled() -> SimpleNamespace:
         return x_new, P_new, S
 
 
+    @_jit
+    def _mi_replace_shared(P, Pb):  # pragma: no cover - compiled
+        # per component: the smallest scale-free pivot of A = Pb − P_i (as _cholesky_pivots),
+        # violated when ≤ 0 (or a non-positive diagonal / NaN); violators get Pb
+        N, n = P.shape[0], P.shape[1]
+        out = np.empty((N, n, n))
+        bad = np.empty(N, dtype=np.bool_)
+        A = np.empty((n, n))
+        L = np.zeros((n, n))
+        s = np.empty(n)
+        tiny = np.finfo(np.float64).tiny
+        for i in range(N):
+            for r in range(n):
+                for c in range(r + 1):
+                    A[r, c] = Pb[r, c] - P[i, r, c]
+            ok = True
+            for j in range(n):
+                dj = A[j, j]
+                if not dj > tiny:
+                    ok = False
+                    break
+                s[j] = 1.0 / np.sqrt(dj)
+            if ok:
+                for j in range(n):
+                    d = 1.0
+                    for k in range(j):
+                        d -= L[j, k] * L[j, k]
+                    if not d > 0.0:  # also NaN
+                        ok = False
+                        break
+                    ljj = np.sqrt(d)
+                    for r in range(j + 1, n):
+                        acc = A[r, j] * s[r] * s[j]
+                        for k in range(j):
+                            acc -= L[r, k] * L[j, k]
+                        L[r, j] = acc / ljj
+            bad[i] = not ok
+            if ok:
+                for r in range(n):
+                    for c in range(n):
+                        out[i, r, c] = P[i, r, c]
+            else:
+                for r in range(n):
+                    for c in range(n):
+                        out[i, r, c] = Pb[r, c]
+        return out, bad
+
+    @_jit
+    def _innovation_scalar(P, H, R):  # pragma: no cover - compiled
+        # s_i = R + Σ_r h_r (P_i h)_r, the order of _ekf_update_scalar's S
+        N, n = H.shape
+        S = np.empty(N)
+        for i in range(N):
+            s = R
+            for r in range(n):
+                u = 0.0
+                for c in range(n):
+                    u += P[i, r, c] * H[i, c]
+                s += H[i, r] * u
+            S[i] = s
+        return S
+
     return SimpleNamespace(
+        mi_replace_shared=_mi_replace_shared,
+        innovation_scalar=_innovation_scalar,
         congruence_stack=_congruence_stack,
         propagate_cov=_propagate_cov,
         cholesky_pivots=_cholesky_pivots,
@@ -223,7 +318,25 @@ def warm_up() -> None:
     propagate_cov(P, P, P, np.eye(2))
     cholesky_pivots(P)
     ekf_update_scalar(np.zeros((2, 2)), P, np.zeros((2, 1)), np.ones((2, 1, 2)), np.eye(1))
+    innovation_scalar(P, np.ones((2, 1, 2)), np.eye(1))
+    mi_replace_shared(P, np.eye(2))
     _WARM = True
+
+
+def mi_replace_shared(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
+    """:func:`gmfloc.gaussian.mi_replace` for a stack ``P`` ``(N, n, n)`` and one bound
+    ``(n, n)``: ``(P_new, violated)``, the pivots of ``P_bound − P_i`` without forming it."""
+    return _compiled().mi_replace_shared(np.ascontiguousarray(P, dtype=float),
+                                         np.ascontiguousarray(P_bound, dtype=float))
+
+
+def innovation_scalar(P: NDArray, H: NDArray, R: NDArray) -> NDArray:
+    """:func:`gmfloc.kalman.innovation_covariance` for one channel: ``H`` ``(N, 1, n)``,
+    ``P`` ``(N, n, n)``, ``R`` ``(1, 1)``; returns ``S`` ``(N, 1, 1)``."""
+    S = _compiled().innovation_scalar(
+        np.ascontiguousarray(P, dtype=float), np.ascontiguousarray(H[:, 0, :], dtype=float),
+        float(R[0, 0]))
+    return S[:, None, None]
 
 
 def congruence_stack(A: NDArray, P: NDArray) -> NDArray:

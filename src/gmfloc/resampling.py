@@ -35,7 +35,9 @@ __all__ = [
     "ess",
     "multinomial",
     "normalize_log_weights",
+    "normalize_with_ess",
     "resample",
+    "resample_weights",
     "residual",
     "stratified",
     "systematic",
@@ -59,14 +61,35 @@ def normalize_log_weights(log_w: NDArray) -> NDArray:
     which no reweighting can repair.
     """
     log_w = np.asarray(log_w, dtype=float)
-    if np.any(np.isnan(log_w)) or np.any(log_w == np.inf):
-        raise GmflocError("log-weights contain NaN or +inf (check the model's log_likelihood)")
-    c = logsumexp(log_w)
+    c = logsumexp(log_w)  # NaN or +inf anywhere makes c non-finite: one check for all cases
     if not np.isfinite(c):
+        if np.any(np.isnan(log_w)) or np.any(log_w == np.inf):
+            raise GmflocError("log-weights contain NaN or +inf (check the model's log_likelihood)")
         raise GmflocError(
             "every log-weight is -inf: the measurement has zero likelihood under all components"
         )
     return log_w - c
+
+
+def normalize_with_ess(log_w: NDArray) -> tuple[NDArray, NDArray, float]:
+    """:func:`normalize_log_weights`, the linear weights ``W = exp(log_w)`` of the result
+    and ``N_eff = 1/Σ W²`` at once (what a filter step needs; one exponential pass)."""
+    lw = normalize_log_weights(log_w)
+    W = np.exp(lw)
+    return lw, W, float(1.0 / np.dot(W, W))
+
+
+def resample_weights(
+    scheme: str, W: NDArray, rng: np.random.Generator, M: int | None = None
+) -> NDArray:
+    """:func:`resample` from normalised linear weights ``W`` (no renormalisation)."""
+    try:
+        fn = SCHEMES[scheme]
+    except KeyError:
+        raise GmflocError(
+            f"scheme: unknown resampling scheme {scheme!r}; expected one of {sorted(SCHEMES)}"
+        ) from None
+    return fn(W, W.shape[0] if M is None else int(M), rng)
 
 
 def weights(log_w: NDArray) -> NDArray:
@@ -123,11 +146,4 @@ def resample(
     scheme: str, log_w: NDArray, rng: np.random.Generator, M: int | None = None
 ) -> NDArray:
     """Ancestor indices drawn by the named scheme from unnormalised log-weights."""
-    try:
-        fn = SCHEMES[scheme]
-    except KeyError:
-        raise GmflocError(
-            f"scheme: unknown resampling scheme {scheme!r}; expected one of {sorted(SCHEMES)}"
-        ) from None
-    W = weights(log_w)
-    return fn(W, W.shape[0] if M is None else int(M), rng)
+    return resample_weights(scheme, weights(log_w), rng, M)

@@ -205,3 +205,87 @@ def loop_gmf_step(
     for m in range(N):
         out[m] = Pr
     return new, out
+
+
+# --- Stone Soup (optional peer) -----------------------------------------------------------
+def stonesoup_available() -> bool:
+    """True when ``stonesoup`` imports (``pip install gmfloc[peers]``)."""
+    try:
+        import stonesoup  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def make_stonesoup_pf(model: RadioSNR, N: int, mean: NDArray, cov: NDArray, seed: int):
+    """Stone Soup's SIR on the radio model: :class:`~stonesoup.predictor.particle.
+    ParticlePredictor` with a 2-D random walk (``q = q_var`` per second, steps 1 s apart),
+    :class:`~stonesoup.updater.particle.ParticleUpdater` with a systematic resampler
+    (every step, like :data:`SIR_OPTIONS`) and a measurement model whose ``logpdf`` is
+    the radio model's bimodal likelihood (its ``function`` the dominant branch, ``covar``
+    the adaptive ``R`` of the reading). Returns ``step(k, z, robot)`` (one predict +
+    update) and ``state()`` (the current :class:`~stonesoup.types.state.ParticleState`)."""
+    import datetime
+
+    from stonesoup.base import Property
+    from stonesoup.models.measurement.base import MeasurementModel
+    from stonesoup.models.transition.linear import (
+        CombinedLinearGaussianTransitionModel,
+        RandomWalk,
+    )
+    from stonesoup.predictor.particle import ParticlePredictor
+    from stonesoup.resampler.particle import SystematicResampler
+    from stonesoup.types.array import StateVector, StateVectors
+    from stonesoup.types.detection import Detection
+    from stonesoup.types.hypothesis import SingleHypothesis
+    from stonesoup.types.state import ParticleState
+    from stonesoup.updater.particle import ParticleUpdater
+
+    class RadioMeasurement(MeasurementModel):
+        """The radio model's SNR reading at the robot position ``robot``."""
+
+        radio: object = Property(doc="gmfloc RadioSNR")
+        robot: object = Property(default=None, doc="robot position (n,)")
+
+        @property
+        def ndim_meas(self) -> int:
+            return 1
+
+        def function(self, state, noise=False, **kwargs):
+            x = np.asarray(state.state_vector, dtype=float).T
+            return StateVectors(self.radio.h(x, 0, self.robot).T)
+
+        def covar(self, **kwargs):
+            return self.radio.R(0, np.array([self.radio.z_hi]), self.robot)
+
+        def rvs(self, num_samples=1, **kwargs):  # pragma: no cover - not used
+            raise NotImplementedError
+
+        def logpdf(self, state1, state2, **kwargs):
+            x = np.asarray(state2.state_vector, dtype=float).T
+            z = np.asarray(state1.state_vector, dtype=float).reshape(-1)
+            return self.radio.log_likelihood(z, x, 0, self.robot)
+
+        def pdf(self, state1, state2, **kwargs):
+            return np.exp(self.logpdf(state1, state2, **kwargs))
+
+    n = model.n
+    transition = CombinedLinearGaussianTransitionModel(
+        [RandomWalk(model.q_var) for _ in range(n)], seed=seed)
+    meas = RadioMeasurement(ndim_state=n, mapping=tuple(range(n)), radio=model)
+    predictor = ParticlePredictor(transition)
+    updater = ParticleUpdater(meas, resampler=SystematicResampler())
+    rng = np.random.default_rng(seed)
+    x0 = mean + rng.standard_normal((N, n)) @ np.linalg.cholesky(cov).T
+    t0 = datetime.datetime(2026, 1, 1)
+    box = {"state": ParticleState(StateVectors(x0.T), log_weight=np.full(N, -math.log(N)),
+                                  timestamp=t0)}
+
+    def step(k: int, z: float, robot: NDArray) -> None:
+        meas.robot = np.asarray(robot, dtype=float)
+        ts = t0 + datetime.timedelta(seconds=int(k))
+        pred = predictor.predict(box["state"], timestamp=ts)
+        det = Detection(StateVector([float(z)]), timestamp=ts, measurement_model=meas)
+        box["state"] = updater.update(SingleHypothesis(pred, det))
+
+    return step, lambda: box["state"]

@@ -24,9 +24,11 @@ have no ``N`` and are timed once, reported with ``N = 1``):
   over ``N ≥ 1000`` (:func:`scaling_exponent`); 1 is linear.
 - **peers** — the loop implementations of :mod:`gmfloc.benchmarks.peers` on the
   radio model at ``N ≤ 3000`` against gmfloc's PF / GMF with the same options,
-  reported as ``loop / gmfloc``. Stone Soup's particle filter is a peer when
-  ``stonesoup`` imports (``pip install stonesoup`` into the benchmark
-  environment); otherwise the report says ``"not installed"``.
+  reported as ``loop / gmfloc``. Stone Soup's particle predictor/updater
+  (:func:`~gmfloc.benchmarks.peers.make_stonesoup_pf`, systematic resampling every
+  step, the radio model's likelihood as its measurement model) is a peer when
+  ``stonesoup`` imports (``pip install gmfloc[peers]``), reported as ``Stone Soup /
+  gmfloc PF`` at the same sizes; otherwise the report says ``"not installed"``.
 
 Step data: radio — a source at :data:`RADIO_SOURCE`, a robot on a circle of
 radius 20 m around the origin, one reading per step drawn from the model
@@ -36,9 +38,9 @@ and the radio benchmark's filter options; tricyclist —
 tricyclist benchmark's options.
 
 Duration: the default run (both models, six filters, sizes up to 100 000,
-30 timed steps, peers) took about a minute (64 s) on one core of the
-development machine and should stay within a few minutes elsewhere — the
-30 000-particle PGMs and the 100 000-component tricyclist GMF dominate;
+30 timed steps, peers) took about 8 minutes on the shared 2-core development
+machine (about a minute when it was idle) — the 30 000-particle PGMs and the
+100 000-component tricyclist GMF dominate;
 ``quick=True`` (``--quick``) runs tiny sizes in about two seconds. Python use::
 
     from gmfloc.benchmarks.speed import run_speed, format_report
@@ -283,14 +285,37 @@ def _time_peers(sizes: Sequence[int], steps: int, seed: int) -> dict[str, Any]:
             row[f"{label}_loop_s"] = t_loop
             row[f"{label}_ratio"] = t_loop / t_vec if t_vec > 0 else None
         rows.append(row)
-    try:
-        import stonesoup  # noqa: F401
-    except ImportError:
-        stone: Any = "not installed"
-    else:  # pragma: no cover - not in the test environment
-        stone = "installed, not timed (the Stone Soup peer is not implemented yet)"
+    stone: Any = _time_stonesoup(rows, seq, steps, seed) if peers.stonesoup_available() \
+        else "not installed"
     return {"loop": rows, "stonesoup": stone,
             "options": {"pf": peers.SIR_OPTIONS, "gmf": peers.PAPER_GMF_OPTIONS}}
+
+
+def _time_stonesoup(rows: list[dict[str, Any]], seq: _Sequence, steps: int,
+                    seed: int) -> dict[str, Any]:
+    """Stone Soup's particle predictor/updater (:func:`gmfloc.benchmarks.peers.
+    make_stonesoup_pf`) on the radio steps, against gmfloc's PF with the same options
+    (``pf_gmfloc_s`` of the loop rows): ``ratio`` = Stone Soup / gmfloc."""
+    import stonesoup
+
+    from gmfloc.benchmarks import peers
+
+    out = []
+    for row in rows:
+        N = row["N"]
+        step, _ = peers.make_stonesoup_pf(seq.model, N, seq.mean, seq.cov, seed)
+        ts = []
+        for j in range(steps + 1):
+            k, z, robot = seq.measured[j]
+            t0 = time.perf_counter()
+            step(k, float(z[0]), robot)
+            if j:  # the first step is a warm-up
+                ts.append(time.perf_counter() - t0)
+        t_ss = float(np.median(ts))
+        t_vec = row["pf_gmfloc_s"]
+        out.append({"N": N, "stonesoup_s": t_ss, "gmfloc_s": t_vec,
+                    "ratio": t_ss / t_vec if t_vec > 0 else None})
+    return {"version": stonesoup.__version__, "filter": "pf", "rows": out}
 
 
 # --- the study --------------------------------------------------------------------
@@ -405,7 +430,17 @@ def format_report(report: dict[str, Any]) -> str:
                          _fmt(r["gmf_gmfloc_s"], 1e3), _fmt(r["gmf_ratio"], 1.0, ".1f")])
         parts.append("## peers (radio): per-particle loop vs gmfloc, ratio = loop / gmfloc\n\n"
                      + markdown_table(rows))
-        parts.append(f"Stone Soup: {peers['stonesoup']}")
+        stone = peers["stonesoup"]
+        if isinstance(stone, dict):
+            rows = [["N", "Stone Soup ms", "gmfloc pf ms", "ratio"]]
+            for r in stone["rows"]:
+                rows.append([str(r["N"]), _fmt(r["stonesoup_s"], 1e3), _fmt(r["gmfloc_s"], 1e3),
+                             _fmt(r["ratio"], 1.0, ".1f")])
+            parts.append(f"## peers (radio): Stone Soup {stone['version']} particle "
+                         "predictor/updater vs gmfloc PF, ratio = Stone Soup / gmfloc\n\n"
+                         + markdown_table(rows))
+        else:
+            parts.append(f"Stone Soup: {stone}")
     return "\n\n".join(parts) + "\n"
 
 

@@ -218,9 +218,25 @@ class Filter:
         return z_arr
 
     def _noise(self, k: int, N: int) -> NDArray:
-        """Process-noise draws ``w ~ N(0, Q(k))`` shaped ``(N, q)``."""
-        G = sqrt_psd(self.model.Q(k))
-        return self.rng.standard_normal((N, G.shape[1])) @ G.T
+        """Process-noise draws ``w ~ N(0, Q(k))`` shaped ``(N, q)``.
+
+        ``G = sqrt_psd(Q)`` is cached while ``Q(k)`` keeps its value; a diagonal ``G``
+        scales the draws column by column (the same numbers as ``ε Gᵀ``, whose other
+        terms are exact zeros, without the small-matrix product).
+        """
+        Q = np.asarray(self.model.Q(k), dtype=float)
+        cache = self.__dict__.get("_noise_cache")
+        if cache is None or cache[0].shape != Q.shape or not np.array_equal(cache[0], Q):
+            G = sqrt_psd(Q)
+            diag = np.diag(G).copy() if np.count_nonzero(G - np.diag(np.diag(G))) == 0 else None
+            cache = self._noise_cache = (Q.copy(), G, diag)
+        _, G, diag = cache
+        eps = self.rng.standard_normal((N, G.shape[1]))
+        if diag is None or G.shape[0] != G.shape[1]:
+            return eps @ G.T
+        for j in range(diag.shape[0]):
+            eps[:, j] *= diag[j]
+        return eps
 
     def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
         raise NotImplementedError

@@ -59,8 +59,14 @@ from gmfloc.gaussian import (
     scaled_sample_covariance,
 )
 from gmfloc.kalman import ekf_update, innovation_covariance
-from gmfloc.models.base import Model
-from gmfloc.resampling import SCHEMES, ess, normalize_log_weights, resample
+from gmfloc.models.base import Model, measurement_terms
+from gmfloc.resampling import (
+    SCHEMES,
+    normalize_log_weights,
+    normalize_with_ess,
+    resample,
+    resample_weights,
+)
 
 __all__ = ["GMF"]
 
@@ -143,20 +149,22 @@ class GMF(Filter):
             self._update_split(k, z, context)
             return
         model, x, P = self.model, self._x, self._P
-        H = model.H(x, k, context)
+        by_r = self.weight_cov == "R"
+        # h, H and the likelihood terms from one evaluation where the model offers it
+        terms = measurement_terms(model, x, k, context, z if by_r else None, branches=not by_r)
         R = model.R(k, z, context)
-        nu = model.residual(z, model.h(x, k, context))
-        x_new, P_new, _ = ekf_update(x, P, nu, H, R)  # eq. (9), (10), (12), (13)
-        if self.weight_cov == "R":  # eq. (11): full likelihood at the predicted mean
-            log_lik = model.log_likelihood(z, x, k, context)
+        nu = model.residual(z, terms.zhat)
+        x_new, P_new, _ = ekf_update(x, P, nu, terms.H, R)  # eq. (9), (10), (12), (13)
+        if by_r:  # eq. (11): full likelihood at the predicted mean
+            log_lik = terms.log_lik
         else:
-            log_lik = _branch_log_likelihood(model, z, x, P, k, context, R)
-        self._log_w = normalize_log_weights(self._log_w + log_lik)
+            log_lik = _log_likelihood_of_branches(model, z, P, terms.branches, R)
+        self._log_w, W, n_eff = normalize_with_ess(self._log_w + log_lik)
         self._x, self._P = x_new, P_new
         if self.resample == "always" or (
-            self.resample == "ess" and ess(self._log_w) < self.ess_threshold * self.N
+            self.resample == "ess" and n_eff < self.ess_threshold * self.N
         ):
-            self._resample()
+            self._resample(W)
 
     def _update_split(self, k: int, z: NDArray, context: object) -> None:
         """``branches="split"``: one EKF child per branch, ``w ∝ π_b N(ν_b; 0, S_b)``."""
@@ -173,15 +181,66 @@ class GMF(Filter):
         self._log_w = normalize_log_weights(np.concatenate(lws))
         self._resample()  # back to N components
 
-    def _resample(self) -> None:
-        """Eq. (14): draw from the mixture, reset covariances to ``h² Ĉ`` (eq. 8)."""
-        a = resample(self.scheme, self._log_w, self.rng, self.N)
-        x = sample_gaussian(self.rng, self._x[a], cholesky(self._P[a]))
-        n = self.model.n
+    def _resample(self, W: NDArray | None = None) -> None:
+        """Eq. (14): draw from the mixture, reset covariances to ``h² Ĉ`` (eq. 8).
+
+        ``W`` are the normalised linear weights when the caller has them. Each distinct
+        parent's covariance is factored once (ancestors repeat: the factor of a parent
+        drawn ``c`` times is not recomputed ``c`` times).
+        """
+        if W is None:
+            a = resample(self.scheme, self._log_w, self.rng, self.N)
+        else:
+            a = resample_weights(self.scheme, W, self.rng, self.N)
+        parents, inverse = _distinct(a)
+        # np.take: fancy indexing of rows with 2–49 entries costs ~8× a take
+        L = np.take(cholesky(np.take(self._P, parents, axis=0)), inverse, axis=0)
+        x = sample_gaussian(self.rng, np.take(self._x, a, axis=0), L)
         P_scaled = scaled_sample_covariance(x, self.h)
         self._x = x
-        self._P = np.broadcast_to(P_scaled, (self.N, n, n)).copy()
+        self._P = _stack_of(P_scaled, self.N)
         self._log_w = uniform_log_w(self.N)
+
+
+def _distinct(a: NDArray) -> tuple[NDArray, NDArray]:
+    """Distinct values of ``a`` and the index of each entry among them (``np.unique`` with
+    ``return_inverse``; a linear pass when ``a`` is sorted, as every scheme returns it)."""
+    if a.size and np.all(a[1:] >= a[:-1]):
+        new = np.empty(a.shape, dtype=bool)
+        new[0] = True
+        np.not_equal(a[1:], a[:-1], out=new[1:])
+        return a[new], np.cumsum(new) - 1
+    u, inv = np.unique(a, return_inverse=True)
+    return u, inv.ravel()
+
+
+def _stack_of(M: NDArray, N: int) -> NDArray:
+    """``N`` copies of ``M`` (n, n) as a writable (N, n, n) stack (entry by entry for small
+    ``n``, where broadcasting over the trailing axes is slow)."""
+    n = M.shape[-1]
+    out = np.empty((N, n, n))
+    if n > 3:
+        out[:] = M
+        return out
+    for i in range(n):
+        for j in range(n):
+            out[:, i, j] = M[i, j]
+    return out
+
+
+def _log_likelihood_of_branches(
+    model: Model, z: NDArray, P: NDArray, branches: list, R: NDArray
+) -> NDArray:
+    """``log Σ_b π_b N(ν_b; 0, H_b P H_bᵀ + R)`` (N,) for the given branches."""
+    terms = []
+    for b in branches:
+        S = innovation_covariance(b.H, P, R)  # eq. (9)
+        terms.append(b.log_prior + log_gaussian(model.residual(z, b.zhat), S))
+    if len(terms) == 1:
+        return terms[0]
+    if len(terms) == 2:
+        return np.logaddexp(terms[0], terms[1])
+    return logsumexp(np.stack(terms), axis=0)
 
 
 def _branch_log_likelihood(
@@ -189,8 +248,4 @@ def _branch_log_likelihood(
 ) -> NDArray:
     """``log Σ_b π_b N(ν_b; 0, H_b P H_bᵀ + R)`` (N,): the linearised likelihood of
     ``z`` under each component ``N(x_i, P_i)`` (``weight_cov="S"``)."""
-    terms = []
-    for b in model.branches(x, k, context):
-        S = innovation_covariance(b.H, P, R)  # eq. (9)
-        terms.append(b.log_prior + log_gaussian(model.residual(z, b.zhat), S))
-    return terms[0] if len(terms) == 1 else logsumexp(np.stack(terms), axis=0)
+    return _log_likelihood_of_branches(model, z, P, model.branches(x, k, context), R)

@@ -23,7 +23,7 @@ from gmfloc.filters.base import (
 )
 from gmfloc.gaussian import sample_gaussian
 from gmfloc.models.base import Model
-from gmfloc.resampling import SCHEMES, ess, normalize_log_weights, resample
+from gmfloc.resampling import SCHEMES, normalize_with_ess, resample_weights
 
 __all__ = ["PF"]
 
@@ -60,8 +60,8 @@ class PF(Filter):
 
     def _update(self, k: int, z: NDArray, context: object) -> None:
         log_lik = self.model.log_likelihood(z, self._x, k, context)
-        self._log_w = normalize_log_weights(self._log_w + log_lik)
-        if ess(self._log_w) < self.ess_threshold * self.N:
-            a = resample(self.scheme, self._log_w, self.rng)
-            self._x = self._x[a]
+        self._log_w, W, n_eff = normalize_with_ess(self._log_w + log_lik)
+        if n_eff < self.ess_threshold * self.N:
+            a = resample_weights(self.scheme, W, self.rng)
+            self._x = np.take(self._x, a, axis=0)  # (fancy indexing costs ~8× on (N, n))
             self._log_w = uniform_log_w(self.N)

@@ -183,7 +183,7 @@ class _PGM(Filter):
         self.refine = check_choice("refine", refine, (None, "kmeans"))
         self.scheme = check_choice("scheme", scheme, tuple(SCHEMES))
         self.dbscan_method = check_choice("dbscan_method", dbscan_method,
-                                          ("auto", "grid", "sklearn"))
+                                          ("auto", "grid", "pairs", "sklearn"))
 
     # --- belief ------------------------------------------------------------------
     @property

@@ -55,7 +55,15 @@ from numpy.typing import NDArray
 from gmfloc.errors import ShapeError, check_array
 from gmfloc.gaussian import log_gaussian
 
-__all__ = ["Branch", "Model", "check_model", "wrap_angle"]
+__all__ = [
+    "Branch",
+    "MeasurementTerms",
+    "Model",
+    "check_model",
+    "generic_measurement_terms",
+    "measurement_terms",
+    "wrap_angle",
+]
 
 
 class Branch(NamedTuple):
@@ -65,6 +73,46 @@ class Branch(NamedTuple):
     log_prior: NDArray
     zhat: NDArray
     H: NDArray
+
+
+class MeasurementTerms(NamedTuple):
+    """What a linearising filter needs at one step: the dominant ``ẑ = h(x)`` (N, m_k),
+    ``H(x)`` (N, m_k, n), the likelihood's ``branches`` and ``log p(z | x)`` (N,) (``None``
+    when no ``z`` was given)."""
+
+    zhat: NDArray
+    H: NDArray
+    branches: list[Branch]
+    log_lik: NDArray | None
+
+
+def generic_measurement_terms(
+    model: Model, x: NDArray, k: int, context: object = None, z: NDArray | None = None,
+    branches: bool = True,
+) -> MeasurementTerms:
+    """:class:`MeasurementTerms` from the protocol methods: ``h`` and ``H``, ``branches``
+    (``None`` unless ``branches``) and ``log_likelihood`` (``None`` unless ``z`` is given)."""
+    return MeasurementTerms(
+        model.h(x, k, context),
+        model.H(x, k, context),
+        model.branches(x, k, context) if branches else None,
+        None if z is None else model.log_likelihood(z, x, k, context),
+    )
+
+
+def measurement_terms(
+    model: Model, x: NDArray, k: int, context: object = None, z: NDArray | None = None,
+    branches: bool = True,
+) -> MeasurementTerms:
+    """:class:`MeasurementTerms` of ``model`` at ``x``: through the model's optional fused
+    method ``measurement_terms(x, k, context, z, branches)`` when it has one (the radio
+    model: one geometry instead of four), else :func:`generic_measurement_terms`. Both give
+    the same values (a fused method may fill ``branches`` even when not asked); it is an
+    optimisation only, never required of a model."""
+    fused = getattr(model, "measurement_terms", None)
+    if fused is None:
+        return generic_measurement_terms(model, x, k, context, z, branches)
+    return fused(x, k, context, z, branches)
 
 
 def wrap_angle(a: NDArray) -> NDArray:

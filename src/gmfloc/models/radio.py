@@ -45,7 +45,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError, ShapeError
 from gmfloc.gaussian import LOG_2PI
-from gmfloc.models.base import Branch, Model
+from gmfloc.models.base import (
+    Branch,
+    MeasurementTerms,
+    Model,
+    generic_measurement_terms,
+)
 
 __all__ = ["DEFAULTS", "RadioSNR"]
 
@@ -148,8 +153,15 @@ class RadioSNR(Model):
         return p
 
     def _geometry(self, x: NDArray, context: object) -> tuple[NDArray, NDArray, NDArray]:
-        """``(s − p)`` (N, n), the raw distance ``‖s − p‖`` (N,) and ``d`` clamped at ``d_min``."""
-        diff = x - self._robot(context)
+        """``(s − p)`` (N, n), the raw distance ``‖s − p‖`` (N,) and ``d`` clamped at ``d_min``.
+
+        ``s − p`` column by column: NumPy's broadcasting over a trailing axis of 2 or 3
+        costs several times a plain pass over each column (same values).
+        """
+        p = self._robot(context)
+        diff = np.empty(x.shape)
+        for j in range(self.n):
+            np.subtract(x[:, j], p[j], out=diff[:, j])
         r = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         return diff, r, np.maximum(r, self.d_min)
 
@@ -157,39 +169,109 @@ class RadioSNR(Model):
         """``π_LOS`` at distance ``d`` (m): ``pi_los_near`` within ``d_th``, else ``pi_los_far``."""
         return np.where(d <= self.d_th, self.pi_los_near, self.pi_los_far)
 
-    def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
-        """The LOS and NLOS branches: ``(log π_b (N,), ẑ_b (N, 1), H_b (N, 1, n))``."""
+    def _log_priors(self) -> tuple[NDArray, NDArray]:
+        """``(log π_near, log π_far)`` and ``(log(1 − π_near), log(1 − π_far))`` by NumPy's
+        ``log`` / ``log1p`` (as applied elementwise to :meth:`los_prior`), computed once."""
+        lp = self.__dict__.get("_log_pi")
+        if lp is None:
+            pi = np.array([self.pi_los_near, self.pi_los_far])
+            lp = self.__dict__["_log_pi"] = (np.log(pi), np.log1p(-pi))
+        return lp
+
+    def _unit(self, diff: NDArray, r: NDArray, d: NDArray) -> NDArray:
+        """``(s − p)/d`` (N, n), zero inside ``d_min``."""
+        inside = ~(r > self.d_min)
+        unit = np.empty(diff.shape)
+        for j in range(self.n):
+            np.divide(diff[:, j], d, out=unit[:, j])
+        if inside.any():
+            unit[inside] = 0.0
+        return unit
+
+    def _terms(
+        self, x: NDArray, context: object, z0: float | None = None, R: float | None = None,
+        jacobians: bool = True,
+    ) -> tuple[NDArray, NDArray | None, list[Branch], NDArray | None]:
+        """One geometry for everything: the dominant ``ẑ`` (N, 1) and ``H`` (N, 1, n), both
+        branches, and (given ``z0, R``) the full log-likelihood (N,). ``jacobians=False``
+        skips the ``H`` (dominant: ``None``; branches: empty ``(N, 1, 0)`` placeholders)."""
         diff, r, d = self._geometry(x, context)
-        pi = self.los_prior(d)
+        N, n = x.shape
+        near = d <= self.d_th
         log10d = np.log10(d)
-        unit = np.where((r > self.d_min)[:, None], diff / d[:, None], 0.0)
+        (lp_near, lp_far), (lq_near, lq_far) = self._log_priors()
+        if jacobians:
+            unit = self._unit(diff, r, d)
+            g_den = _LN10 * d
         out = []
         for p1, p2, log_pi in (
-            (self.p1_los, self.p2_los, np.log(pi)),
-            (self.p1_nlos, self.p2_nlos, np.log1p(-pi)),
+            (self.p1_los, self.p2_los, np.where(near, lp_near, lp_far)),
+            (self.p1_nlos, self.p2_nlos, np.where(near, lq_near, lq_far)),
         ):
-            zhat = (p1 * log10d + p2)[:, None]
-            H = (p1 / (_LN10 * d))[:, None, None] * unit[:, None, :]
-            out.append(Branch(log_pi, zhat, H))
-        return out
+            zhat = p1 * log10d + p2
+            if jacobians:
+                H = np.empty((N, 1, n))
+                g = p1 / g_den
+                for j in range(n):
+                    np.multiply(g, unit[:, j], out=H[:, 0, j])
+            else:
+                H = np.empty((N, 1, 0))
+            out.append(Branch(log_pi, zhat[:, None], H))
+        los, nlos = out
+        zhat_dom = np.where(near, los.zhat[:, 0], nlos.zhat[:, 0])[:, None]
+        H_dom = None
+        if jacobians:  # the dominant branch's gain p1 / (ln 10 · d) times the unit vector
+            g = np.where(near, self.p1_los, self.p1_nlos) / g_den
+            H_dom = np.empty((N, 1, n))
+            for j in range(n):
+                np.multiply(g, unit[:, j], out=H_dom[:, 0, j])
+        ll = None
+        if z0 is not None:
+            lR = math.log(R)
+            ll = np.logaddexp(*[b.log_prior - 0.5 * ((z0 - b.zhat[:, 0]) ** 2 / R + lR + LOG_2PI)
+                                for b in out])
+        return zhat_dom, H_dom, out, ll
 
-    def _dominant(self, x: NDArray, context: object) -> tuple[NDArray, NDArray]:
-        """``(p1, p2)`` per row of the dominant branch (LOS when ``d ≤ d_th``)."""
-        _, _, d = self._geometry(x, context)
-        near = d <= self.d_th
-        return d, np.stack(
-            [np.where(near, self.p1_los, self.p1_nlos), np.where(near, self.p2_los, self.p2_nlos)]
-        )
+    def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
+        """The LOS and NLOS branches: ``(log π_b (N,), ẑ_b (N, 1), H_b (N, 1, n))``."""
+        return self._terms(x, context)[2]
 
     def h(self, x: NDArray, k: int, context: object = None) -> NDArray:
-        d, (p1, p2) = self._dominant(x, context)
+        _, _, d = self._geometry(x, context)
+        near = d <= self.d_th
+        p1 = np.where(near, self.p1_los, self.p1_nlos)
+        p2 = np.where(near, self.p2_los, self.p2_nlos)
         return (p1 * np.log10(d) + p2)[:, None]
 
     def H(self, x: NDArray, k: int, context: object = None) -> NDArray:
         diff, r, d = self._geometry(x, context)
-        p1 = np.where(d <= self.d_th, self.p1_los, self.p1_nlos)
-        unit = np.where((r > self.d_min)[:, None], diff / d[:, None], 0.0)
-        return ((p1 / (_LN10 * d))[:, None] * unit)[:, None, :]
+        g = np.where(d <= self.d_th, self.p1_los, self.p1_nlos) / (_LN10 * d)
+        unit = self._unit(diff, r, d)
+        H = np.empty((x.shape[0], 1, self.n))
+        for j in range(self.n):
+            np.multiply(g, unit[:, j], out=H[:, 0, j])
+        return H
+
+    def measurement_terms(
+        self, x: NDArray, k: int, context: object = None, z: NDArray | None = None,
+        branches: bool = True,
+    ) -> MeasurementTerms:
+        """``h``, ``H``, ``branches`` and (given ``z``) ``log_likelihood`` from one geometry
+        (the optional fused method of :func:`gmfloc.models.base.measurement_terms`; the same
+        values as the four protocol methods). A subclass that overrides any of them gets
+        the generic path."""
+        if type(self) is not RadioSNR and any(
+            getattr(type(self), name) is not getattr(RadioSNR, name)
+            for name in ("h", "H", "branches", "log_likelihood", "R", "residual", "_geometry")
+        ):
+            return generic_measurement_terms(self, x, k, context, z, branches)
+        if z is None:
+            zhat, H, br, _ = self._terms(x, context)
+            return MeasurementTerms(zhat, H, br, None)
+        R = float(self.R(k, z, context)[0, 0])
+        z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
+        zhat, H, br, ll = self._terms(x, context, z0, R)
+        return MeasurementTerms(zhat, H, br, ll)
 
     def R(self, k: int, z: NDArray, context: object = None) -> NDArray:
         """Adaptive ``R_k`` (1, 1) in dB² (§3.3), a linear blend by the reading ``z``."""
@@ -202,13 +284,9 @@ class RadioSNR(Model):
     ) -> NDArray:
         """``log(π_LOS N(z; ẑ_LOS, R) + π_NLOS N(z; ẑ_NLOS, R))`` (N,), the full bimodal
         likelihood (§3.2), by log-sum-exp so it never underflows."""
-        R = self.R(k, z, context)[0, 0]
+        R = float(self.R(k, z, context)[0, 0])
         z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
-        terms = [
-            b.log_prior - 0.5 * ((z0 - b.zhat[:, 0]) ** 2 / R + math.log(R) + LOG_2PI)
-            for b in self.branches(x, k, context)
-        ]
-        return np.logaddexp(*terms)
+        return self._terms(x, context, z0, R, jacobians=False)[3]
 
     def simulate_readings(
         self, source: ArrayLike, robot_xy: ArrayLike, rng: np.random.Generator
