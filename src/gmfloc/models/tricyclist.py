@@ -262,9 +262,10 @@ class Tricyclist(Model):
     def _arc(self, x: NDArray, k: int, w: NDArray | None):
         """Shared pieces of f and its Jacobians for the rows of ``x``."""
         V0, g0 = self._command(k)
-        N = x.shape[0]
-        V = np.full(N, V0) if w is None else V0 + w[:, 0]
-        g = np.full(N, g0) if w is None else g0 + w[:, 1]
+        # noise-free (the Jacobians): V and γ are the command's, the same for every row,
+        # so the arc terms are scalars that broadcast — N-fold less trigonometry
+        V = np.asarray(V0) if w is None else V0 + w[:, 0]
+        g = np.asarray(g0) if w is None else g0 + w[:, 1]
         tan_g = np.tan(g)
         eta = DT * V * tan_g / B_W
         s, c, ds, dc = sinc_terms(eta)
