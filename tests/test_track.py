@@ -81,6 +81,27 @@ def test_tracker_equals_localize_track(track, name):
     assert all(e.iteration_time_s > 0 for e in got)
 
 
+@pytest.mark.parametrize("name", ["gmf", "pf"])
+def test_tracker_with_offset_equals_localize_track_with_offset(track, name):
+    """estimate_offset: the state (x, y, b), the same numbers as localize_track on
+    WithOffset(RadioSNR()) with the extended prior; the offset is reported per step."""
+    from gmfloc.models import RadioSNR, WithOffset
+
+    prior = (np.array([30.0, 20.0]), np.diag([30.0, 20.0]) ** 2)
+    model = WithOffset(RadioSNR())
+    opts = validate_setup([name], N, None, model)[name]
+    ref = localize_track(track, name, N, np.random.default_rng(3), model.prior(*prior, 0.0, 6.0),
+                         model, opts)
+    tracker = Tracker(name, N, rng=np.random.default_rng(3), prior=prior, estimate_offset=True,
+                      offset_std=6.0)
+    got = _run_tracker(tracker, track)
+    np.testing.assert_array_equal(np.array([e.mean for e in got]), ref["mean"])
+    np.testing.assert_array_equal(np.array([e.offset_db for e in got]), ref["offset"])
+    assert set(got[-1].to_dict()) == OUT_KEYS | {"offset_db"}
+    with pytest.raises(GmflocError, match="offset"):
+        Tracker(name, N, rng=1, estimate_offset=True, offset_std=-1.0)
+
+
 def test_tracker_default_prior_is_around_the_first_position(track):
     """No prior: N(p_1, prior_std² I), the rule of prior_for for a log without a prior."""
     for std in (30.0, 12.5):

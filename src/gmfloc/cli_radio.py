@@ -378,9 +378,11 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
     mean = _prior_mean(args.prior_mean)
     prior = None if mean is None else (np.array(mean), args.prior_std**2 * np.eye(2))
     try:
+        offset = {"estimate_offset": True, "offset_std": _offset_std(args)} \
+            if args.estimate_offset else {}
         tracker = Tracker(args.filter, args.particles, model=model,
                           rng=np.random.default_rng(args.seed), prior=prior,
-                          prior_std=args.prior_std, **options)
+                          prior_std=args.prior_std, **offset, **options)
     except GmflocError as exc:
         raise cli.UsageError(str(exc)) from None
     binary = getattr(sys.stdin, "buffer", None)  # bytes: a line that is not UTF-8 is just bad
@@ -646,6 +648,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
                     help="prior std (m): around --prior-mean, else the first position")
     tr.add_argument("--prior-mean", default=None, metavar="X,Y",
                     help="prior mean (m) (default: the first robot position)")
+    _offset_arguments(tr)
     tr.set_defaults(_radio=_track)
 
 

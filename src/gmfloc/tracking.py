@@ -55,6 +55,7 @@ from gmfloc.benchmarks.radio import PRIOR_STD_M, prior_for, validate_setup
 from gmfloc.errors import GmflocError
 from gmfloc.filters.base import FILTERS, make_filter
 from gmfloc.io import RadioLog
+from gmfloc.models.offset import DEFAULT_OFFSET_STD, WithOffset
 from gmfloc.models.radio import RadioSNR
 
 __all__ = [
@@ -88,11 +89,13 @@ class TrackEstimate:
     iteration_time_s: float
     k: int
     measured: bool
+    offset_db: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able: ``{"t", "k", "estimate": [x, y], "cov": [[..], [..]],
-        "n_components", "iteration_time_s", "measured"}`` (non-finite numbers as ``None``)."""
-        return {
+        "n_components", "iteration_time_s", "measured"}`` (non-finite numbers as ``None``),
+        plus ``"offset_db"`` when the tracker estimates the source's SNR offset."""
+        out = {
             "t": self.t,
             "k": self.k,
             "estimate": floats(self.mean),
@@ -101,6 +104,9 @@ class TrackEstimate:
             "iteration_time_s": self.iteration_time_s,
             "measured": self.measured,
         }
+        if self.offset_db is not None:
+            out["offset_db"] = finite_or_none(self.offset_db)
+        return out
 
 
 #: largest accepted ``|x|``, ``|y|`` (m) and ``|snr|`` (dB): beyond any robot's world and any
@@ -174,7 +180,10 @@ class Tracker:
     ``RadioSNR()``), ``rng`` a generator or an int seed (``None``: fresh entropy),
     ``prior`` ``(mean (2,), cov (2, 2))`` or ``None`` for ``N(p_1, prior_std² I)``,
     ``options`` the filter's keyword options on top of the study's defaults
-    (:data:`~gmfloc.benchmarks.radio.DEFAULT_OPTIONS`). Bad settings raise
+    (:data:`~gmfloc.benchmarks.radio.DEFAULT_OPTIONS`). ``estimate_offset`` adds the
+    source's SNR offset to the state (:class:`~gmfloc.models.offset.WithOffset`, prior
+    ``N(0, offset_std²)`` dB; a 2-entry ``prior`` is extended with it); the estimate
+    stays the position and ``offset_db`` reports the offset. Bad settings raise
     :class:`~gmfloc.errors.GmflocError` here, before any input. ``warm_up`` runs one
     throwaway step on a separate copy of the filter first (it never touches ``rng``),
     so that the first real iteration time is not that of loading compiled kernels.
@@ -189,12 +198,18 @@ class Tracker:
         prior: tuple[ArrayLike, ArrayLike] | None = None,
         prior_std: float = PRIOR_STD_M,
         warm_up: bool = True,
+        estimate_offset: bool = False,
+        offset_std: float = DEFAULT_OFFSET_STD,
         **options: Any,
     ) -> None:
         self.model = model if model is not None else RadioSNR()
         dim = getattr(self.model, "n", None)
         if dim != 2:
             raise GmflocError(f"model: expected a 2-D model (positions x, y), got n={dim!r}")
+        self.offset_std = float(offset_std) if estimate_offset else None
+        if estimate_offset:
+            self.model = WithOffset(self.model)
+            self.model.prior(np.zeros(2), np.eye(2), 0.0, offset_std)  # checks offset_std
         self.filter_name = filter
         resolved = validate_setup([filter], n_particles, {filter: options}, self.model)
         self.options: dict[str, Any] = resolved[filter]
@@ -220,7 +235,7 @@ class Tracker:
                 mean, cov = prior
             except (TypeError, ValueError):
                 raise GmflocError("prior: expected (mean (2,), cov (2, 2))") from None
-            self.filter.initialize(mean, cov)
+            self.filter.initialize(*self._with_offset(mean, cov))
         self._initialized = prior is not None
         self.k = 0
         self.last_t: float | None = None
@@ -230,12 +245,18 @@ class Tracker:
         self._time_measured = 0.0
         self._components = 0
 
+    def _with_offset(self, mean: ArrayLike, cov: ArrayLike) -> tuple[NDArray, NDArray]:
+        """The position prior, extended with the offset's when it is estimated."""
+        if self.offset_std is None:
+            return np.asarray(mean, dtype=float), np.asarray(cov, dtype=float)
+        return self.model.prior(mean, cov, 0.0, self.offset_std)
+
     def _warm_up(self, n_particles: int) -> None:
         """One throwaway step on a copy of the filter with its own generator, so that the
         first real step does not pay for loading compiled kernels (a few 0.1 s)."""
         filt = make_filter(self.filter_name, self.model, n_particles=n_particles,
                            rng=np.random.default_rng(0), **self.options)
-        filt.initialize(np.zeros(2), np.eye(2))
+        filt.initialize(*self._with_offset(np.zeros(2), np.eye(2)))
         filt.predict(1)
         filt.update(1, 30.0, context=np.array([5.0, 0.0]))
         filt.estimate()
@@ -262,7 +283,8 @@ class Tracker:
         p = np.array([xv, yv])
         if not self._initialized:
             first = RadioLog(t=[tv], robot=["r"], xy=[p], snr=[np.nan])
-            self.filter.initialize(*prior_for(first, first.track("r"), self.prior_std))
+            self.filter.initialize(*self._with_offset(*prior_for(first, first.track("r"),
+                                                                  self.prior_std)))
             self._initialized = True
         k = self.k + 1
         filt = self.filter
@@ -278,10 +300,11 @@ class Tracker:
             self.readings += 1
             self._time_measured += dt
         self._components += n
-        mean, cov = np.array(mean, dtype=float), np.array(cov, dtype=float)
+        offset = None if self.offset_std is None else float(mean[2])
+        mean, cov = np.array(mean[:2], dtype=float), np.array(cov[:2, :2], dtype=float)
         mean.setflags(write=False)
         cov.setflags(write=False)
-        self.last = TrackEstimate(tv, mean, cov, n, dt, k, z is not None)
+        self.last = TrackEstimate(tv, mean, cov, n, dt, k, z is not None, offset)
         return self.last
 
     def feed(self, line: str) -> TrackEstimate | None:
