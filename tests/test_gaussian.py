@@ -168,3 +168,16 @@ def test_mi_violated_agrees_with_mi_ratio():
     ratio = g.mi_ratio(P, Pb)
     assert 0 < (ratio > 1).sum() < 400  # both kinds present
     np.testing.assert_array_equal(g.mi_violated(P, Pb), ratio > 1)
+
+
+@pytest.mark.parametrize("n", [2, 7])
+def test_indexed_draws_are_the_gathered_draws(n):
+    """sample_gaussian(..., index=i) uses L[i_k] for draw k: the same numbers as gathering."""
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(30, n, n))
+    L = np.linalg.cholesky(A @ np.swapaxes(A, 1, 2) + np.eye(n))
+    means = rng.normal(size=(90, n))
+    idx = rng.integers(0, 30, 90)
+    a = g.sample_gaussian(np.random.default_rng(4), means, L, index=idx)
+    b = g.sample_gaussian(np.random.default_rng(4), means, L[idx])
+    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)

@@ -108,3 +108,41 @@ def test_innovation_scalar_and_unrolled_ekf_match_the_numpy_reference(n):
     for a, b in zip(kernels.ekf_update_scalar(x, P, nu, H, R),
                     _ekf_update_scalar_numpy(x, P, nu, H, R), strict=True):
         assert np.allclose(a, b, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", [3, 5, 7])
+def test_cholesky_stack_matches_lapack_and_flags_the_bad(n):
+    rng = np.random.default_rng(20 + n)
+    P = spd_stack(rng, 100, n)
+    P[:, 0, 1] += 1e-9  # slightly asymmetric: the factor is that of (P + Pᵀ)/2
+    L, ok = kernels.cholesky_stack(P)
+    ref = np.linalg.cholesky(0.5 * (P + np.swapaxes(P, 1, 2)))
+    assert ok.all() and np.allclose(L, ref, rtol=1e-11, atol=1e-13)
+    bad = P.copy()
+    bad[0, 0, 0] = np.nan
+    bad[1] = -np.eye(n)
+    bad[2, n - 1, 0] = bad[2, 0, n - 1] = np.inf
+    bad[3, 1, 1] = np.inf
+    _, ok = kernels.cholesky_stack(bad)
+    assert not ok[:4].any() and ok[4:].all()
+
+
+def test_gmf_cholesky_and_indexed_draws_equal_the_numpy_path():
+    from gmfloc.errors import NotPositiveDefiniteError
+    from gmfloc.gaussian import cholesky, sample_gaussian
+
+    rng = np.random.default_rng(8)
+    P = spd_stack(rng, 60, 7)
+    L = cholesky(P)  # the kernel path
+    assert np.allclose(L @ np.swapaxes(L, 1, 2), P, rtol=1e-10)
+    near = P.copy()
+    near[5] = np.outer(np.ones(7), np.ones(7))  # singular: the jitter path still works
+    Lj = cholesky(near)
+    assert np.all(np.isfinite(Lj)) and np.allclose(Lj[0], L[0])
+    with pytest.raises(NotPositiveDefiniteError):
+        cholesky(np.where(np.eye(7, dtype=bool), np.nan, P))
+    means = rng.normal(size=(200, 7))
+    idx = rng.integers(0, 60, 200)
+    a = sample_gaussian(np.random.default_rng(1), means, L, index=idx)
+    b = sample_gaussian(np.random.default_rng(1), means, np.take(L, idx, axis=0))
+    assert np.allclose(a, b, rtol=1e-12, atol=1e-12)

@@ -284,7 +284,12 @@ def cholesky(P: ArrayLike, max_tries: int = 10) -> NDArray:
     if ``max_tries`` jitters do not help (NaN entries, a clearly indefinite or
     zero matrix).
     """
-    P = symmetrize_small(np.asarray(P, dtype=float))
+    P = np.asarray(P, dtype=float)
+    if kernels.ENABLED and P.ndim == 3 and P.shape[-1] > 2:
+        L, ok = kernels.cholesky_stack(P)  # symmetrises and checks as it goes, in one pass
+        if ok.all():
+            return L
+    P = symmetrize_small(P)
     if not np.isfinite(P).all():
         raise NotPositiveDefiniteError("covariance contains NaN or inf")
     if P.shape[-1] == 2:
@@ -523,15 +528,24 @@ def mi_project(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
 
 
 def sample_gaussian(
-    rng: np.random.Generator, means: NDArray, L: NDArray, size: int | None = None
+    rng: np.random.Generator, means: NDArray, L: NDArray, size: int | None = None,
+    index: NDArray | None = None,
 ) -> NDArray:
     """Draw ``x_i = μ_i + L_i ε_i``, ``ε_i ~ N(0, I)``.
 
     ``means`` is ``(N, n)`` and ``L`` the matching lower factors ``(N, n, n)``
     (or one shared ``(n, n)`` factor, in which case ``means`` may be ``(n,)``
-    and ``size`` gives the number of draws).
+    and ``size`` gives the number of draws). With ``index`` ``(N,)``, ``L`` is a
+    stack ``(M, n, n)`` and draw ``i`` uses ``L[index_i]`` (the same draws as
+    ``L[index]``, without gathering it).
     """
     means = np.asarray(means, dtype=float)
+    if index is not None:
+        eps = rng.standard_normal(means.shape)
+        if kernels.ENABLED and means.ndim == 2 and means.shape[-1] > 3:
+            return kernels.sample_indexed(means, L, index, eps)
+        L = np.take(L, index, axis=0)
+        return _add_factor_times(means, L, eps)
     if means.ndim == 1:
         N = 1 if size is None else size
         eps = rng.standard_normal((N, means.shape[0]))
@@ -539,6 +553,11 @@ def sample_gaussian(
     eps = rng.standard_normal(means.shape)
     if L.ndim == 2:
         return means + eps @ L.T
+    return _add_factor_times(means, L, eps)
+
+
+def _add_factor_times(means: NDArray, L: NDArray, eps: NDArray) -> NDArray:
+    """``μ_i + L_i ε_i`` for stacks ``(N, n)``, ``(N, n, n)``, ``(N, n)``."""
     n = means.shape[-1]
     if n <= 3 and means.ndim == 2 and L.shape == (means.shape[0], n, n):
         # entry by entry (einsum over trailing axes of 2–3 costs several passes)

@@ -16,7 +16,9 @@ arithmetic one component at a time in compiled loops (`numba
 - :func:`ekf_update_scalar` — the Joseph-form update for one measured channel
   (unrolled for ``n = 2``), and :func:`innovation_scalar`, its ``S = H P Hᵀ + R``;
 - :func:`mi_replace_shared` — the MI test and replacement (eq. 8) against one bound,
-  without forming the ``N`` differences ``P_bound − P_i``.
+  without forming the ``N`` differences ``P_bound − P_i``;
+- :func:`cholesky_stack` and :func:`sample_indexed` — the GMF resampling draw (eq. 14):
+  one factor per distinct parent, ``x_i = μ_i + L_{a_i} ε_i`` without gathering factors.
 
 Each has a NumPy reference in :mod:`gmfloc.gaussian` / :mod:`gmfloc.kalman`
 with the same semantics, and those modules call the kernel only when
@@ -40,11 +42,13 @@ from numpy.typing import NDArray
 __all__ = [
     "ENABLED",
     "cholesky_pivots",
+    "cholesky_stack",
     "congruence_stack",
     "ekf_update_scalar",
     "innovation_scalar",
     "mi_replace_shared",
     "propagate_cov",
+    "sample_indexed",
     "warm_up",
 ]
 
@@ -294,7 +298,53 @@ def _compiled() -> SimpleNamespace:
             S[i] = s
         return S
 
+    @_jit
+    def _cholesky_stack(P):  # pragma: no cover - compiled
+        # lower factor of each symmetrised P_i, (P + Pᵀ)/2, column by column; ok[i] is False
+        # on a pivot that is not positive and finite, or a non-finite entry — the caller then
+        # takes the checked path (jitter, or the error)
+        N, n = P.shape[0], P.shape[1]
+        L = np.zeros((N, n, n))
+        ok = np.ones(N, dtype=np.bool_)
+        inf = np.inf
+        for i in range(N):
+            for j in range(n):
+                d = P[i, j, j]
+                for k in range(j):
+                    d -= L[i, j, k] * L[i, j, k]
+                if not (d > 0.0 and d < inf):
+                    ok[i] = False
+                    break
+                ljj = np.sqrt(d)
+                L[i, j, j] = ljj
+                for r in range(j + 1, n):
+                    acc = 0.5 * (P[i, r, j] + P[i, j, r])
+                    if not (-inf < acc < inf):
+                        ok[i] = False
+                    for k in range(j):
+                        acc -= L[i, r, k] * L[i, j, k]
+                    L[i, r, j] = acc / ljj
+                if not ok[i]:
+                    break
+        return L, ok
+
+    @_jit
+    def _sample_indexed(means, L, index, eps):  # pragma: no cover - compiled
+        # x_i = μ_i + L_{index_i} ε_i without gathering the N factors
+        N, n = means.shape
+        out = np.empty((N, n))
+        for i in range(N):
+            Li = L[index[i]]
+            for r in range(n):
+                acc = means[i, r]
+                for c in range(r + 1):
+                    acc += Li[r, c] * eps[i, c]
+                out[i, r] = acc
+        return out
+
     return SimpleNamespace(
+        cholesky_stack=_cholesky_stack,
+        sample_indexed=_sample_indexed,
         mi_replace_shared=_mi_replace_shared,
         innovation_scalar=_innovation_scalar,
         congruence_stack=_congruence_stack,
@@ -320,6 +370,8 @@ def warm_up() -> None:
     ekf_update_scalar(np.zeros((2, 2)), P, np.zeros((2, 1)), np.ones((2, 1, 2)), np.eye(1))
     innovation_scalar(P, np.ones((2, 1, 2)), np.eye(1))
     mi_replace_shared(P, np.eye(2))
+    cholesky_stack(P)
+    sample_indexed(np.zeros((2, 2)), P, np.zeros(2, dtype=np.int64), np.zeros((2, 2)))
     _WARM = True
 
 
@@ -351,6 +403,22 @@ def propagate_cov(F: NDArray, P: NDArray, G: NDArray, Q: NDArray) -> NDArray:
     c = np.ascontiguousarray
     return _compiled().propagate_cov(c(F, dtype=float), c(P, dtype=float), c(G, dtype=float),
                           c(Q, dtype=float))
+
+
+def cholesky_stack(P: NDArray) -> tuple[NDArray, NDArray]:
+    """Lower Cholesky factors of ``(P_i + P_iᵀ)/2`` for a stack ``P`` ``(N, n, n)``:
+    ``(L (N, n, n), ok (N,))``, ``ok`` False where a pivot is not positive and finite or an
+    entry is not finite (that ``L`` is then unusable); :func:`gmfloc.gaussian.cholesky`
+    falls back to its checked path (jitter, or the error) unless every ``ok``."""
+    return _compiled().cholesky_stack(np.ascontiguousarray(P, dtype=float))
+
+
+def sample_indexed(means: NDArray, L: NDArray, index: NDArray, eps: NDArray) -> NDArray:
+    """``x_i = μ_i + L_{index_i} ε_i``: ``means`` ``(N, n)``, ``L`` ``(M, n, n)`` lower,
+    ``index`` ``(N,)`` into ``L``, ``eps`` ``(N, n)``."""
+    c = np.ascontiguousarray
+    return _compiled().sample_indexed(c(means, dtype=float), c(L, dtype=float),
+                                      c(index, dtype=np.int64), c(eps, dtype=float))
 
 
 def cholesky_pivots(A: NDArray) -> NDArray:

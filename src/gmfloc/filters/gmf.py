@@ -194,8 +194,8 @@ class GMF(Filter):
             a = resample_weights(self.scheme, W, self.rng, self.N)
         parents, inverse = _distinct(a)
         # np.take: fancy indexing of rows with 2–49 entries costs ~8× a take
-        L = np.take(cholesky(np.take(self._P, parents, axis=0)), inverse, axis=0)
-        x = sample_gaussian(self.rng, np.take(self._x, a, axis=0), L)
+        L = cholesky(np.take(self._P, parents, axis=0))
+        x = sample_gaussian(self.rng, np.take(self._x, a, axis=0), L, index=inverse)
         P_scaled = scaled_sample_covariance(x, self.h)
         self._x = x
         self._P = _stack_of(P_scaled, self.N)
