@@ -149,15 +149,16 @@ online), and a batch least-squares fit of the source position and its own path-l
 competitor, a yardstick). Errors are the time average of `‖ŝ_k − s‖` over each run (mean over
 runs, then over sources), and the last step's error.
 
-Commands (each writes `docs/results/real/<dataset>/<protocol>/`: `results.json`,
-`table.md`, `map.png`, `error_vs_time.png`, `errors.png`), then this page:
+Commands (each writes `docs/results/real/<dataset>/<protocol>/`: `results.json` and
+`table.md`, and for the headline protocol `map.png`, `error_vs_time.png`, `errors.png`),
+then this page:
 
 ```sh
 for ds in kolakowski-ble-flat danis-ble-tracks powder-frs-walking; do
   gmfloc radio evaluate $ds --estimate-offset --out docs/results/real/$ds/loo-offset
-  gmfloc radio evaluate $ds --filters gmf,pf --out docs/results/real/$ds/loo
+  gmfloc radio evaluate $ds --filters gmf,pf --out docs/results/real/$ds/loo --no-figures
   gmfloc radio evaluate $ds --filters gmf,pf --protocol generic --estimate-offset \\
-      --out docs/results/real/$ds/generic-offset
+      --out docs/results/real/$ds/generic-offset --no-figures
 done
 python benchmarks/real_report.py        # real.json (keyed by data set) and this page
 ```

@@ -69,3 +69,30 @@ def test_committed_radio_results_match_the_docs():
             cells = f"| {s} | {name} | {m['mean_error_m']:.2f} ± {m['std_error_m']:.2f} |"
             assert cells in doc, cells
             assert f"| {s} | {name} | {m['mean_error_m']:.2f} |" in readme, (s, name)
+
+
+def test_committed_real_results_match_the_docs_and_meet_the_target():
+    """docs/results/real.json is keyed by data set, holds each data set's committed
+    evaluation, and the tables of real.md / README quote it; on every data set the
+    GMF's time-averaged error beats the strongest-reading baseline (issue 5)."""
+    import json
+
+    from gmfloc.datasets import DATASETS
+
+    report = json.loads((ROOT / "docs/results/real.json").read_text())
+    assert sorted(report) == sorted(DATASETS)
+    doc = (ROOT / "docs/results/real.md").read_text()
+    readme = (ROOT / "README.md").read_text()
+    for ds, rep in report.items():
+        saved = json.loads((ROOT / f"docs/results/real/{ds}/loo-offset/results.json").read_text())
+        assert saved["summary"] == rep["summary"] and saved["dataset"] == ds
+        assert rep["particles"] == 3000 and rep["estimate_offset"] and rep["protocol"] == "loo"
+        s = rep["summary"]
+        assert s["gmf"]["mean_error_m"] < s["baseline-strongest"]["mean_error_m"], ds
+        for m in ("gmf", "pf", "pgm-ds", "pgm-du", "baseline-strongest", "batch-ls"):
+            assert f"{s[m]['mean_error_m']:.2f} / {s[m]['final_error_m']:.2f}" in doc, (ds, m)
+        cells = " | ".join(f"{s[m]['mean_error_m']:.2f}" for m in
+                           ("gmf", "pf", "pgm-ds", "pgm-du", "baseline-strongest", "batch-ls"))
+        assert f"| {ds} | {cells} |" in readme, ds
+        for fig in ("map.png", "errors.png", "error_vs_time.png"):
+            assert (ROOT / f"docs/results/real/{ds}/loo-offset/{fig}").stat().st_size > 10_000
