@@ -96,3 +96,20 @@ def test_committed_real_results_match_the_docs_and_meet_the_target():
         assert f"| {ds} | {cells} |" in readme, ds
         for fig in ("map.png", "errors.png", "error_vs_time.png"):
             assert (ROOT / f"docs/results/real/{ds}/loo-offset/{fig}").stat().st_size > 10_000
+
+
+def test_committed_speed_report_is_the_one_in_performance_md():
+    """docs/results/performance.md quotes the tables of docs/results/speed/speed.json."""
+    import json
+
+    from gmfloc.benchmarks.speed import format_report
+
+    report = json.loads((ROOT / "docs/results/speed/speed.json").read_text())
+    doc = (ROOT / "docs/results/performance.md").read_text()
+    lines = [ln for ln in format_report(report).splitlines() if ln.startswith("|")]
+    assert len(lines) > 60
+    for ln in lines:
+        assert ln in doc, ln
+    radio = {(r["filter"], r["N"]): r["median_s"] for r in report["results"]
+             if r["model"] == "radio"}
+    assert f"{1e3 * radio[('gmf', 3000)]:.3f} ms" in doc

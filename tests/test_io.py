@@ -406,3 +406,17 @@ def test_unserialisable_meta_writes_nothing(tmp_path):
     with pytest.raises((TypeError, ValueError)):
         write_log(tmp_path / "run.csv", sample_log({"when": object()}))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_invalid_readings_are_dropped_and_counted(tmp_path):
+    """A logger's sentinel (declared) and absurd values become 'no reading', counted."""
+    from gmfloc.io import read_log
+
+    p = tmp_path / "run.csv"
+    p.write_text("t,robot,x,y,snr\n0,r1,0,0,-101\n1,r1,1,0,-60\n2,r1,2,0,1e6\n3,r1,3,0,\n"
+                 "4,r1,4,0,-101\n")
+    log = read_log(p, sentinels=[-101])
+    assert np.isnan(log.snr[[0, 2, 3, 4]]).all() and log.snr[1] == -60
+    assert log.meta["dropped"] == {"sentinel -101": 2, "out of range": 1}
+    plain = read_log(p)  # no sentinel declared: -101 is a (weak) reading
+    assert plain.snr[0] == -101 and plain.meta["dropped"] == {"out of range": 1}

@@ -217,3 +217,22 @@ def test_cli_evaluate_json_and_errors(tmp_path):
     assert rc == 2 and "no-such-data" in err
     rc, out, err = run_cli(["radio", "evaluate", "danis-ble-tracks", "--protocol", "generic"])
     assert rc == 2 and "estimate-offset" in err
+
+
+def test_cli_reports_dropped_readings_and_bench_takes_the_calibrated_model(tmp_path):
+    log = synthetic_log(6, K=120)
+    snr = log.snr.copy()
+    snr[::10] = -101.0
+    write_log(tmp_path / "run.csv", RadioLog(log.t, log.robot, log.xy, snr, log.meta))
+    rc, out, err = run_cli(["radio", "calibrate", str(tmp_path / "run.csv"), "--sentinel",
+                            "-101", "--out", str(tmp_path / "m.json"), "--json"])
+    assert rc == 0, err
+    assert "dropped readings" in err and "sentinel -101: 36" in err
+    assert json.loads(out)["calibration"]["n_readings"] == 360 - 36
+    rc, out, err = run_cli(["radio", "bench", "--scenario", "los", "--runs", "1", "--particles",
+                            "100", "--filters", "gmf", "--workers", "1", "--no-progress",
+                            "--model", str(tmp_path / "m.json"), "--out", str(tmp_path / "b"),
+                            "--json"])
+    assert rc == 0, err
+    assert json.loads(out)["config"]["model"]["d_th"] == \
+        json.loads((tmp_path / "m.json").read_text())["model"]["d_th"]

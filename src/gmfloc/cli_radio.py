@@ -85,13 +85,24 @@ def _read_log(args: argparse.Namespace):
     from gmfloc.io import read_log
 
     if args.pose_topic is None and args.signal_topic is None and not _is_bag(args.log):
-        return read_log(args.log, truth=args.truth)
-    if args.pose_topic is None or args.signal_topic is None:
+        log = read_log(args.log, truth=args.truth, sentinels=args.sentinel)
+    elif args.pose_topic is None or args.signal_topic is None:
         raise GmflocError(f"{args.log}: a ROS bag needs --pose-topic and --signal-topic")
-    from gmfloc.rosbag import read_bag
+    else:
+        from gmfloc.io import RadioLog, drop_invalid_readings
+        from gmfloc.rosbag import read_bag
 
-    return read_bag(args.log, pose_topic=args.pose_topic, signal_topic=args.signal_topic,
-                    signal_field=args.signal_field, truth=args.truth)
+        log = read_bag(args.log, pose_topic=args.pose_topic, signal_topic=args.signal_topic,
+                       signal_field=args.signal_field, truth=args.truth)
+        snr, dropped = drop_invalid_readings(log.snr, args.sentinel)
+        if dropped:
+            meta = {**log.meta, "dropped": {**(log.meta.get("dropped") or {}), **dropped}}
+            log = RadioLog(log.t, log.robot, log.xy, snr, meta)
+    dropped = {k: v for k, v in (log.meta.get("dropped") or {}).items() if v}
+    if dropped:
+        print(f"gmfloc: {args.log}: dropped readings (never used): "
+              + ", ".join(f"{k}: {v}" for k, v in dropped.items()), file=sys.stderr)
+    return log
 
 
 def _log_arguments(p: argparse.ArgumentParser) -> None:
@@ -102,6 +113,8 @@ def _log_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signal-topic", default=None, help="bag: the signal topic")
     p.add_argument("--signal-field", default="data",
                    help="bag: dotted numeric field of the signal message (default: %(default)s)")
+    p.add_argument("--sentinel", type=float, action="append", default=[], metavar="VALUE",
+                   help="a reading value that means 'no reading', e.g. -101 (repeatable)")
 
 
 # --- simulate --------------------------------------------------------------------

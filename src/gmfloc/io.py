@@ -29,6 +29,7 @@ import io as _io
 import json
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,9 +42,11 @@ from gmfloc.plots import atomic_write
 
 __all__ = [
     "COLUMNS",
+    "SNR_RANGE",
     "LogFormatError",
     "RadioLog",
     "Track",
+    "drop_invalid_readings",
     "read_log",
     "side_file",
     "write_log",
@@ -186,13 +189,43 @@ def _number(text: str, name: str, where: str, allow_empty: bool = False) -> floa
     return v
 
 
-def read_log(path: str | os.PathLike, truth: str | os.PathLike | None = None) -> RadioLog:
+#: plausible readings (dB or dBm): a reading outside is dropped (counted), never used
+SNR_RANGE = (-200.0, 200.0)
+
+
+def drop_invalid_readings(
+    snr: NDArray, sentinels: Sequence[float] = ()
+) -> tuple[NDArray, dict[str, int]]:
+    """``snr`` with the invalid readings set to NaN (no reading), and their counts by
+    reason: each value of ``sentinels`` (e.g. ``−101``, a logger's "no reading"), and
+    readings outside :data:`SNR_RANGE`."""
+    snr = np.array(snr, dtype=float)
+    dropped: dict[str, int] = {}
+    for v in sentinels:
+        hit = snr == float(v)
+        if hit.any():
+            dropped[f"sentinel {float(v):g}"] = int(hit.sum())
+            snr[hit] = np.nan
+    out = np.isfinite(snr) & ((snr < SNR_RANGE[0]) | (snr > SNR_RANGE[1]))
+    if out.any():
+        dropped["out of range"] = int(out.sum())
+        snr[out] = np.nan
+    return snr, dropped
+
+
+def read_log(
+    path: str | os.PathLike,
+    truth: str | os.PathLike | None = None,
+    sentinels: Sequence[float] = (),
+) -> RadioLog:
     """Read a CSV log (and its side file, or the JSON file ``truth`` instead).
 
     Raises :class:`LogFormatError` (``"FILE:LINE: problem"``) for a missing or
     unreadable file, a wrong header, a row with the wrong number of columns, a
     non-numeric or non-finite ``t``, ``x``, ``y``, a non-numeric ``snr``, an
-    empty robot id, or a robot whose time goes backwards.
+    empty robot id, or a robot whose time goes backwards. Invalid readings —
+    the ``sentinels`` values, and readings outside :data:`SNR_RANGE` — become "no
+    reading" and are counted in ``meta["dropped"]`` (:func:`drop_invalid_readings`).
     """
     path = Path(path)
     try:
@@ -253,8 +286,11 @@ def read_log(path: str | os.PathLike, truth: str | os.PathLike | None = None) ->
     meta: dict[str, Any] = {}
     if truth is not None or meta_path.exists():
         meta = _read_meta(meta_path)
+    snr_arr, dropped = drop_invalid_readings(np.array(snr, dtype=float), sentinels)
+    if dropped:
+        meta = {**meta, "dropped": dropped}
     return RadioLog(
-        t=np.array(t), robot=np.array(robot), xy=np.array(xy), snr=np.array(snr), meta=meta
+        t=np.array(t), robot=np.array(robot), xy=np.array(xy), snr=snr_arr, meta=meta
     )
 
 
