@@ -26,14 +26,19 @@ def assert_same_clustering(x, eps, min_pts, labels):
         assert np.min(np.linalg.norm(x[same] - x[i], axis=1)) <= eps
 
 
+def blob_cloud(seed: int, d: int, blobs: int, spread: float) -> np.ndarray:
+    """``blobs`` Gaussian blobs of 150 points in ``d`` dimensions, plus 30 uniform outliers."""
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-15, 15, (blobs, d))
+    return np.vstack([c + spread * rng.standard_normal((150, d)) for c in centres]
+                     + [rng.uniform(-25, 25, (30, d))])
+
+
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 10_000), d=st.integers(1, 7), blobs=st.integers(1, 4),
        spread=st.floats(0.2, 6.0), min_pts=st.integers(2, 10))
 def test_grid_dbscan_matches_sklearn(seed, d, blobs, spread, min_pts):
-    rng = np.random.default_rng(seed)
-    centres = rng.uniform(-15, 15, (blobs, d))
-    x = np.vstack([c + spread * rng.standard_normal((150, d)) for c in centres]
-                  + [rng.uniform(-25, 25, (30, d))])
+    x = blob_cloud(seed, d, blobs, spread)
     assert_same_clustering(x, 2.0, min_pts, grid_dbscan(x, 2.0, min_pts))
 
 
@@ -41,10 +46,7 @@ def test_grid_dbscan_matches_sklearn(seed, d, blobs, spread, min_pts):
 @given(seed=st.integers(0, 10_000), d=st.integers(1, 7), blobs=st.integers(1, 4),
        spread=st.floats(0.2, 6.0), min_pts=st.integers(2, 10))
 def test_pairs_dbscan_matches_sklearn_and_grid(seed, d, blobs, spread, min_pts):
-    rng = np.random.default_rng(seed)
-    centres = rng.uniform(-15, 15, (blobs, d))
-    x = np.vstack([c + spread * rng.standard_normal((150, d)) for c in centres]
-                  + [rng.uniform(-25, 25, (30, d))])
+    x = blob_cloud(seed, d, blobs, spread)
     labels = pairs_dbscan(x, 2.0, min_pts)
     assert_same_clustering(x, 2.0, min_pts, labels)
     # the same border rule (nearest core point) as the grid variant: identical labels
