@@ -236,3 +236,18 @@ def test_cli_reports_dropped_readings_and_bench_takes_the_calibrated_model(tmp_p
     assert rc == 0, err
     assert json.loads(out)["config"]["model"]["d_th"] == \
         json.loads((tmp_path / "m.json").read_text())["model"]["d_th"]
+
+
+def test_cli_evaluate_a_csv_log_of_ones_own(tmp_path):
+    """A CSV log with its truth is evaluated like a data set: leave-one-out over its
+    sources; without a truth it is refused."""
+    write_log(tmp_path / "run.csv", synthetic_log(7, K=150))
+    rc, out, err = run_cli(["radio", "evaluate", str(tmp_path / "run.csv"), "--filters", "pf",
+                            "--particles", "200", "--json"])
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["dataset"] == "run" and sorted(doc["sources"]) == ["s1", "s2", "s3"]
+    assert doc["models"]["s1"]["calibrated_on"] == ["s2", "s3"]
+    (tmp_path / "run.json").unlink()
+    rc, out, err = run_cli(["radio", "evaluate", str(tmp_path / "run.csv")])
+    assert rc == 2 and "truth" in err

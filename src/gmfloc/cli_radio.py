@@ -305,6 +305,7 @@ def _calibrate(args: argparse.Namespace, argv: list[str]) -> int:
 def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.benchmarks.real import evaluate_dataset, format_table
     from gmfloc.datasets import load_dataset
+    from gmfloc.io import read_log
 
     cli = _cli()
     _positive("particles", args.particles)
@@ -321,7 +322,17 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
         def progress(sid: str) -> None:
             print(f"  {sid} …", file=sys.stderr, flush=True)
     try:
-        ds = load_dataset(args.dataset, root=args.data_root)
+        if args.dataset.lower().endswith(".csv"):  # a log of one's own, with its truth
+            from types import SimpleNamespace
+
+            log = read_log(args.dataset, truth=args.truth, sentinels=args.sentinel)
+            if not (log.meta.get("sources") and log.meta.get("assignment")):
+                raise GmflocError(f"{args.dataset}: evaluating needs the truth: a side file "
+                                  "or --truth with 'sources' and 'assignment'")
+            ds = SimpleNamespace(name=Path(args.dataset).stem, log=log,
+                                 dropped=log.meta.get("dropped", {}), citation="", licence="")
+        else:
+            ds = load_dataset(args.dataset, root=args.data_root)
         report = evaluate_dataset(
             ds, filters, args.particles, seed=args.seed, protocol=args.protocol,
             estimate_offset=args.estimate_offset, options=options, sources=sources, runs=runs,
@@ -622,7 +633,11 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     cal.add_argument("--json", action="store_true", help="print the model file")
     cal.set_defaults(_radio=_calibrate)
     ev = sub.add_parser("evaluate", help="every filter on a real data set, leave-one-out")
-    ev.add_argument("dataset", help="kolakowski-ble-flat, danis-ble-tracks or powder-frs-walking")
+    ev.add_argument("dataset", help="kolakowski-ble-flat, danis-ble-tracks, "
+                    "powder-frs-walking, or a CSV log with its truth (side file or --truth)")
+    ev.add_argument("--truth", default=None, help="CSV log: JSON truth file")
+    ev.add_argument("--sentinel", type=float, action="append", default=[], metavar="VALUE",
+                    help="CSV log: a reading value that means 'no reading' (repeatable)")
     ev.add_argument("--data-root", default=None,
                     help="folder of the data sets (default: $GMFLOC_REAL_DATA or "
                          "../shared/data/real)")
