@@ -180,7 +180,7 @@ PROTOCOL_NOTES = """- `loo`: calibrated on the other sources, no offset state â€
 
 TIME_NOTES = """Loading `walking.json` (the largest file) and localising all its 25
 sources with GMF at N = 3000 (`gmfloc radio evaluate powder-frs-walking --filters gmf
---estimate-offset --runs walking`) takes 23 s wall-clock here, calibration and batch fits
+--estimate-offset --runs walking`) takes 22 s wall-clock here, calibration and batch fits
 included (target: under a minute).
 """
 
