@@ -51,12 +51,10 @@ DENSE_POINTS_PER_CELL = 6.5
 #: :func:`dbscan` ``"auto"`` uses :func:`pairs_dbscan` when at most this many point pairs
 #: within ``eps`` are expected (:func:`expected_pairs`): on the radio benchmark's 2-D clouds
 #: (N = 3000, ~10⁵ pairs) it takes ~10 ms where the grid variant and scikit-learn take
-#: 15–18 ms, on the tricyclist's 7-D clouds (N = 7000) ~90 ms against 0.7–2 s; its memory
-#: (16 B a pair) and time grow with the pairs, and on the tricyclist PGM-DS's own clouds
-#: scikit-learn is as fast from ~10⁶ pairs on (1–3·10⁶ pairs: 320 ms vs 284 ms; below
-#: 10⁶: 37–97 ms vs 83–139 ms), so beyond that the grid variant (dense clouds) or
-#: scikit-learn take over.
-MAX_PAIRS = 1_000_000
+#: 15–18 ms, on the tricyclist's 7-D clouds (N = 7000) ~90 ms against 0.7–2 s; beyond a
+#: few million pairs its memory (16 B a pair) and time grow with N², and the grid variant
+#: (dense clouds) or scikit-learn take over.
+MAX_PAIRS = 3_000_000
 
 def _cells(x: NDArray, eps: float) -> tuple[NDArray, NDArray, NDArray]:
     """Integer cell coordinates of the occupied cells (in lexicographic order), each
