@@ -53,11 +53,23 @@ def test_pairs_dbscan_matches_sklearn_and_grid(seed, d, blobs, spread, min_pts):
     np.testing.assert_array_equal(labels, grid_dbscan(x, 2.0, min_pts))
 
 
-def test_auto_picks_pairs_for_sparse_and_stays_exact():
+@pytest.mark.parametrize(("scale", "picked"), [(10.0, "pairs_dbscan"), (1.0, "grid_dbscan")])
+def test_auto_picks_grid_for_dense_pairs_for_sparse_and_stays_exact(monkeypatch, scale, picked):
+    import gmfloc.dbscan as mod
+
     rng = np.random.default_rng(5)
-    x = rng.normal(0.0, 3.0, (3000, 2))
+    x = rng.normal(0.0, scale, (3000, 2))
     assert expected_pairs(x, 1.0) <= MAX_PAIRS
-    np.testing.assert_array_equal(dbscan(x, 1.0, 4), pairs_dbscan(x, 1.0, 4))
+    called = []
+    real = getattr(mod, picked)
+
+    def spy(*args, **kwargs):
+        called.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(mod, picked, spy)
+    np.testing.assert_array_equal(mod.dbscan(x, 1.0, 4), pairs_dbscan(x, 1.0, 4))
+    assert called, picked
     np.testing.assert_array_equal(dbscan(x, 1.0, 4, "pairs"), grid_dbscan(x, 1.0, 4))
 
 

@@ -199,20 +199,22 @@ def dbscan(x: NDArray, eps: float, min_pts: int, method: str = "auto") -> NDArra
     """DBSCAN labels (−1 = noise): ``method`` ``"pairs"``, ``"grid"``, ``"sklearn"`` or
     ``"auto"``.
 
-    ``"auto"`` takes :func:`pairs_dbscan` when at most :data:`MAX_PAIRS` pairs within
-    ``eps`` are expected (:func:`expected_pairs`), else the grid variant when the cloud
-    is dense (at least :data:`DENSE_POINTS_PER_CELL` points per occupied cell on
-    average), where scikit-learn would build ``O(N²)`` neighbour lists, and
-    scikit-learn's DBSCAN otherwise.
+    ``"auto"`` takes the grid variant when the cloud is dense (at least
+    :data:`DENSE_POINTS_PER_CELL` points per occupied cell on average: its union–find
+    then joins whole cells at once, where pair lists grow as ``O(N²)``), else
+    :func:`pairs_dbscan` when at most :data:`MAX_PAIRS` pairs within ``eps`` are
+    expected (:func:`expected_pairs`), else scikit-learn's DBSCAN. (On the radio
+    PGM-DS clouds, dense first is 2× faster than pairs first; on the tricyclist's the
+    same.)
     """
     tree = None
     if method == "auto":
-        tree = cKDTree(x)
-        if expected_pairs(x, eps, tree) <= MAX_PAIRS:
-            method = "pairs"
+        _, _, counts = _cells(x, eps)
+        if x.shape[0] / counts.size >= DENSE_POINTS_PER_CELL:
+            method = "grid"
         else:
-            _, _, counts = _cells(x, eps)
-            method = "grid" if x.shape[0] / counts.size >= DENSE_POINTS_PER_CELL else "sklearn"
+            tree = cKDTree(x)
+            method = "pairs" if expected_pairs(x, eps, tree) <= MAX_PAIRS else "sklearn"
     if method == "grid":
         return grid_dbscan(x, eps, min_pts)
     if method == "pairs":
