@@ -115,14 +115,19 @@ MAX_ABS_POSITION_M = 1e7
 MAX_ABS_SNR_DB = 1e3
 
 
-def _real(name: str, value: object, bound: float = math.inf) -> float:
-    """``value`` as a finite float with ``|value| <= bound``, or a :class:`TrackInputError`."""
+def _as_float(name: str, value: object, expected: str = "a number") -> float:
+    """``value`` (a real number, not a boolean) as a float, or a :class:`TrackInputError`."""
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise TrackInputError(f"{name}: expected a number, got {value!r}")
+        raise TrackInputError(f"{name}: expected {expected}, got {value!r}")
     try:
-        v = float(value)
+        return float(value)
     except (OverflowError, ValueError):
         raise TrackInputError(f"{name}: {value!r} is out of range") from None
+
+
+def _real(name: str, value: object, bound: float = math.inf) -> float:
+    """``value`` as a finite float with ``|value| <= bound``, or a :class:`TrackInputError`."""
+    v = _as_float(name, value)
     if not math.isfinite(v):
         raise TrackInputError(f"{name}: expected a finite number, got {value!r}")
     if abs(v) > bound:
@@ -134,12 +139,7 @@ def _reading(value: object) -> float | None:
     """``snr`` as a finite float, or ``None`` for no reading (``None`` or NaN)."""
     if value is None:
         return None
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise TrackInputError(f"snr: expected a number or null (no reading), got {value!r}")
-    try:
-        v = float(value)
-    except (OverflowError, ValueError):
-        raise TrackInputError(f"snr: {value!r} is out of range") from None
+    v = _as_float("snr", value, "a number or null (no reading)")
     if math.isnan(v):
         return None
     if not math.isfinite(v):
