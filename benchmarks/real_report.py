@@ -43,27 +43,23 @@ def load(results: Path) -> dict[str, dict[str, dict]]:
     return out
 
 
-def headline_table(reports: dict[str, dict[str, dict]]) -> str:
-    rows = [["method", *(f"{ds} mean / final (m)" for ds in reports)]]
+def _method_table(reports: dict[str, dict[str, dict]], header: str, cell) -> str:
+    """One row per method, one column per data set: ``cell(summary[method])`` of the
+    headline report (``–`` where the method did not run)."""
+    rows = [["method", *(header.format(ds=ds) for ds in reports)]]
     for m in METHODS:
-        cells = []
-        for ds in reports:
-            s = reports[ds][HEADLINE]["summary"].get(m)
-            cells.append("–" if s is None else
-                         f"{_f(s['mean_error_m'])} / {_f(s['final_error_m'])}")
-        rows.append([LABEL[m], *cells])
+        summaries = (reports[ds][HEADLINE]["summary"].get(m) for ds in reports)
+        rows.append([LABEL[m], *("–" if s is None else cell(s) for s in summaries)])
     return markdown_table(rows)
+
+
+def headline_table(reports: dict[str, dict[str, dict]]) -> str:
+    return _method_table(reports, "{ds} mean / final (m)",
+                         lambda s: f"{_f(s['mean_error_m'])} / {_f(s['final_error_m'])}")
 
 
 def ratio_table(reports: dict[str, dict[str, dict]]) -> str:
-    rows = [["method", *(f"{ds}: error / batch LS" for ds in reports)]]
-    for m in METHODS:
-        cells = []
-        for ds in reports:
-            s = reports[ds][HEADLINE]["summary"].get(m)
-            cells.append("–" if s is None else _f(s["vs_batch_ls"]))
-        rows.append([LABEL[m], *cells])
-    return markdown_table(rows)
+    return _method_table(reports, "{ds}: error / batch LS", lambda s: _f(s["vs_batch_ls"]))
 
 
 def protocol_table(reports: dict[str, dict[str, dict]]) -> str:
