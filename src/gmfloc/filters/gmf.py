@@ -241,11 +241,3 @@ def _log_likelihood_of_branches(
     if len(terms) == 2:
         return np.logaddexp(terms[0], terms[1])
     return logsumexp(np.stack(terms), axis=0)
-
-
-def _branch_log_likelihood(
-    model: Model, z: NDArray, x: NDArray, P: NDArray, k: int, context: object, R: NDArray
-) -> NDArray:
-    """``log Σ_b π_b N(ν_b; 0, H_b P H_bᵀ + R)`` (N,): the linearised likelihood of
-    ``z`` under each component ``N(x_i, P_i)`` (``weight_cov="S"``)."""
-    return _log_likelihood_of_branches(model, z, P, model.branches(x, k, context), R)
