@@ -123,7 +123,7 @@ def propagate_cov(F: NDArray, P: NDArray, G: NDArray, Q: NDArray) -> NDArray:
         return kernels.propagate_cov(F, P, G, Q)
     if F.ndim == 2 and P.ndim == 3 and G.ndim == 2 and _is_identity(F):
         # F = I (a random walk): F P Fᵀ is P itself, no product to form
-        return _add_shared_symmetrized(P, congruence(G, Q))
+        return symmetrize_small(P, congruence(G, Q))
     return congruence(F, P) + congruence(G, Q)
 
 
@@ -132,36 +132,24 @@ def _is_identity(F: NDArray) -> bool:
     return F.shape == (n, n) and bool(np.all(F == np.eye(n)))
 
 
-def _add_shared_symmetrized(P: NDArray, M: NDArray) -> NDArray:
-    """``symmetrize(P) + M`` for a stack ``P`` (N, n, n) and one symmetric ``M`` (n, n);
-    for n ≤ 3 entry by entry (broadcasting over trailing axes of 2–3 costs several
-    passes; the same values: ``(p + p)/2 = p`` on the diagonal)."""
-    n = P.shape[-1]
-    if n > 3:
-        return symmetrize(P) + M
-    out = np.empty(P.shape)
-    for i in range(n):
-        np.add(P[:, i, i], M[i, i], out=out[:, i, i])
-        for j in range(i):
-            v = np.add(P[:, i, j], P[:, j, i], out=out[:, i, j])
-            v *= 0.5
-            v += M[i, j]
-            out[:, j, i] = v
-    return out
-
-
-def symmetrize_small(P: NDArray) -> NDArray:
-    """:func:`symmetrize` of a stack ``(N, n, n)``, for n ≤ 3 entry by entry (the diagonal
-    is kept as is: ``(p + p)/2 = p`` exactly); the same values as :func:`symmetrize`."""
+def symmetrize_small(P: NDArray, M: NDArray | None = None) -> NDArray:
+    """:func:`symmetrize` of a stack ``(N, n, n)``, plus one symmetric ``M`` ``(n, n)`` when
+    given; for n ≤ 3 entry by entry (broadcasting over trailing axes of 2–3 costs several
+    passes; the same values: ``(p + p)/2 = p``, so the diagonal is kept as is)."""
     n = P.shape[-1]
     if P.ndim != 3 or n > 3:
-        return symmetrize(P)
+        return symmetrize(P) if M is None else symmetrize(P) + M
     out = np.empty(P.shape)
     for i in range(n):
-        out[:, i, i] = P[:, i, i]
+        if M is None:
+            out[:, i, i] = P[:, i, i]
+        else:
+            np.add(P[:, i, i], M[i, i], out=out[:, i, i])
         for j in range(i):
             v = np.add(P[:, i, j], P[:, j, i], out=out[:, i, j])
             v *= 0.5
+            if M is not None:
+                v += M[i, j]
             out[:, j, i] = v
     return out
 
