@@ -101,7 +101,9 @@ def _compiled() -> SimpleNamespace:
 
     @_jit
     def _propagate_cov(F, P, G, Q):  # pragma: no cover - compiled
-        # F_i P_i F_iᵀ + G_i Q G_iᵀ, zeros of F and G skipped (see _congruence_stack)
+        # F_i P_i F_iᵀ + G_i Q G_iᵀ, zeros of F and G skipped (see _congruence_stack); its
+        # loops are not shared with _congruence_stack through a jitted helper on purpose:
+        # that was measured 1.8 → 2.6 ms at N = 7000, n = 7 (the F and G rows fused here)
         N, n, _ = P.shape
         q = Q.shape[0]
         out = np.empty((N, n, n))
