@@ -21,7 +21,7 @@ lint: $(VENV)/.installed
 
 test: lint
 	$(PY) -m pytest
-	# the NumPy reference path of the numba kernels (gmfloc.kernels), on the numerics tests
+	# the NumPy reference path of the numba kernels (gmfloc.numerics.kernels), on the numerics tests
 	GMFLOC_KERNELS=numpy $(PY) -m pytest -q tests/test_gaussian.py tests/test_kalman_exact.py \
 		tests/test_filters_linear.py tests/test_filters_robustness.py tests/test_filters_behaviour.py
 

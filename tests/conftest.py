@@ -65,7 +65,7 @@ def run_filter(filt, zs, steps, mu0=MU0, cov0=P0):
 def run_cli(argv) -> tuple[int, str, str]:
     """``gmfloc.cli.main(argv)`` in this process with stdout and stderr captured:
     ``(exit status, stdout, stderr)``; arguments are converted with ``str``."""
-    from gmfloc.cli import main
+    from gmfloc.cli.main import main
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

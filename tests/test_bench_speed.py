@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from gmfloc.benchmarks import peers
-from gmfloc.benchmarks.speed import floor_time, scaling_exponent, steps_for
 from gmfloc.filters import make_filter
-from gmfloc.kalman import ekf_update
 from gmfloc.models.radio import RadioSNR
+from gmfloc.numerics.kalman import ekf_update
+from gmfloc.studies import peers
+from gmfloc.studies.speed import floor_time, scaling_exponent, steps_for
 
 PNG = b"\x89PNG\r\n\x1a\n"
 RESULT_KEYS = {"model", "filter", "N", "median_s", "iqr_s", "floor_s", "floor_ratio", "peak_mib"}

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gmfloc.calibrate import fit_log_distance, fit_radio_model, fit_threshold
 from gmfloc.errors import GmflocError
 from gmfloc.models.radio import DEFAULTS
+from gmfloc.radio.calibrate import fit_log_distance, fit_radio_model, fit_threshold
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -66,14 +66,14 @@ def test_em_without_labels_finds_both_branches():
 
 def _fit_script():
     spec = importlib.util.spec_from_file_location("fit_radio_model",
-                                                  ROOT / "benchmarks" / "fit_radio_model.py")
+                                                  ROOT / "scripts" / "fit_radio_model.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
 
 
 def test_radio_defaults_are_the_fit_to_the_simulator():
-    """RadioSNR's p1/p2/d_th come from benchmarks/fit_radio_model.py (40 runs per scenario);
+    """RadioSNR's p1/p2/d_th come from scripts/fit_radio_model.py (40 runs per scenario);
     a fresh 6-run sample with other seeds must land close to them."""
     mod = _fit_script()
     d, z, los = mod.simulated_readings(runs=6, seed=99)

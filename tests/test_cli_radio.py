@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from gmfloc.benchmarks.radio import FILTER_METRICS
-from gmfloc.cli import build_parser, main
-from gmfloc.io import COLUMNS, read_log
-from gmfloc.sim import load_scenario
+from gmfloc.cli.main import build_parser, main
+from gmfloc.radio.logs import COLUMNS, read_log
+from gmfloc.radio.sim import load_scenario
+from gmfloc.studies.radio import FILTER_METRICS
 
 PNG = b"\x89PNG\r\n\x1a\n"
 FAST = ["--workers", "1", "--no-progress"]

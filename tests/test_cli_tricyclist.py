@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-import gmfloc.benchmarks.tricyclist as tri
-from gmfloc.cli import main
+import gmfloc.studies.tricyclist as tri
+from gmfloc.cli.main import main
 from gmfloc.models.tricyclist import N_STEPS
-from gmfloc.montecarlo import run_seed, run_study
+from gmfloc.studies.montecarlo import run_seed, run_study
 
 SMOKE = ["--particles", "300", "--runs", "3", "--seed", "5", "--no-progress"]
 FILES = {"results.json", "table.md", "rmse.png", "nees.png"}

@@ -1,4 +1,4 @@
-"""gmfloc.datasets on the three real data sets in ../shared/data/real.
+"""gmfloc.radio.datasets on the three real data sets in ../shared/data/real.
 
 The data are required: a missing folder FAILS these tests (it does not skip them), so CI
 cannot pass silently without the real data.
@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from gmfloc import datasets
-from gmfloc.datasets import DATASETS, data_root, load_dataset, lonlat_to_local
 from gmfloc.errors import GmflocError
-from gmfloc.io import LogFormatError, read_log, write_log
+from gmfloc.radio import datasets
+from gmfloc.radio.datasets import DATASETS, data_root, load_dataset, lonlat_to_local
+from gmfloc.radio.logs import LogFormatError, read_log, write_log
 
 ROOT = data_root()
 

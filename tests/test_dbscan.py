@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from sklearn.cluster import DBSCAN
 
-from gmfloc.dbscan import MAX_PAIRS, dbscan, expected_pairs, grid_dbscan, pairs_dbscan
+from gmfloc.numerics.dbscan import MAX_PAIRS, dbscan, expected_pairs, grid_dbscan, pairs_dbscan
 
 
 def assert_same_clustering(x, eps, min_pts, labels):
@@ -55,7 +55,7 @@ def test_pairs_dbscan_matches_sklearn_and_grid(seed, d, blobs, spread, min_pts):
 
 @pytest.mark.parametrize(("scale", "picked"), [(10.0, "pairs_dbscan"), (1.0, "grid_dbscan")])
 def test_auto_picks_grid_for_dense_pairs_for_sparse_and_stays_exact(monkeypatch, scale, picked):
-    import gmfloc.dbscan as mod
+    import gmfloc.numerics.dbscan as mod
 
     rng = np.random.default_rng(5)
     x = rng.normal(0.0, scale, (3000, 2))

@@ -31,7 +31,7 @@ def test_quickstart_example_runs(capsys):
 def test_ablation_variants_are_valid_gmf_options():
     import gmfloc
 
-    ns = runpy.run_path(str(ROOT / "benchmarks" / "tricyclist_ablations.py"), run_name="mod")
+    ns = runpy.run_path(str(ROOT / "scripts" / "tricyclist_ablations.py"), run_name="mod")
     valid = gmfloc.filter_options("gmf")
     for opts in ns["VARIANTS"].values():
         assert set(opts) <= set(valid)
@@ -77,7 +77,7 @@ def test_committed_real_results_match_the_docs_and_meet_the_target():
     GMF's time-averaged error beats the strongest-reading baseline (issue 5)."""
     import json
 
-    from gmfloc.datasets import DATASETS
+    from gmfloc.radio.datasets import DATASETS
 
     report = json.loads((ROOT / "docs/results/real.json").read_text())
     assert sorted(report) == sorted(DATASETS)
@@ -102,7 +102,7 @@ def test_committed_speed_report_is_the_one_in_performance_md():
     """docs/results/performance.md quotes the tables of docs/results/speed/speed.json."""
     import json
 
-    from gmfloc.benchmarks.speed import format_report
+    from gmfloc.studies.speed import format_report
 
     report = json.loads((ROOT / "docs/results/speed/speed.json").read_text())
     doc = (ROOT / "docs/results/performance.md").read_text()

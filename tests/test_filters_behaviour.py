@@ -9,8 +9,8 @@ import pytest
 
 import gmfloc
 from conftest import F2, H2, MU0, P0, Q2, R2, run_filter
-from gmfloc import gaussian as g
 from gmfloc.models import LinearGaussian
+from gmfloc.numerics import gaussian as g
 
 ALL = ["ekf", "gmf", "pf", "pgm-ds", "pgm-du", "ukf"]
 STOCHASTIC = ["gmf", "pf", "pgm-ds", "pgm-du"]

@@ -1,4 +1,4 @@
-"""Numerics of gmfloc.gaussian: densities, Cholesky fallback, SPD repair, moments, MI bound."""
+"""Numerics of gmfloc.numerics.gaussian: densities, Cholesky, SPD repair, moments, MI bound."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.stats import multivariate_normal
 
-from gmfloc import gaussian as g
 from gmfloc.errors import NotPositiveDefiniteError
+from gmfloc.numerics import gaussian as g
 
 
 def random_spd(rng, N, n, scale=1.0):

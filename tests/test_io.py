@@ -14,7 +14,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gmfloc.errors import GmflocError
-from gmfloc.io import COLUMNS, LogFormatError, RadioLog, Track, read_log, side_file, write_log
+from gmfloc.radio.logs import (
+    COLUMNS,
+    LogFormatError,
+    RadioLog,
+    Track,
+    read_log,
+    side_file,
+    write_log,
+)
 
 META = {
     "sources": {"s1": [41.0, 12.5], "s2": [8.0, 33.0, 1.5]},
@@ -410,7 +418,7 @@ def test_unserialisable_meta_writes_nothing(tmp_path):
 
 def test_invalid_readings_are_dropped_and_counted(tmp_path):
     """A logger's sentinel (declared) and absurd values become 'no reading', counted."""
-    from gmfloc.io import read_log
+    from gmfloc.radio.logs import read_log
 
     p = tmp_path / "run.csv"
     p.write_text("t,robot,x,y,snr\n0,r1,0,0,-101\n1,r1,1,0,-60\n2,r1,2,0,1e6\n3,r1,3,0,\n"

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gmfloc import kernels
-from gmfloc.gaussian import _cholesky_pivots_numpy, congruence, make_spd
-from gmfloc.kalman import _ekf_update_scalar_numpy
+from gmfloc.numerics import kernels
+from gmfloc.numerics.gaussian import _cholesky_pivots_numpy, congruence, make_spd
+from gmfloc.numerics.kalman import _ekf_update_scalar_numpy
 
 pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba not installed")
 
@@ -58,7 +58,7 @@ def test_ekf_update_scalar_matches_the_numpy_reference():
 
 
 def test_propagate_cov_matches_the_numpy_formula():
-    from gmfloc.gaussian import propagate_cov
+    from gmfloc.numerics.gaussian import propagate_cov
 
     rng = np.random.default_rng(5)
     N, n, q = 100, 7, 5
@@ -88,7 +88,7 @@ def test_mi_replace_shared_matches_the_numpy_reference(n):
     ref[ref_bad] = Pb
     assert np.array_equal(out, ref)
     if n == 2:  # the closed-form NumPy path gives the same verdict
-        from gmfloc.gaussian import _mi_violated_2x2
+        from gmfloc.numerics.gaussian import _mi_violated_2x2
 
         assert np.array_equal(_mi_violated_2x2(P, Pb), ref_bad)
 
@@ -129,7 +129,7 @@ def test_cholesky_stack_matches_lapack_and_flags_the_bad(n):
 
 def test_gmf_cholesky_and_indexed_draws_equal_the_numpy_path():
     from gmfloc.errors import NotPositiveDefiniteError
-    from gmfloc.gaussian import cholesky, sample_gaussian
+    from gmfloc.numerics.gaussian import cholesky, sample_gaussian
 
     rng = np.random.default_rng(8)
     P = spd_stack(rng, 60, 7)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gmfloc.errors import GmflocError
-from gmfloc.montecarlo import run_seed, run_study, seed_record
+from gmfloc.studies.montecarlo import run_seed, run_study, seed_record
 
 # --- run functions (module level: they must pickle to worker processes) ----------
 

@@ -8,10 +8,10 @@ import pytest
 
 from conftest import F2, H2, MU0, P0, Q2, R2, kalman_reference
 from gmfloc import make_filter
-from gmfloc.benchmarks.radio import DEFAULT_OPTIONS
 from gmfloc.errors import GmflocError
 from gmfloc.models import LinearGaussian, RadioSNR, check_model
 from gmfloc.models.offset import WithOffset
+from gmfloc.studies.radio import DEFAULT_OPTIONS
 
 ROBOT = np.array([3.0, -2.0])
 #: (position m, offset dB): PGM-DU, the paper's weakest filter, clusters (x, y, b)

@@ -588,7 +588,7 @@ class _ProtocolOnly:
 
 
 def test_fused_measurement_terms_equal_the_protocol_methods():
-    from gmfloc.models.base import generic_measurement_terms, measurement_terms
+    from gmfloc.models.protocol import generic_measurement_terms, measurement_terms
 
     rng = np.random.default_rng(8)
     x = rng.normal(0.0, 20.0, (500, 2))

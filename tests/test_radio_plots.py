@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from matplotlib.image import AxesImage, imread
 
-from gmfloc import radio_plots as rp
 from gmfloc.errors import GmflocError
 from gmfloc.filters.base import Mixture
-from gmfloc.gaussian import mixture_log_pdf
+from gmfloc.numerics.gaussian import mixture_log_pdf
+from gmfloc.radio import plots as rp
 
 PNG = b"\x89PNG\r\n\x1a\n"
 WALLS = np.array([

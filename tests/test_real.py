@@ -9,7 +9,17 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from gmfloc.benchmarks.real import (
+from gmfloc.errors import GmflocError
+from gmfloc.models import RadioSNR
+from gmfloc.radio.calibrate import (
+    calibrate_log,
+    fit_noise_levels,
+    source_distances,
+    source_offsets,
+)
+from gmfloc.radio.datasets import load_dataset
+from gmfloc.radio.logs import RadioLog, Track, write_log
+from gmfloc.studies.real import (
     METHODS,
     baseline_strongest,
     batch_ls,
@@ -17,16 +27,6 @@ from gmfloc.benchmarks.real import (
     format_table,
     track_prior,
 )
-from gmfloc.calibrate import (
-    calibrate_log,
-    fit_noise_levels,
-    source_distances,
-    source_offsets,
-)
-from gmfloc.datasets import load_dataset
-from gmfloc.errors import GmflocError
-from gmfloc.io import RadioLog, Track, write_log
-from gmfloc.models import RadioSNR
 
 SOURCES = {"s1": [10.0, 5.0], "s2": [-8.0, 12.0], "s3": [3.0, -9.0]}
 SHIFT = {"s1": 0.0, "s2": -6.0, "s3": 4.0}  # each radio's own power (dB)

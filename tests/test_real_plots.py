@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from gmfloc import real_plots as rpl
-from gmfloc.benchmarks.real import evaluate_dataset
-from gmfloc.datasets import load_dataset
 from gmfloc.errors import GmflocError
+from gmfloc.radio.datasets import load_dataset
+from gmfloc.studies import real_plots as rpl
+from gmfloc.studies.real import evaluate_dataset
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gmfloc import resampling as rs
 from gmfloc.errors import GmflocError
+from gmfloc.numerics import resampling as rs
 
 W = np.array([0.31, 0.02, 0.17, 0.0, 0.25, 0.05, 0.2])
 N = W.size

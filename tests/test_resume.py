@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import gmfloc.benchmarks.radio as radio
-import gmfloc.benchmarks.tricyclist as tri
+import gmfloc.studies.radio as radio
+import gmfloc.studies.tricyclist as tri
 from conftest import run_cli
 from gmfloc.errors import GmflocError
-from gmfloc.montecarlo import MANIFEST, completed_runs, run_file, run_study
+from gmfloc.studies.montecarlo import MANIFEST, completed_runs, run_file, run_study
 
 # --- library level ---------------------------------------------------------------------
 CALLS: list[int] = []  # the runs executed in this process (serial back end)
@@ -254,7 +254,7 @@ KILL_ARGS = ["--filters", "pf,ekf", "--particles", "200", "--runs", "10", "--see
 def test_a_study_killed_with_sigkill_resumes_to_the_uninterrupted_results(tmp_path):
     out, ref = tmp_path / "killed", tmp_path / "ref"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    code = "import sys; from gmfloc.cli import main; sys.exit(main())"
+    code = "import sys; from gmfloc.cli.main import main; sys.exit(main())"
     proc = subprocess.Popen(
         [sys.executable, "-c", code, "tricyclist", *KILL_ARGS, "--out", str(out)],
         env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,

@@ -1,4 +1,4 @@
-"""gmfloc.rosbag: small ROS 1 and ROS 2 bags written with rosbags, read back."""
+"""gmfloc.radio.rosbag: small ROS 1 and ROS 2 bags written with rosbags, read back."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from gmfloc.errors import GmflocError
-from gmfloc.io import LogFormatError, read_log, write_log
-from gmfloc.rosbag import read_bag
+from gmfloc.radio.logs import LogFormatError, read_log, write_log
+from gmfloc.radio.rosbag import read_bag
 
 T0 = 1_700_000_000  # s, the bag's clock
 LAG = 7_000_000  # ns between a message's stamp and the time the bag received it

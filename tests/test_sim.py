@@ -1,4 +1,4 @@
-"""The building simulator (gmfloc.sim): geometry, propagation, routes, scenarios, maps."""
+"""The building simulator (gmfloc.radio.sim): geometry, propagation, routes, scenarios, maps."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from scipy.sparse import lil_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from gmfloc.errors import GmflocError
-from gmfloc.sim import (
+from gmfloc.radio.sim import (
     BUILTIN_SCENARIOS,
     FloorPlan,
     PropagationParams,
@@ -25,7 +25,7 @@ from gmfloc.sim import (
     simulate,
     snr_db,
 )
-from gmfloc.sim.propagation import fading_db, shadowing_along_path
+from gmfloc.radio.sim.propagation import fading_db, shadowing_along_path
 
 BOX = (-10.0, -10.0, 10.0, 10.0)
 

@@ -1,4 +1,4 @@
-"""Online tracking: ``gmfloc.tracking.Tracker`` and ``gmfloc radio track`` (JSON lines)."""
+"""Online tracking: ``gmfloc.radio.tracking.Tracker`` and ``gmfloc radio track`` (JSON lines)."""
 
 from __future__ import annotations
 
@@ -17,12 +17,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gmfloc.benchmarks.radio import localize_track, validate_setup
-from gmfloc.cli import main
+from gmfloc.cli.main import main
 from gmfloc.errors import GmflocError
-from gmfloc.io import Track
-from gmfloc.sim import load_scenario, simulate
-from gmfloc.tracking import Tracker, TrackEstimate, TrackInputError, parse_line
+from gmfloc.radio.logs import Track
+from gmfloc.radio.sim import load_scenario, simulate
+from gmfloc.radio.tracking import Tracker, TrackEstimate, TrackInputError, parse_line
+from gmfloc.studies.radio import localize_track, validate_setup
 
 N = 150  # particles: small, these tests check plumbing, not accuracy
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,7 +61,7 @@ def _env() -> dict[str, str]:
 
 
 def _cmd(*extra: str) -> list[str]:
-    return [sys.executable, "-m", "gmfloc.cli", "radio", "track", "--particles", str(N), *extra]
+    return [sys.executable, "-m", "gmfloc", "radio", "track", "--particles", str(N), *extra]
 
 
 # --- the Python API ------------------------------------------------------------------

@@ -6,7 +6,7 @@ its *mmap threshold* with a fresh ``mmap`` and returns it on ``free``, so every
 temporary pays hundreds of page faults when first written. Raising the mmap
 and trim thresholds lets the heap keep and reuse that memory: on one
 tricyclist run at N = 7000 the GMF run time drops from 5.7 s to 4.1 s
-(``python benchmarks/tricyclist_timing.py --filters gmf [--no-tune-allocator]``).
+(``python scripts/tricyclist_timing.py --filters gmf [--no-tune-allocator]``).
 The benchmark commands and Monte Carlo
 workers call :func:`tune_allocator`; library users may call it too. It is a
 no-op where glibc's ``mallopt`` is not available.

@@ -29,8 +29,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError, check_array
-from gmfloc.gaussian import mixture_moments, sqrt_psd
-from gmfloc.models.base import Model
+from gmfloc.models.protocol import Model
+from gmfloc.numerics.gaussian import mixture_moments, sqrt_psd
 
 __all__ = [
     "FILTERS",
@@ -65,7 +65,8 @@ class Mixture:
         return int(self.means.shape[0])
 
     def moments(self) -> tuple[NDArray, NDArray]:
-        """Mean and covariance of the mixture (see :func:`gmfloc.gaussian.mixture_moments`)."""
+        """Mean and covariance of the mixture
+        (:func:`~gmfloc.numerics.gaussian.mixture_moments`)."""
         return mixture_moments(self.log_w, self.means, self.covs)
 
 

@@ -3,7 +3,7 @@
 One Gaussian ``N(x, P)``. Predict: ``x ← f(x, 0)``,
 ``P ← F P Fᵀ + Γ Q Γᵀ`` (the paper's eq. 7 for one component). Update: the
 linearised step of eq. (9), (10), (12), (13) in Joseph form
-(:func:`gmfloc.kalman.ekf_update`). On a linear-Gaussian model this is the
+(:func:`gmfloc.numerics.kalman.ekf_update`). On a linear-Gaussian model this is the
 exact Kalman filter.
 """
 
@@ -13,9 +13,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.filters.base import SingleGaussian, register
-from gmfloc.gaussian import propagate_cov
-from gmfloc.kalman import ekf_update
-from gmfloc.models.base import Model
+from gmfloc.models.protocol import Model
+from gmfloc.numerics.gaussian import propagate_cov
+from gmfloc.numerics.kalman import ekf_update
 
 __all__ = ["EKF"]
 

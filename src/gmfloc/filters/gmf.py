@@ -48,7 +48,8 @@ from gmfloc.filters.base import (
     register,
     uniform_log_w,
 )
-from gmfloc.gaussian import (
+from gmfloc.models.protocol import Model, measurement_terms
+from gmfloc.numerics.gaussian import (
     cholesky,
     log_gaussian,
     logsumexp,
@@ -58,9 +59,8 @@ from gmfloc.gaussian import (
     sample_gaussian,
     scaled_sample_covariance,
 )
-from gmfloc.kalman import ekf_update, innovation_covariance
-from gmfloc.models.base import Model, measurement_terms
-from gmfloc.resampling import (
+from gmfloc.numerics.kalman import ekf_update, innovation_covariance
+from gmfloc.numerics.resampling import (
     SCHEMES,
     normalize_log_weights,
     normalize_with_ess,

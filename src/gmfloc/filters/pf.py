@@ -21,9 +21,9 @@ from gmfloc.filters.base import (
     register,
     uniform_log_w,
 )
-from gmfloc.gaussian import sample_gaussian
-from gmfloc.models.base import Model
-from gmfloc.resampling import SCHEMES, normalize_with_ess, resample_weights
+from gmfloc.models.protocol import Model
+from gmfloc.numerics.gaussian import sample_gaussian
+from gmfloc.numerics.resampling import SCHEMES, normalize_with_ess, resample_weights
 
 __all__ = ["PF"]
 

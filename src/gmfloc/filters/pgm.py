@@ -5,7 +5,7 @@ that has a measurement (Kim et al., the paper's §II-B and Table I):
 
 1. predict the particles as in the PF;
 2. cluster them with DBSCAN (``eps``, ``min_pts``; ``dbscan_method="auto"``
-   uses the exact grid variant of :mod:`gmfloc.dbscan` on dense clouds and
+   uses the exact grid variant of :mod:`gmfloc.numerics.dbscan` on dense clouds and
    scikit-learn's DBSCAN otherwise); noise points (label −1) take no part; no
    cluster at all → one cluster of all particles;
 3. merge, repeatedly, the two clusters whose Mahalanobis distance between
@@ -48,7 +48,6 @@ from numpy.typing import NDArray
 from scipy.special import chdtri
 from sklearn.cluster import KMeans
 
-from gmfloc.dbscan import dbscan
 from gmfloc.filters.base import (
     Filter,
     Mixture,
@@ -57,7 +56,9 @@ from gmfloc.filters.base import (
     uniform_log_w,
 )
 from gmfloc.filters.ukf import check_ut_params
-from gmfloc.gaussian import (
+from gmfloc.models.protocol import Model
+from gmfloc.numerics.dbscan import dbscan
+from gmfloc.numerics.gaussian import (
     cholesky,
     floor_eigenvalues,
     log_gaussian,
@@ -66,9 +67,8 @@ from gmfloc.gaussian import (
     symmetrize,
     weighted_mean_cov,
 )
-from gmfloc.kalman import gain_update, sigma_points, unscented_measurement
-from gmfloc.models.base import Model
-from gmfloc.resampling import SCHEMES, normalize_log_weights, resample
+from gmfloc.numerics.kalman import gain_update, sigma_points, unscented_measurement
+from gmfloc.numerics.resampling import SCHEMES, normalize_log_weights, resample
 
 __all__ = ["PGMDS", "PGMDU", "cluster_moments", "dbscan_clusters", "merge_clusters"]
 
@@ -96,7 +96,7 @@ def dbscan_clusters(
 ) -> tuple[NDArray, int]:
     """DBSCAN labels (−1 = noise) and cluster count; all one cluster if none is found.
 
-    ``method`` picks the implementation (:func:`gmfloc.dbscan.dbscan`): the
+    ``method`` picks the implementation (:func:`gmfloc.numerics.dbscan.dbscan`): the
     exact grid variant for dense clouds, scikit-learn's otherwise.
     """
     labels = dbscan(x, eps, min_pts, method)

@@ -5,7 +5,7 @@ One Gaussian ``N(x, P)``. Predict: sigma points of the *augmented* state
 ``f(x, k, w)``, so noise that enters non-additively (e.g. the tricyclist's
 speed noise) is treated exactly as the model states it. Update: sigma points
 of ``N(x, P)`` through ``h``, ``P_zz = Σ Wc δz δzᵀ + R``,
-``K = P_xz P_zz⁻¹`` (:mod:`gmfloc.kalman`). On a linear-Gaussian model this is
+``K = P_xz P_zz⁻¹`` (:mod:`gmfloc.numerics.kalman`). On a linear-Gaussian model this is
 the exact Kalman filter.
 
 Options ``alpha, beta, kappa`` (scaled UT); the defaults ``α = 1, β = 2, κ = 0``
@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.filters.base import SingleGaussian, register
-from gmfloc.kalman import gain_update, sigma_points, unscented_measurement
-from gmfloc.models.base import Model
+from gmfloc.models.protocol import Model
+from gmfloc.numerics.kalman import gain_update, sigma_points, unscented_measurement
 
 __all__ = ["UKF", "check_ut_params"]
 

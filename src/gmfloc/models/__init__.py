@@ -1,8 +1,8 @@
-"""System models on one batched protocol (see :mod:`gmfloc.models.base`)."""
+"""System models on one batched protocol (see :mod:`gmfloc.models.protocol`)."""
 
-from gmfloc.models.base import Branch, Model, check_model, wrap_angle
 from gmfloc.models.linear import LinearGaussian
 from gmfloc.models.offset import WithOffset
+from gmfloc.models.protocol import Branch, Model, check_model, wrap_angle
 from gmfloc.models.radio import RadioSNR
 from gmfloc.models.tricyclist import Tricyclist
 

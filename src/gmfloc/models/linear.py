@@ -11,8 +11,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import NotPositiveDefiniteError, ShapeError, check_array
-from gmfloc.gaussian import sqrt_psd
-from gmfloc.models.base import Model
+from gmfloc.models.protocol import Model
+from gmfloc.numerics.gaussian import sqrt_psd
 
 __all__ = ["LinearGaussian"]
 

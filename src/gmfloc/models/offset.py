@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.gaussian import log_gaussian
-from gmfloc.models.base import Branch, Model
+from gmfloc.models.protocol import Branch, Model
+from gmfloc.numerics.gaussian import log_gaussian
 
 __all__ = ["DEFAULT_OFFSET_Q", "DEFAULT_OFFSET_STD", "WithOffset"]
 

@@ -28,9 +28,9 @@ where ``d`` is clamped). :meth:`RadioSNR.branches` lists both branches for
 filters that use them (GMF's ``weight_cov="S"`` and ``branches="split"``).
 
 Default parameters were fitted once to data of the built-in simulator
-(``gmfloc.sim``, both scenarios, 40 runs each) by least squares on log-distance
+(``gmfloc.radio.sim``, both scenarios, 40 runs each) by least squares on log-distance
 per branch and a likelihood scan for ``d_th``:
-``python benchmarks/fit_radio_model.py`` prints them and the test suite re-fits
+``python scripts/fit_radio_model.py`` prints them and the test suite re-fits
 a smaller sample and checks these values. They are not tuned per scenario.
 """
 
@@ -44,13 +44,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError, ShapeError
-from gmfloc.gaussian import LOG_2PI
-from gmfloc.models.base import (
+from gmfloc.models.protocol import (
     Branch,
     MeasurementTerms,
     Model,
     generic_measurement_terms,
 )
+from gmfloc.numerics.gaussian import LOG_2PI
 
 __all__ = ["DEFAULTS", "RadioSNR"]
 
@@ -58,7 +58,7 @@ _LN10 = math.log(10.0)
 
 #: documented defaults (see the module docstring for where the fitted ones come from)
 DEFAULTS: dict[str, float] = {
-    # fitted: python benchmarks/fit_radio_model.py --runs 40 --seed 2026 (43 764 readings)
+    # fitted: python scripts/fit_radio_model.py --runs 40 --seed 2026 (43 764 readings)
     "p1_los": -22.14,  # dB per decade of distance
     "p2_los": 59.23,  # dB at 1 m
     "p1_nlos": -25.52,
@@ -129,7 +129,7 @@ class RadioSNR(Model):
         return x.copy() if w is None else x + w
 
     def F(self, x: NDArray, k: int) -> NDArray:
-        """``I`` (n, n), shared by all rows (see :mod:`gmfloc.models.base`)."""
+        """``I`` (n, n), shared by all rows (see :mod:`gmfloc.models.protocol`)."""
         return np.eye(self.n)
 
     def Gamma(self, x: NDArray, k: int) -> NDArray:
@@ -257,7 +257,7 @@ class RadioSNR(Model):
         branches: bool = True,
     ) -> MeasurementTerms:
         """``h``, ``H``, ``branches`` and (given ``z``) ``log_likelihood`` from one geometry
-        (the optional fused method of :func:`gmfloc.models.base.measurement_terms`; the same
+        (the optional fused method of :func:`gmfloc.models.protocol.measurement_terms`; the same
         values as the four protocol methods). A subclass that overrides any of them gets
         the generic path."""
         if type(self) is not RadioSNR and any(

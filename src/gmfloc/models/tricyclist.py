@@ -19,7 +19,7 @@ only bearings and bearing residuals are wrapped to ``(−π, π]``.
 Dynamics. Sample times ``t_k = Δ k`` with ``Δ = 0.5 s``, ``k = 0 … 282``. The
 command ``u_k = (V_k, γ_k)`` (speed m/s, front-wheel steer angle rad, positive
 left; :data:`COMMANDS`) acts over the interval ``[t_k, t_{k+1})``. Following the
-protocol of :mod:`gmfloc.models.base`, ``f(x, k, w)`` is the transition *into*
+protocol of :mod:`gmfloc.models.protocol`, ``f(x, k, w)`` is the transition *into*
 step ``k`` (from ``t_{k−1}`` to ``t_k``), so **f at step k uses u_{k−1}**
 (``COMMANDS[k − 1]``), ``k = 1 … 282``. With process noise
 ``w = (w1 … w5)`` (speed, steer, east slip rate, north slip rate, heading slip
@@ -69,7 +69,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import ShapeError
-from gmfloc.models.base import Model, wrap_angle
+from gmfloc.models.protocol import Model, wrap_angle
 
 __all__ = [
     "B_R",

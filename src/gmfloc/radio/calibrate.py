@@ -1,0 +1,283 @@
+"""Fitting the bimodal log-linear SNR model to readings with a known source (SPEC §3.6).
+
+Data: distances ``d_j = max(‖s − p_j‖, d_min)`` (m) between the source and the
+robot at each reading, the readings ``z_j`` (dB) and, when known (a
+simulator), whether each reading was in line of sight.
+
+- :func:`fit_log_distance` — least squares of ``z = p1 · log10 d + p2``:
+  ``[p1, p2] = argmin Σ (z_j − p1 log10 d_j − p2)²``, with the residual
+  standard deviation.
+- :func:`fit_threshold` — ``d_th`` maximising the bimodal likelihood
+  ``Σ_j log(π_LOS(d_j) N(z_j; ẑ_LOS, σ²) + π_NLOS(d_j) N(z_j; ẑ_NLOS, σ²))``
+  over a grid of candidate distances, the branch lines held fixed.
+- :func:`fit_radio_model` — both: per-branch least squares when LOS labels are
+  given, else EM on the two-branch mixture regression (E-step: responsibilities
+  ``γ_j ∝ π_b N(z_j; ẑ_b, σ_b²)``; M-step: weighted least squares per branch),
+  then ``d_th``. Returns the :class:`~gmfloc.models.RadioSNR` parameters.
+- :func:`fit_noise_levels` — ``R_min``/``R_max`` of the adaptive noise from the
+  residual spread of the strong / weak readings.
+- :func:`calibrate_log` — all of it on a log with known sources (the readings'
+  distances by :func:`source_distances`): the model file of
+  ``gmfloc radio calibrate``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gmfloc.errors import GmflocError
+from gmfloc.models.radio import DEFAULTS, RadioSNR
+from gmfloc.radio.logs import RadioLog
+
+__all__ = [
+    "calibrate_log",
+    "fit_log_distance",
+    "fit_noise_levels",
+    "fit_radio_model",
+    "fit_threshold",
+    "source_distances",
+    "source_offsets",
+]
+
+
+def _data(d: ArrayLike, z: ArrayLike, d_min: float) -> tuple[NDArray, NDArray]:
+    d = np.asarray(d, dtype=float).reshape(-1)
+    z = np.asarray(z, dtype=float).reshape(-1)
+    if d.shape != z.shape:
+        raise GmflocError(f"d and z: expected the same length, got {d.shape} and {z.shape}")
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(z))):
+        raise GmflocError("d and z: expected finite numbers (drop the missing readings first)")
+    return np.log10(np.maximum(d, d_min)), z
+
+
+def fit_log_distance(
+    d: ArrayLike, z: ArrayLike, weights: ArrayLike | None = None, d_min: float = 0.5
+) -> tuple[float, float, float]:
+    """Weighted least squares ``z ≈ p1 log10 d + p2``; returns ``(p1, p2, σ)`` (dB/decade,
+    dB, dB), ``σ`` the weighted residual standard deviation."""
+    x, z = _data(d, z, d_min)
+    w = np.ones_like(z) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    if w.shape != z.shape or w.sum() <= 0:
+        raise GmflocError("weights: expected non-negative weights, one per reading, not all 0")
+    if np.count_nonzero(w > 0) < 3 or np.ptp(x[w > 0]) <= 0:
+        raise GmflocError("fit_log_distance: need ≥ 3 readings at different distances")
+    sw = np.sqrt(w)
+    A = np.column_stack([x, np.ones_like(x)]) * sw[:, None]
+    (p1, p2), *_ = np.linalg.lstsq(A, z * sw, rcond=None)
+    r = z - (p1 * x + p2)
+    sigma = math.sqrt(float(np.sum(w * r * r) / np.sum(w)))
+    return float(p1), float(p2), sigma
+
+
+def _branch_loglik(x: NDArray, z: NDArray, p: tuple[float, float], sigma: float) -> NDArray:
+    r = z - (p[0] * x + p[1])
+    return -0.5 * (r * r / sigma**2 + math.log(2 * math.pi * sigma**2))
+
+
+def fit_threshold(
+    d: ArrayLike,
+    z: ArrayLike,
+    los_line: tuple[float, float],
+    nlos_line: tuple[float, float],
+    sigma: float,
+    pi_near: float = DEFAULTS["pi_los_near"],
+    pi_far: float = DEFAULTS["pi_los_far"],
+    candidates: ArrayLike | None = None,
+    d_min: float = 0.5,
+) -> float:
+    """``d_th`` (m) maximising the bimodal log-likelihood (module docstring) over ``candidates``
+    (default: 1 … 60 m in 0.5 m steps)."""
+    x, z = _data(d, z, d_min)
+    dd = 10.0**x
+    cand = np.arange(1.0, 60.01, 0.5) if candidates is None else np.asarray(candidates, float)
+    l_los = _branch_loglik(x, z, los_line, sigma)
+    l_nlos = _branch_loglik(x, z, nlos_line, sigma)
+    near = dd[None, :] <= cand[:, None]  # (C, J)
+    pi = np.where(near, pi_near, pi_far)
+    ll = np.logaddexp(np.log(pi) + l_los[None], np.log1p(-pi) + l_nlos[None]).sum(axis=1)
+    return float(cand[int(np.argmax(ll))])
+
+
+def fit_radio_model(
+    d: ArrayLike,
+    z: ArrayLike,
+    los: ArrayLike | None = None,
+    d_min: float = 0.5,
+    em_iterations: int = 100,
+    d_th_candidates: ArrayLike | None = None,
+) -> dict[str, Any]:
+    """Fit ``p1_los, p2_los, p1_nlos, p2_nlos, d_th`` (see the module docstring).
+
+    ``d_th_candidates`` (m) as in :func:`fit_threshold`. Returns
+    ``{"params": {...RadioSNR keyword arguments...}, "sigma_los",
+    "sigma_nlos", "n_los", "n_nlos", "method"}``.
+    """
+    x, zz = _data(d, z, d_min)
+    if los is not None:
+        lab = np.asarray(los, dtype=bool).reshape(-1)
+        if lab.shape != zz.shape:
+            raise GmflocError(f"los: expected one label per reading, got {lab.shape}")
+        g = lab.astype(float)
+        method = "least squares per branch (known LOS labels)"
+    else:  # EM on the two-line mixture regression, started from a split at the median
+        g = (x <= np.median(x)).astype(float)
+        method = "EM on the two-branch mixture regression"
+    dd = 10.0**x
+    fits = [fit_log_distance(dd, zz, g + 1e-12, d_min), fit_log_distance(dd, zz, 1 - g + 1e-12,
+                                                                          d_min)]
+    if los is None:
+        for _ in range(em_iterations):
+            pi = np.clip(g.mean(), 1e-3, 1 - 1e-3)
+            la = np.log(pi) + _branch_loglik(x, zz, fits[0][:2], max(fits[0][2], 0.5))
+            lb = np.log1p(-pi) + _branch_loglik(x, zz, fits[1][:2], max(fits[1][2], 0.5))
+            g_new = np.exp(la - np.logaddexp(la, lb))
+            fits = [fit_log_distance(dd, zz, g_new + 1e-12, d_min),
+                    fit_log_distance(dd, zz, 1 - g_new + 1e-12, d_min)]
+            if np.max(np.abs(g_new - g)) < 1e-6:
+                g = g_new
+                break
+            g = g_new
+        if fits[0][1] < fits[1][1]:  # LOS is the stronger branch (higher intercept)
+            fits, g = fits[::-1], 1 - g
+    (p1l, p2l, sl), (p1n, p2n, sn) = fits
+    sigma = math.sqrt((sl**2 * g.sum() + sn**2 * (1 - g).sum()) / len(g))
+    d_th = fit_threshold(dd, zz, (p1l, p2l), (p1n, p2n), sigma,
+                         candidates=d_th_candidates, d_min=d_min)
+    return {
+        "params": {"p1_los": p1l, "p2_los": p2l, "p1_nlos": p1n, "p2_nlos": p2n, "d_th": d_th},
+        "sigma_los": sl,
+        "sigma_nlos": sn,
+        "n_los": float(g.sum()),
+        "n_nlos": float((1 - g).sum()),
+        "method": method,
+    }
+
+
+def source_distances(
+    log: RadioLog, robots: Sequence[str] | None = None
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Distances ``d_j`` (m) from each reading's robot position to its source, the
+    readings ``z_j`` (dB) and the source ids, over the rows of ``robots`` (default:
+    all) that have a reading and a known source. Raises when no robot has a known
+    source."""
+    ds, zs, ids = [], [], []
+    assignment = log.meta.get("assignment") or {}
+    for robot in log.robots() if robots is None else robots:
+        track = log.track(robot)
+        if track.source_xy is None:
+            continue
+        ok = np.isfinite(track.snr)
+        ds.append(np.linalg.norm(track.xy[ok] - track.source_xy[None, :2], axis=1))
+        zs.append(track.snr[ok])
+        ids.append(np.full(int(ok.sum()), str(assignment.get(robot, robot))))
+    if not ds:
+        raise GmflocError(
+            "calibration needs the true source positions: give a truth file "
+            "({\"sources\": {id: [x, y]}, \"assignment\": {robot: id}})"
+        )
+    return np.concatenate(ds), np.concatenate(zs), np.concatenate(ids)
+
+
+def source_offsets(
+    d: ArrayLike, z: ArrayLike, source: ArrayLike, d_min: float = 0.5
+) -> dict[str, float]:
+    """Each source's own intercept shift (dB) about a common line: the fixed-effects fit
+    ``z_j = p1 log10 d_j + c_{s(j)}`` (``p1`` from the within-source deviations), returned
+    as ``c_s − mean_s(c_s)``. What differs between radios' reference powers."""
+    x, zz = _data(d, z, d_min)
+    src = np.asarray(source).reshape(-1)
+    ids, inv = np.unique(src, return_inverse=True)
+    cnt = np.bincount(inv).astype(float)
+    xm = np.bincount(inv, x)[inv] / cnt[inv]
+    zm = np.bincount(inv, zz)[inv] / cnt[inv]
+    sxx = float(np.sum((x - xm) ** 2))
+    if sxx <= 0:
+        raise GmflocError("source_offsets: each source needs readings at different distances")
+    p1 = float(np.sum((x - xm) * (zz - zm)) / sxx)
+    c = np.bincount(inv, zz - p1 * x) / cnt
+    return {str(i): float(v) for i, v in zip(ids, c - c.mean(), strict=True)}
+
+
+#: reading quantiles (%) that set ``z_lo`` / ``z_hi`` of the adaptive noise (SPEC §3.3)
+NOISE_QUANTILES = (10.0, 90.0)
+
+
+def fit_noise_levels(
+    d: ArrayLike, z: ArrayLike, params: Mapping[str, float], d_min: float = 0.5
+) -> dict[str, float]:
+    """``R_min, R_max, z_lo, z_hi`` of the adaptive noise from the residual spread.
+
+    ``z_lo`` / ``z_hi`` are the readings' 10th / 90th percentiles; ``R_min`` is the
+    mean squared residual of the readings above ``z_hi`` and ``R_max`` of those
+    below ``z_lo`` (dB²), each residual taken against its branch line weighted by
+    the branch responsibility ``γ_jβ ∝ π_β(d_j) N(z_j; ẑ_β, σ²)``. Floors: 1 dB²,
+    and ``R_min ≤ R_max``.
+    """
+    x, zz = _data(d, z, d_min)
+    if zz.size < 10:
+        raise GmflocError(f"fit_noise_levels: need ≥ 10 readings, got {zz.size}")
+    p = {**DEFAULTS, **params}
+    lines = ((p["p1_los"], p["p2_los"]), (p["p1_nlos"], p["p2_nlos"]))
+    r2 = np.stack([(zz - (a * x + b)) ** 2 for a, b in lines])  # (2, J)
+    sigma2 = max(float(np.mean(np.min(r2, axis=0))), 1.0)
+    pi = np.where(10.0**x <= p["d_th"], p["pi_los_near"], p["pi_los_far"])
+    log_g = np.log(np.stack([pi, 1.0 - pi])) - 0.5 * r2 / sigma2
+    g = np.exp(log_g - np.logaddexp(log_g[0], log_g[1])[None])
+    res2 = np.sum(g * r2, axis=0)  # (J,) responsibility-weighted squared residual
+    z_lo, z_hi = (float(q) for q in np.percentile(zz, NOISE_QUANTILES))
+    if not z_lo < z_hi:
+        raise GmflocError("fit_noise_levels: the readings do not spread (all equal)")
+    strong, weak = res2[zz >= z_hi], res2[zz <= z_lo]
+    R_min = max(float(strong.mean()), 1.0)
+    R_max = max(float(weak.mean()), R_min)
+    return {"R_min": R_min, "R_max": R_max, "z_lo": z_lo, "z_hi": z_hi}
+
+
+def calibrate_log(
+    log: RadioLog,
+    robots: Sequence[str] | None = None,
+    d_min: float = DEFAULTS["d_min"],
+    per_source_offset: bool = False,
+) -> dict[str, Any]:
+    """Calibrate the radio model on the readings of ``robots`` of a log with known sources.
+
+    ``p1, p2`` per branch and ``d_th`` by :func:`fit_radio_model` (EM: real logs carry no
+    LOS labels; ``d_th`` searched over the readings' distance percentiles 1…99),
+    ``R_min, R_max, z_lo, z_hi`` by :func:`fit_noise_levels`. With
+    ``per_source_offset`` each source's readings are first shifted by its own
+    intercept (:func:`source_offsets`), so the model describes a radio of *average*
+    power and the spread of the shifts (``offset_std_db``) is the prior of an unknown
+    one (``--estimate-offset``). Returns ``{"model": {RadioSNR keyword arguments},
+    "calibration": {figures of the fit}}`` — the model-file form ``--model FILE`` reads.
+    """
+    d, z, src = source_distances(log, robots)
+    extra: dict[str, Any] = {}
+    if per_source_offset:
+        shifts = source_offsets(d, z, src, d_min)
+        z = z - np.array([shifts[s] for s in src])
+        extra = {"source_offsets_db": shifts,
+                 "offset_std_db": float(np.std(list(shifts.values())))}
+    cand = np.unique(np.percentile(np.maximum(d, d_min), np.arange(1, 100)))
+    fit = fit_radio_model(d, z, d_min=d_min, d_th_candidates=cand[cand > d_min])
+    noise = fit_noise_levels(d, z, fit["params"], d_min=d_min)
+    model = {**fit["params"], **noise, "d_min": d_min}
+    RadioSNR(**model)  # validates (raises on an inconsistent fit)
+    return {
+        "model": model,
+        "calibration": {
+            "method": fit["method"],
+            "n_readings": int(z.size),
+            "n_sources": len(np.unique(src)),
+            "distance_range_m": [float(d.min()), float(d.max())],
+            "reading_range_db": [float(z.min()), float(z.max())],
+            "sigma_los_db": fit["sigma_los"],
+            "sigma_nlos_db": fit["sigma_nlos"],
+            "los_fraction": fit["n_los"] / z.size,
+            **extra,
+        },
+    }

@@ -1,0 +1,336 @@
+"""Online tracking: one radio source, localised one robot reading at a time.
+
+:func:`gmfloc.studies.radio.localize_track` runs a filter over a whole log
+that is already on disk. A robot in the field has no log yet: its pose and
+SNR arrive one at a time, and it wants the current estimate after each. A
+:class:`Tracker` is that loop turned inside out — the caller owns the loop and
+hands it one input per call::
+
+    from gmfloc.radio.tracking import Tracker
+
+    tracker = Tracker("gmf", n_particles=1000, rng=1)
+    est = tracker.step(t=0.0, x=29.0, y=3.0, snr=41.0)    # snr None: no reading
+    est.mean, est.cov, est.n_components, est.iteration_time_s
+    tracker.summary()                                      # counts, mean time, last estimate
+
+Each accepted input is step ``k = 1, 2, …`` of the :class:`~gmfloc.models.RadioSNR`
+model, exactly as in ``localize_track``: ``predict(k)``, then
+``update(k, snr, context=(x, y))`` when there is a reading, then
+``estimate()``; the iteration time covers those three calls. With the same
+prior and the same generator a tracker gives the same numbers as
+``localize_track`` on the same rows (the generator is only drawn from by the
+filter).
+
+**Prior.** ``prior=(mean, cov)`` when given; otherwise it is set at the first
+step as ``N(p_1, prior_std² I)`` around the robot's first position — the rule of
+:func:`~gmfloc.studies.radio.prior_for` for a log without a prior.
+
+**Bad input is refused before anything changes.** ``t``, ``x`` and ``y`` must be
+finite real numbers (not booleans), ``snr`` ``None`` / NaN (no reading) or a
+finite real number, and ``t`` must not be before the previous accepted ``t``;
+``|x|, |y| <= 1e7`` m and ``|snr| <= 1000`` dB keep absurd values (which the
+filters cannot represent) out.
+A refused input raises :class:`TrackInputError` (a
+:class:`~gmfloc.errors.GmflocError`, so a ``ValueError``) naming the problem;
+the filter, the step index and the last time are left as they were, only the
+count of rejected inputs grows. :meth:`Tracker.feed` does the same for one
+JSON line ``{"t": .., "x": .., "y": .., "snr": ..}`` — the format of the
+``gmfloc radio track`` command, which is a thin loop over it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gmfloc.errors import GmflocError
+from gmfloc.files import finite_or_none, floats
+from gmfloc.filters.base import FILTERS, make_filter
+from gmfloc.models.offset import DEFAULT_OFFSET_STD, WithOffset
+from gmfloc.models.radio import RadioSNR
+from gmfloc.radio.logs import RadioLog
+from gmfloc.studies.radio import PRIOR_STD_M, prior_for, validate_setup
+
+__all__ = [
+    "MAX_ABS_POSITION_M",
+    "MAX_ABS_SNR_DB",
+    "TrackEstimate",
+    "TrackInputError",
+    "Tracker",
+    "parse_line",
+]
+
+
+class TrackInputError(GmflocError):
+    """An input the tracker refuses (malformed, non-finite, or time going backwards)."""
+
+
+@dataclass(frozen=True, eq=False)
+class TrackEstimate:
+    """The tracker's output after one step.
+
+    ``t`` the input's time (s), ``mean`` (2,) and ``cov`` (2, 2) the source
+    position estimate (m, m²), ``n_components`` the mixture size,
+    ``iteration_time_s`` the wall time of predict + update + estimate, ``k`` the
+    1-based step index, ``measured`` whether the input had a reading.
+    """
+
+    t: float
+    mean: NDArray
+    cov: NDArray
+    n_components: int
+    iteration_time_s: float
+    k: int
+    measured: bool
+    offset_db: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able: ``{"t", "k", "estimate": [x, y], "cov": [[..], [..]],
+        "n_components", "iteration_time_s", "measured"}`` (non-finite numbers as ``None``),
+        plus ``"offset_db"`` when the tracker estimates the source's SNR offset."""
+        out = {
+            "t": self.t,
+            "k": self.k,
+            "estimate": floats(self.mean),
+            "cov": [floats(row) for row in self.cov],
+            "n_components": self.n_components,
+            "iteration_time_s": self.iteration_time_s,
+            "measured": self.measured,
+        }
+        if self.offset_db is not None:
+            out["offset_db"] = finite_or_none(self.offset_db)
+        return out
+
+
+#: largest accepted ``|x|``, ``|y|`` (m) and ``|snr|`` (dB): beyond any robot's world and any
+#: radio, and small enough that a value the filters cannot represent never reaches them
+MAX_ABS_POSITION_M = 1e7
+MAX_ABS_SNR_DB = 1e3
+
+
+def _as_float(name: str, value: object, expected: str = "a number") -> float:
+    """``value`` (a real number, not a boolean) as a float, or a :class:`TrackInputError`."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise TrackInputError(f"{name}: expected {expected}, got {value!r}")
+    try:
+        return float(value)
+    except (OverflowError, ValueError):
+        raise TrackInputError(f"{name}: {value!r} is out of range") from None
+
+
+def _real(name: str, value: object, bound: float = math.inf) -> float:
+    """``value`` as a finite float with ``|value| <= bound``, or a :class:`TrackInputError`."""
+    v = _as_float(name, value)
+    if not math.isfinite(v):
+        raise TrackInputError(f"{name}: expected a finite number, got {value!r}")
+    if abs(v) > bound:
+        raise TrackInputError(f"{name}: {value!r} is out of range (|{name}| <= {bound:g})")
+    return v
+
+
+def _reading(value: object) -> float | None:
+    """``snr`` as a finite float, or ``None`` for no reading (``None`` or NaN)."""
+    if value is None:
+        return None
+    v = _as_float("snr", value, "a number or null (no reading)")
+    if math.isnan(v):
+        return None
+    if not math.isfinite(v):
+        raise TrackInputError(f"snr: expected a finite number or null, got {value!r}")
+    if abs(v) > MAX_ABS_SNR_DB:
+        raise TrackInputError(f"snr: {value!r} dB is out of range (|snr| <= {MAX_ABS_SNR_DB:g})")
+    return v
+
+
+def parse_line(line: str) -> dict[str, Any] | None:
+    """One JSON line → ``{"t", "x", "y", "snr"}`` (raw values, checked by :meth:`Tracker.step`).
+
+    ``None`` for a blank line; :class:`TrackInputError` when it is not a JSON
+    object with ``t``, ``x`` and ``y``. ``snr`` absent means no reading; other
+    keys are ignored.
+    """
+    text = line.strip()
+    if not text:
+        return None
+    try:
+        obj = json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        msg = str(exc) if isinstance(exc, ValueError) else "nested too deeply"
+        raise TrackInputError(f"not valid JSON ({msg})") from None
+    if not isinstance(obj, dict):
+        raise TrackInputError(f"expected a JSON object, got {type(obj).__name__}")
+    missing = [key for key in ("t", "x", "y") if key not in obj]
+    if missing:
+        raise TrackInputError(f"missing key(s) {', '.join(map(repr, missing))}")
+    return {"t": obj["t"], "x": obj["x"], "y": obj["y"], "snr": obj.get("snr")}
+
+
+class Tracker:
+    """A filter localising one radio source online (see the module docstring).
+
+    ``filter`` a registered filter name, ``n_particles`` its N (ignored by the
+    deterministic EKF/UKF), ``model`` a :class:`~gmfloc.models.RadioSNR` (default
+    ``RadioSNR()``), ``rng`` a generator or an int seed (``None``: fresh entropy),
+    ``prior`` ``(mean (2,), cov (2, 2))`` or ``None`` for ``N(p_1, prior_std² I)``,
+    ``options`` the filter's keyword options on top of the study's defaults
+    (:data:`~gmfloc.studies.radio.DEFAULT_OPTIONS`). ``estimate_offset`` adds the
+    source's SNR offset to the state (:class:`~gmfloc.models.offset.WithOffset`, prior
+    ``N(0, offset_std²)`` dB; a 2-entry ``prior`` is extended with it); the estimate
+    stays the position and ``offset_db`` reports the offset. Bad settings raise
+    :class:`~gmfloc.errors.GmflocError` here, before any input. ``warm_up`` runs one
+    throwaway step on a separate copy of the filter first (it never touches ``rng``),
+    so that the first real iteration time is not that of loading compiled kernels.
+    """
+
+    def __init__(
+        self,
+        filter: str = "gmf",
+        n_particles: int = 3000,
+        model: RadioSNR | None = None,
+        rng: np.random.Generator | int | None = None,
+        prior: tuple[ArrayLike, ArrayLike] | None = None,
+        prior_std: float = PRIOR_STD_M,
+        warm_up: bool = True,
+        estimate_offset: bool = False,
+        offset_std: float = DEFAULT_OFFSET_STD,
+        **options: Any,
+    ) -> None:
+        self.model = model if model is not None else RadioSNR()
+        dim = getattr(self.model, "n", None)
+        if dim != 2:
+            raise GmflocError(f"model: expected a 2-D model (positions x, y), got n={dim!r}")
+        self.offset_std = float(offset_std) if estimate_offset else None
+        if estimate_offset:
+            self.model = WithOffset(self.model)
+            self.model.prior(np.zeros(2), np.eye(2), 0.0, offset_std)  # checks offset_std
+        self.filter_name = filter
+        resolved = validate_setup([filter], n_particles, {filter: options}, self.model)
+        self.options: dict[str, Any] = resolved[filter]
+        if isinstance(prior_std, bool) or not isinstance(prior_std, numbers.Real) or not (
+            math.isfinite(prior_std) and prior_std > 0
+        ):
+            raise GmflocError(f"prior_std: expected a positive number of metres, got {prior_std!r}")
+        self.prior_std = float(prior_std)
+        stochastic = FILTERS[filter].stochastic
+        if stochastic and rng is None:
+            rng = np.random.default_rng()
+        self.filter = make_filter(
+            filter,
+            self.model,
+            n_particles=int(n_particles) if stochastic else 1,
+            rng=rng if stochastic else None,
+            **self.options,
+        )
+        if warm_up:
+            self._warm_up(n_particles if stochastic else 1)
+        if prior is not None:
+            try:
+                mean, cov = prior
+            except (TypeError, ValueError):
+                raise GmflocError("prior: expected (mean (2,), cov (2, 2))") from None
+            self.filter.initialize(*self._with_offset(mean, cov))
+        self._initialized = prior is not None
+        self.k = 0
+        self.last_t: float | None = None
+        self.last: TrackEstimate | None = None
+        self.rejected = 0
+        self.readings = 0
+        self._time_measured = 0.0
+        self._components = 0
+
+    def _with_offset(self, mean: ArrayLike, cov: ArrayLike) -> tuple[NDArray, NDArray]:
+        """The position prior, extended with the offset's when it is estimated."""
+        if self.offset_std is None:
+            return np.asarray(mean, dtype=float), np.asarray(cov, dtype=float)
+        return self.model.prior(mean, cov, 0.0, self.offset_std)
+
+    def _warm_up(self, n_particles: int) -> None:
+        """One throwaway step on a copy of the filter with its own generator, so that the
+        first real step does not pay for loading compiled kernels (a few 0.1 s)."""
+        filt = make_filter(self.filter_name, self.model, n_particles=n_particles,
+                           rng=np.random.default_rng(0), **self.options)
+        filt.initialize(*self._with_offset(np.zeros(2), np.eye(2)))
+        filt.predict(1)
+        filt.update(1, 30.0, context=np.array([5.0, 0.0]))
+        filt.estimate()
+
+    def step(self, t: float, x: float, y: float, snr: float | None = None) -> TrackEstimate:
+        """One input: the robot at ``(x, y)`` m at time ``t`` s, with SNR ``snr`` dB or ``None``.
+
+        Returns the estimate after it; raises :class:`TrackInputError` (state
+        unchanged) for a refused input. An error of the filter itself on an
+        accepted input (a numerical failure) propagates, and leaves the tracker
+        unusable.
+        """
+        try:
+            tv = _real("t", t)
+            xv, yv = _real("x", x, MAX_ABS_POSITION_M), _real("y", y, MAX_ABS_POSITION_M)
+            z = _reading(snr)
+            if self.last_t is not None and tv < self.last_t:
+                raise TrackInputError(
+                    f"t: time going backwards ({tv!r} is before the last accepted {self.last_t!r})"
+                )
+        except TrackInputError:
+            self.rejected += 1
+            raise
+        p = np.array([xv, yv])
+        if not self._initialized:
+            first = RadioLog(t=[tv], robot=["r"], xy=[p], snr=[np.nan])
+            self.filter.initialize(*self._with_offset(*prior_for(first, first.track("r"),
+                                                                  self.prior_std)))
+            self._initialized = True
+        k = self.k + 1
+        filt = self.filter
+        t0 = time.perf_counter()
+        filt.predict(k)
+        if z is not None:
+            filt.update(k, z, context=p)
+        mean, cov = filt.estimate()
+        dt = time.perf_counter() - t0
+        n = int(filt.n_components)
+        self.k, self.last_t = k, tv
+        if z is not None:
+            self.readings += 1
+            self._time_measured += dt
+        self._components += n
+        offset = None if self.offset_std is None else float(mean[2])
+        mean, cov = np.array(mean[:2], dtype=float), np.array(cov[:2, :2], dtype=float)
+        mean.setflags(write=False)
+        cov.setflags(write=False)
+        self.last = TrackEstimate(tv, mean, cov, n, dt, k, z is not None, offset)
+        return self.last
+
+    def feed(self, line: str) -> TrackEstimate | None:
+        """One JSON line (see :func:`parse_line`) → :meth:`step`; ``None`` for a blank line."""
+        try:
+            row = parse_line(line)
+        except TrackInputError:
+            self.rejected += 1
+            raise
+        if row is None:
+            return None
+        return self.step(row["t"], row["x"], row["y"], row["snr"])
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able: ``{"filter", "inputs", "steps", "readings", "rejected",
+        "iteration_time_s"`` (mean over the steps with a reading, ``None`` if none),
+        ``"mean_mixtures", "last"`` (the last :meth:`TrackEstimate.to_dict` or ``None``)``}``."""
+        return {
+            "filter": self.filter_name,
+            "inputs": self.k + self.rejected,
+            "steps": self.k,
+            "readings": self.readings,
+            "rejected": self.rejected,
+            "iteration_time_s": (
+                finite_or_none(self._time_measured / self.readings) if self.readings else None
+            ),
+            "mean_mixtures": self._components / self.k if self.k else None,
+            "last": None if self.last is None else self.last.to_dict(),
+        }

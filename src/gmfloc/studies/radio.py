@@ -1,0 +1,614 @@
+"""Radio source localisation: one robot's log through a filter, and the paper's study.
+
+**Localising one track** (:func:`localize_track`). A robot's rows
+``(t_k, p_k, z_k)`` (SLAM position, SNR or NaN) are steps ``k = 1 … K`` of
+the :class:`~gmfloc.models.RadioSNR` model: ``predict(k)`` (the source's random
+walk, ``Q`` per row), then ``update(k, z_k, context=p_k)`` when there is a
+reading (none: predict only), then ``estimate()``. It records per step the
+estimate and its covariance, the error ``‖ŝ_k − s‖`` when the truth ``s`` is
+known, the number of mixture components, and the wall time of the iteration
+(predict + update + estimate; ``time.perf_counter``).
+
+Prior (:func:`prior_for`): the side file's ``prior`` (``{"mean", "cov"}``)
+when given — the simulator writes the allowed exploration area's centre and
+half-extents as 1σ —, else ``N(p_1, prior_std² I)`` around the robot's first
+position with ``prior_std = 30 m``: the paper's robots start "without
+utilizing any prior information".
+
+**The study** (:func:`run_radio_bench`, SPEC §3.7, paper Tables III/IV). One
+run simulates a scenario (:func:`gmfloc.radio.sim.simulate`, fresh shadowing,
+fading, routes and pose noise from the run's seed) and localises source ``r``
+with robot ``r``'s track, every filter on the same data. Per scenario and
+filter:
+
+- ``mean_error_m`` / ``std_error_m``: mean / standard deviation over all
+  (run, robot) pairs of the time-averaged position error;
+- ``final_error_m``: mean over pairs of the error at the last step;
+- ``iteration_time_s`` / ``iteration_time_std_s``: mean / standard deviation of
+  the wall time of the iterations that had a reading (predict + update);
+- ``mean_mixtures``: mean number of components over pairs and steps;
+- ``ring_circular_variance`` / ``ring_radial_cv``: how ring-shaped the belief is
+  at ``t = RING_STEP`` s (:func:`ring_statistics`), mean over pairs.
+
+Per-filter defaults (:data:`DEFAULT_OPTIONS`, also used by ``gmfloc radio localize``):
+PGM-DS/DU at the paper's DBSCAN and UT settings; GMF with ``resample="ess"``,
+``mean_noise=False``, ``weight_cov="S"`` — a documented departure from the paper's GMF
+(:data:`PAPER_GMF`), justified by the ablations in ``docs/results/radio_ablations.md``.
+
+Seeds as in every benchmark (:mod:`gmfloc.studies.common`). Python use::
+
+    from gmfloc.studies.radio import run_radio_bench, format_table
+
+    report = run_radio_bench(["nlos"], ["gmf", "pf"], n_particles=1000, n_runs=2, seed=1)
+    print(format_table(report))
+
+Crash-safe: ``run_radio_bench(..., checkpoint_dir="ck")`` writes the study's
+configuration to ``ck/bench.json`` (:data:`BENCH_MANIFEST`, :func:`bench_config`)
+and each scenario's runs to ``ck/<scenario>/`` (:func:`scenario_checkpoint_dir`)
+as they finish; called again with the same arguments it loads those runs
+instead of re-running them (:mod:`gmfloc.studies.montecarlo`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import platform
+import re
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import gmfloc
+from gmfloc.errors import GmflocError
+from gmfloc.filters.base import FILTERS, Mixture, make_filter
+from gmfloc.models.offset import WithOffset
+from gmfloc.models.radio import RadioSNR
+from gmfloc.numerics import kernels
+from gmfloc.numerics.gaussian import cholesky, sample_gaussian
+from gmfloc.radio.logs import RadioLog, Track
+from gmfloc.studies import common
+from gmfloc.studies.common import (
+    check_positive_int,
+    data_seed,
+    filter_seed,
+    finite_or_none,
+    floats,
+    markdown_table,
+)
+from gmfloc.studies.montecarlo import claim_manifest, default_workers, run_study
+
+__all__ = [
+    "BENCH_MANIFEST",
+    "DEFAULT_FILTERS",
+    "DEFAULT_OPTIONS",
+    "FILTER_METRICS",
+    "PAPER_GMF",
+    "PRIOR_STD_M",
+    "bench_config",
+    "format_table",
+    "localize_track",
+    "prior_for",
+    "radio_run",
+    "ring_statistics",
+    "run_radio_bench",
+    "scenario_checkpoint_dir",
+    "summarize_localization",
+    "validate_setup",
+]
+
+#: the paper's four filters (the CLI default)
+DEFAULT_FILTERS = ("gmf", "pgm-ds", "pgm-du", "pf")
+
+#: PGM: the paper's settings (SPEC §3.7), DBSCAN minPts = 4, eps = 1.0 m, UT α = 0.001,
+#: β = 2, κ = 0. GMF: resampling when N_eff < N/2 instead of after every reading, the
+#: classic Gaussian-sum mean propagation and the S-weights — not the paper's defaults: in
+#: this simulator the paper-literal GMF is second to the PF in ``nlos`` (10.75 vs 9.19 m),
+#: this one is the best filter in both scenarios (docs/results/radio.md and
+#: radio_ablations.md; ``--option gmf.resample=always --option gmf.mean_noise=true
+#: --option gmf.weight_cov=R`` gives the paper's GMF back).
+PAPER_GMF: dict[str, Any] = {"resample": "always", "mean_noise": True, "weight_cov": "R"}
+DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    "gmf": {"resample": "ess", "mean_noise": False, "weight_cov": "S"},
+    "pgm-ds": {"eps": 1.0, "min_pts": 4},
+    "pgm-du": {"eps": 1.0, "min_pts": 4, "alpha": 0.001, "beta": 2.0, "kappa": 0.0},
+}
+
+#: the keys of each ``report["scenarios"][s]["filters"][f]``
+FILTER_METRICS = (
+    "mean_error_m",
+    "std_error_m",
+    "final_error_m",
+    "iteration_time_s",
+    "iteration_time_std_s",
+    "mean_mixtures",
+    "ring_circular_variance",
+    "ring_radial_cv",
+)
+
+#: prior standard deviation (m) around the first robot position when a log has no prior
+PRIOR_STD_M = 30.0
+
+
+def validate_setup(
+    filters: Sequence[str],
+    n_particles: int,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    model: RadioSNR | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Check filters, particle count and options on the radio model; return the options."""
+    return common.validate_setup(
+        filters, n_particles, options, DEFAULT_OPTIONS, model or RadioSNR()
+    )
+
+
+def prior_for(
+    log: RadioLog, track: Track, prior_std: float = PRIOR_STD_M
+) -> tuple[NDArray, NDArray]:
+    """The filters' prior ``(mean (2,), cov (2, 2))`` for ``track`` (see the module docstring)."""
+    prior = log.meta.get("prior")
+    if isinstance(prior, Mapping) and "mean" in prior and "cov" in prior:
+        mean = np.asarray(prior["mean"], dtype=float)
+        cov = np.asarray(prior["cov"], dtype=float)
+        if mean.shape != (2,) or cov.shape != (2, 2) or not (
+            np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
+        ):
+            raise GmflocError("prior: expected {'mean': [x, y], 'cov': [[.., ..], [.., ..]]}")
+        return mean, cov
+    if not (math.isfinite(prior_std) and prior_std > 0):
+        raise GmflocError(f"prior_std: expected a positive number of metres, got {prior_std!r}")
+    return track.xy[0].astype(float), prior_std**2 * np.eye(2)
+
+
+#: step (s after the start) at which every run measures how ring-shaped each belief is
+RING_STEP = 10
+
+
+def ring_statistics(
+    belief: Mixture, robot_xy: NDArray, rng: np.random.Generator, n_samples: int = 4000
+) -> dict[str, float]:
+    """How ring-shaped a 2-D belief is around the robot, from ``n_samples`` draws of it.
+
+    With bearings ``φ_j`` and distances ``r_j`` of the draws from the robot:
+    ``circular_variance = 1 − |mean(exp(iφ_j))|`` (0: one direction, 1: all directions
+    equally) and ``radial_cv = std(r_j) / mean(r_j)`` (small: a thin ring). A ring has a
+    large circular variance and a small radial CV; one Gaussian blob away from the robot
+    has a small circular variance.
+    """
+    w = belief.weights
+    a = rng.choice(len(belief), size=n_samples, p=w / w.sum())
+    x = belief.means[a, :2]
+    if belief.covs is not None:
+        x = sample_gaussian(rng, x, cholesky(belief.covs[a, :2, :2]))
+    v = x - np.asarray(robot_xy, dtype=float)[:2]
+    phi = np.arctan2(v[:, 1], v[:, 0])
+    r = np.hypot(v[:, 0], v[:, 1])
+    return {
+        "circular_variance": float(1.0 - np.abs(np.mean(np.exp(1j * phi)))),
+        "radial_cv": float(np.std(r) / max(np.mean(r), 1e-12)),
+    }
+
+
+def _copy_belief(b: Mixture) -> Mixture:
+    return Mixture(b.log_w.copy(), b.means.copy(), None if b.covs is None else b.covs.copy())
+
+
+def localize_track(
+    track: Track,
+    filter_name: str,
+    n_particles: int,
+    rng: np.random.Generator | None,
+    prior: tuple[NDArray, NDArray],
+    model: RadioSNR | WithOffset | None = None,
+    options: Mapping[str, Any] | None = None,
+    capture_steps: Sequence[int] = (),
+) -> dict[str, Any]:
+    """Run one filter over one robot's track (see the module docstring).
+
+    ``model`` may be a :class:`~gmfloc.models.offset.WithOffset` radio model (the
+    prior then has 3 entries: position and SNR offset).
+
+    Returns ``{"mean" (K, 2), "cov" (K, 2, 2), "error" (K,) or None,
+    "n_components" (K,), "iter_s" (K,), "measured" (K,) bool, "beliefs"
+    {step: Mixture}, "offset" (K,) dB or None}`` — ``beliefs`` for the 1-based
+    steps in ``capture_steps``, ``offset`` the offset estimate with ``WithOffset``.
+    """
+    model = model or RadioSNR()
+    stochastic = FILTERS[filter_name].stochastic if filter_name in FILTERS else True
+    filt = make_filter(
+        filter_name,
+        model,
+        n_particles=int(n_particles) if stochastic else 1,
+        rng=rng if stochastic else None,
+        **dict(options or {}),
+    )
+    K = len(track)
+    if K == 0:
+        raise GmflocError(f"robot {track.robot!r}: the track has no rows")
+    if track.n_readings == 0:
+        raise GmflocError(f"robot {track.robot!r}: no readings at all (every snr is empty)")
+    mean = np.empty((K, 2))
+    cov = np.empty((K, 2, 2))
+    ncomp = np.empty(K, dtype=np.int64)
+    iter_s = np.empty(K)
+    measured = np.isfinite(track.snr)
+    capture = set(int(s) for s in capture_steps)
+    beliefs: dict[int, Mixture] = {}
+    offset = np.empty(K) if isinstance(model, WithOffset) else None  # state (x, y, b)
+    filt.initialize(*prior)
+    kernels.warm_up()  # not part of any iteration's time
+    clock = time.perf_counter
+    for k in range(1, K + 1):
+        z = track.snr[k - 1]
+        t0 = clock()
+        filt.predict(k)
+        if measured[k - 1]:
+            filt.update(k, z, context=track.xy[k - 1])
+        m, P = filt.estimate()
+        iter_s[k - 1] = clock() - t0
+        mean[k - 1], cov[k - 1] = m[:2], P[:2, :2]  # the position (state may add an offset)
+        if offset is not None:
+            offset[k - 1] = m[2]
+        ncomp[k - 1] = filt.n_components
+        if k in capture:
+            beliefs[k] = _copy_belief(filt.belief)
+    error = None
+    if track.source_xy is not None:
+        error = np.linalg.norm(mean - track.source_xy[None, :2], axis=1)
+    return {
+        "mean": mean,
+        "cov": cov,
+        "error": error,
+        "n_components": ncomp,
+        "iter_s": iter_s,
+        "measured": measured,
+        "beliefs": beliefs,
+        "offset": offset,
+    }
+
+
+def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
+    """The scalar figures of one :func:`localize_track` result (JSON-able)."""
+    err = res["error"]
+    measured = res["measured"]
+    it = res["iter_s"][measured]
+    return {
+        "steps": int(res["mean"].shape[0]),
+        "readings": int(measured.sum()),
+        "mean_error_m": None if err is None else finite_or_none(float(np.mean(err))),
+        "final_error_m": None if err is None else finite_or_none(float(err[-1])),
+        "iteration_time_s": finite_or_none(float(np.mean(it))) if it.size else None,
+        "mean_mixtures": float(np.mean(res["n_components"])),
+        "final_estimate": floats(res["mean"][-1]),
+    }
+
+
+# --- the study -----------------------------------------------------------------
+def _snapshot_steps(K: int) -> list[int]:
+    """Steps of the belief snapshots: early (ring), middle, late."""
+    return sorted({min(K, s) for s in (3, RING_STEP, 40, K)})
+
+
+def _frame_steps(K: int, n_frames: int = 60) -> list[int]:
+    return sorted({round(s) for s in np.linspace(1, K, min(n_frames, K))})
+
+
+def radio_run(
+    run_index: int,
+    seed_seq: np.random.SeedSequence,
+    scenario: str,
+    filters: Sequence[str],
+    n_particles: int,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    model_params: Mapping[str, Any] | None = None,
+    capture: bool | None = None,
+) -> dict[str, Any]:
+    """One run of the radio study: simulate ``scenario``, localise each robot's source.
+
+    Returns ``{"run", "robots": {r: {"source", "los_frac", "missing_frac",
+    "filters": {f: {"error" (K,), "iter_s" (measured steps,), "n_components"
+    (K,), "final" [x, y]}}}}}``; run 0 (or ``capture=True``) also returns the
+    tracks, final estimates and belief snapshots for the figures under ``"capture"``.
+    """
+    from gmfloc.radio.sim import load_scenario, simulate
+
+    sc = load_scenario(scenario)
+    sim = simulate(sc, np.random.default_rng(data_seed(seed_seq)))
+    log = sim.log
+    prior = (sc.prior_mean(), sc.prior_cov())
+    model = RadioSNR(**dict(model_params or {}))
+    capture = run_index == 0 if capture is None else capture
+    options = options or {}
+    robots: dict[str, Any] = {}
+    cap: dict[str, Any] = {"tracks": {}, "sources": {}, "estimates": {}, "beliefs": {},
+                           "frames": {}}
+    for robot in log.robots():
+        track = log.track(robot)
+        sel = log.robot == robot
+        K = len(track)
+        snaps = _snapshot_steps(K) if capture else []
+        frames = _frame_steps(K) if capture else []
+        per: dict[str, Any] = {}
+        for name in filters:
+            steps = set(snaps) | {min(K, RING_STEP)} | (set(frames) if name == "gmf" else set())
+            res = localize_track(
+                track,
+                name,
+                n_particles,
+                np.random.default_rng(filter_seed(seed_seq, f"{robot}/{name}")),
+                prior,
+                model,
+                options.get(name, {}),
+                capture_steps=sorted(steps),
+            )
+            ring = ring_statistics(
+                res["beliefs"][min(K, RING_STEP)],
+                track.xy[min(K, RING_STEP) - 1],
+                np.random.default_rng(filter_seed(seed_seq, f"{robot}/{name}/ring")),
+            )
+            per[name] = {
+                "ring": ring,
+                "error": res["error"],
+                "iter_s": res["iter_s"][res["measured"]],
+                "n_components": res["n_components"],
+                "final": res["mean"][-1].tolist(),
+            }
+            if capture:
+                for s in snaps:
+                    cap["beliefs"].setdefault(robot, {}).setdefault(s, {})[name] = res["beliefs"][s]
+                if name == "gmf":
+                    cap["frames"][robot] = {s: res["beliefs"][s] for s in frames}
+        robots[robot] = {
+            "source": track.source_xy.tolist() if track.source_xy is not None else None,
+            "los_frac": float(np.mean(sim.los[sel])),
+            "missing_frac": float(np.mean(~np.isfinite(track.snr))),
+            "steps": K,
+            "filters": per,
+        }
+        if capture:
+            cap["tracks"][robot] = track.xy
+            cap["sources"][robot] = track.source_xy
+            cap["estimates"][robot] = {name: v["final"] for name, v in per.items()}
+    out: dict[str, Any] = {"run": int(run_index), "robots": robots}
+    if capture:
+        out["capture"] = cap
+    return out
+
+
+def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[str]) -> dict:
+    per_filter: dict[str, Any] = {}
+    detail: dict[str, Any] = {}
+    pairs = [(r["run"], rob, v) for r in results for rob, v in r["robots"].items()]
+    for name in filters:
+        mean_err = np.array([float(np.mean(v["filters"][name]["error"])) for _, _, v in pairs])
+        final_err = np.array([float(v["filters"][name]["error"][-1]) for _, _, v in pairs])
+        iters = [np.asarray(v["filters"][name]["iter_s"]) for _, _, v in pairs]
+        it_all = np.concatenate(iters)
+        pair_it = np.array([float(np.mean(i)) for i in iters])
+        mix = np.concatenate([v["filters"][name]["n_components"] for _, _, v in pairs])
+        per_filter[name] = {
+            "mean_error_m": float(np.mean(mean_err)),
+            "std_error_m": float(np.std(mean_err, ddof=1)) if len(mean_err) > 1 else 0.0,
+            "final_error_m": float(np.mean(final_err)),
+            "iteration_time_s": float(np.mean(it_all)),
+            "iteration_time_std_s": float(np.std(it_all)),
+            "mean_mixtures": float(np.mean(mix)),
+            "ring_circular_variance": float(
+                np.mean([v["filters"][name]["ring"]["circular_variance"] for _, _, v in pairs])
+            ),
+            "ring_radial_cv": float(
+                np.mean([v["filters"][name]["ring"]["radial_cv"] for _, _, v in pairs])
+            ),
+        }
+        K = max(len(v["filters"][name]["error"]) for _, _, v in pairs)
+        traces = np.full((len(pairs), K), np.nan)
+        for j, (_, _, v) in enumerate(pairs):
+            e = v["filters"][name]["error"]
+            traces[j, : len(e)] = e
+        detail[name] = {
+            "pair_mean_error_m": floats(mean_err),
+            "pair_iteration_time_s": floats(pair_it),
+            "error_mean_k": floats(np.nanmean(traces, axis=0)),
+            "iteration_time_sample_s": floats(it_all[:: max(1, it_all.size // 2000)]),
+        }
+    return {
+        "filters": per_filter,
+        "pairs": [{"run": int(run), "robot": rob} for run, rob, _ in pairs],
+        "los_frac": float(np.mean([v["los_frac"] for _, _, v in pairs])),
+        "missing_frac": float(np.mean([v["missing_frac"] for _, _, v in pairs])),
+        "detail": detail,
+    }
+
+
+#: the bench's manifest in a checkpoint directory: ``{"format", "config", "meta"}``
+BENCH_MANIFEST = "bench.json"
+_BENCH_FORMAT = "gmfloc-radio-bench/1"
+
+
+def bench_config(
+    scenarios: Sequence[str],
+    filters: Sequence[str],
+    n_particles: int,
+    n_runs: int,
+    seed: int,
+    options: Mapping[str, Mapping[str, Any]],
+    model_params: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The study a checkpoint holds (JSON-able; ``options``: the resolved ones)."""
+    return {
+        "benchmark": "radio",
+        "scenarios": list(scenarios),
+        "filters": list(filters),
+        "particles": int(n_particles),
+        "runs": int(n_runs),
+        "seed": int(seed),
+        "options": {k: dict(v) for k, v in options.items()},
+        "model_params": dict(model_params or {}),
+        "gmfloc_version": gmfloc.__version__,
+    }
+
+
+def scenario_checkpoint_dir(
+    checkpoint_dir: str | os.PathLike, scenarios: Sequence[str], index: int
+) -> Path:
+    """Scenario ``scenarios[index]``'s run files: ``checkpoint_dir/nlos/`` (a scenario
+    file's name made safe; a name taken twice gets its index appended)."""
+
+    def safe(s: str) -> str:
+        return re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(s).name).lstrip(".") or "scenario"
+
+    names = [safe(s) for s in scenarios]
+    name = names[index]
+    if names.count(name) > 1:
+        name = f"{name}-{index}"
+    return Path(checkpoint_dir) / name
+
+
+def run_radio_bench(
+    scenarios: Sequence[str],
+    filters: Sequence[str] = DEFAULT_FILTERS,
+    n_particles: int = 3000,
+    n_runs: int = 20,
+    seed: int = 1,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    model_params: Mapping[str, Any] | None = None,
+    progress: bool = True,
+    on_failure=None,
+    checkpoint_dir: str | os.PathLike | None = None,
+    checkpoint_meta: Any = None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Run the study for each scenario on the Monte Carlo harness.
+
+    Returns ``(report, captures)``: the JSON report ``{"config", "scenarios":
+    {s: {"filters": {f: {metric: value}}, ...}}, "failed_runs"}`` and, per
+    scenario, run 0's capture (tracks, sources, beliefs) for the figures.
+    ``checkpoint_dir``: write each finished run there and resume from the runs
+    already there (``checkpoint_meta``: free JSON data kept in its manifest).
+    Raises :class:`GmflocError` for bad input or a checkpoint of another study,
+    before any run.
+    """
+    from gmfloc.radio.sim import load_scenario
+
+    scenarios = list(scenarios)
+    if not scenarios:
+        raise GmflocError("scenario: expected at least one scenario")
+    loaded = {s: load_scenario(s) for s in scenarios}  # unknown names fail here
+    filters = list(filters)
+    check_positive_int("runs", n_runs)
+    if workers is not None:
+        check_positive_int("workers", workers)
+    model = RadioSNR(**dict(model_params or {}))
+    resolved = validate_setup(filters, n_particles, options, model)
+    if checkpoint_dir is not None:
+        config = bench_config(scenarios, filters, n_particles, n_runs, seed, resolved,
+                              model_params)
+        claim_manifest(
+            Path(checkpoint_dir) / BENCH_MANIFEST,
+            {"format": _BENCH_FORMAT, "config": config, "meta": checkpoint_meta},
+            ("format", "config"),
+        )
+    report: dict[str, Any] = {"scenarios": {}, "failed_runs": []}
+    captures: dict[str, Any] = {}
+    t_start = time.perf_counter()
+    backend = None
+    for j, s in enumerate(scenarios):
+        run_fn = functools.partial(
+            radio_run,
+            scenario=s,
+            filters=tuple(filters),
+            n_particles=int(n_particles),
+            options=resolved,
+            model_params=dict(model_params or {}),
+        )
+        study = run_study(
+            run_fn,
+            n_runs,
+            seed,
+            workers=workers if workers is not None else default_workers(),
+            scheduler=scheduler,
+            progress=progress,
+            desc=f"radio {s} runs",
+            on_failure=on_failure,
+            checkpoint_dir=(
+                None if checkpoint_dir is None
+                else scenario_checkpoint_dir(checkpoint_dir, scenarios, j)
+            ),
+            fingerprint={
+                "benchmark": "radio",
+                "scenario": s,
+                "scenario_spec": loaded[s].to_dict(),
+                "filters": list(filters),
+                "particles": int(n_particles),
+                "options": {k: dict(v) for k, v in resolved.items()},
+                "model": model.to_dict(),
+                "gmfloc_version": gmfloc.__version__,
+            },
+        )
+        backend = study.backend
+        report["failed_runs"] += [{"scenario": s, **f} for f in study.failures]
+        ok = [r for _, r in study.ok]
+        if not ok:
+            raise GmflocError(
+                f"scenario {s}: all {len(study.failures)} runs failed; first: "
+                f"{study.failures[0]['error'] if study.failures else '?'}"
+            )
+        summary = _summarize_scenario(ok, filters)
+        summary["n_runs_ok"] = len(ok)
+        summary["name"] = loaded[s].name
+        report["scenarios"][s] = summary
+        for r in ok:
+            if "capture" in r:
+                captures[s] = r["capture"]
+    report["config"] = {
+        "benchmark": "radio",
+        "scenarios": scenarios,
+        "filters": filters,
+        "particles": int(n_particles),
+        "runs": int(n_runs),
+        "seed": int(seed),
+        "workers": workers,
+        "backend": backend,
+        "scheduler": scheduler,
+        "options": {k: dict(v) for k, v in resolved.items()},
+        "model": model.to_dict(),
+        "study_wall_s": time.perf_counter() - t_start,
+        "gmfloc_version": gmfloc.__version__,
+        "python_version": platform.python_version(),
+        "numpy_version": np.__version__,
+        "platform": platform.platform(),
+        "machine_cpu_count": os.cpu_count(),
+        "command": None,
+    }
+    report = {"config": report.pop("config"), **report}
+    return report, captures
+
+
+# --- presentation ------------------------------------------------------------------
+def format_table(report: Mapping[str, Any]) -> str:
+    """Tables III/IV: one markdown table per scenario (errors in m, times in ms)."""
+    out = []
+    for s, sc in report["scenarios"].items():
+        rows = [["filter", "avg error (m)", "final error (m)", "iteration (ms)", "mixtures"]]
+        for name, m in sc["filters"].items():
+            rows.append([
+                name,
+                f"{m['mean_error_m']:.2f} ± {m['std_error_m']:.2f}",
+                f"{m['final_error_m']:.2f}",
+                f"{1e3 * m['iteration_time_s']:.3f} ± {1e3 * m['iteration_time_std_s']:.3f}",
+                f"{m['mean_mixtures']:.1f}",
+            ])
+        robots = len(sc["pairs"]) // max(sc["n_runs_ok"], 1)
+        out.append(
+            f"scenario {s}: {sc['n_runs_ok']} runs × {robots} robots, "
+            f"LOS {100 * sc['los_frac']:.0f} %, no reading {100 * sc['missing_frac']:.0f} %"
+        )
+        out.append(markdown_table(rows))
+        out.append("")
+    return "\n".join(out).rstrip()

@@ -1,0 +1,396 @@
+"""Localising the sources of real public data sets, honestly (issue 5).
+
+For every source ``s`` of a data set (:mod:`gmfloc.radio.datasets`) and every test
+run in which it is heard (all runs, except where the data set names its own
+test run: :data:`TEST_RUNS` — Kolakowski's ``test_robot``; its ``calibration``
+run, the robot parked at survey points for 2.7 h, is calibration data), each
+filter localises ``s`` from the moving platform's track alone, as
+:func:`gmfloc.studies.radio.localize_track` does on simulated logs. What the
+filters may know about ``s``'s radio is set by the
+*protocol*:
+
+- ``"loo"`` (leave-one-out, default): the radio model is calibrated
+  (:func:`gmfloc.radio.calibrate.calibrate_log`: path-loss lines per branch by EM,
+  ``d_th``, the adaptive noise levels) on the readings of the **other**
+  sources of the data set, every run, and tested on ``s``. Nothing measured
+  of ``s`` itself is used.
+- ``"generic"``: no calibration at all. The model is :data:`GENERIC_MODEL` (one
+  log-distance line of slope ``−25 dB/decade``, a textbook path-loss exponent
+  of 2.5, constant noise ``R = 36 dB²``) and the unknown reference power is
+  estimated online: requires ``estimate_offset=True``.
+
+``estimate_offset=True`` augments every filter's state with the SNR offset
+``b`` (:class:`gmfloc.models.offset.WithOffset`), a slowly varying shift of
+``p2``: ``b ~ N(0, σ_b²)`` under ``loo`` — the model then calibrated on the other
+sources' readings each shifted by its own intercept
+(``calibrate_log(per_source_offset=True)``), ``σ_b`` the spread of those
+intercepts (≥ 3 dB); under
+``generic``, ``b`` starts at the first reading's intercept for a source at the
+prior's 1σ distance, ``σ_b = 10 dB``.
+
+Every run's model has the paper's random walk per second, ``q_var = 0.5 m²/s ·
+Δt`` with ``Δt`` the run's median time step (logs are not all at 1 Hz).
+
+Prior (no truth used): ``N(c, σ² I)`` with ``c`` the centre of the run's
+track bounding box and ``σ`` half its diagonal (≥ 2 m): the source is
+somewhere around the area the platform covers.
+
+References reported beside the filters, on the same steps:
+
+- ``baseline-strongest``: at each step the platform position of the strongest
+  reading so far (the prior mean before the first reading);
+- ``batch-ls``: an oracle-ish reference, **not** an online estimator — one
+  nonlinear least-squares fit of the source position and its own path-loss
+  line ``z = p1 log10 ‖s − p‖ + p2`` to *all* readings of ``s`` in *all* runs
+  (a grid search, then Gauss–Newton refinement). It sees every reading at once
+  and calibrates itself on the test source; its error is a constant per
+  source.
+
+Per source and method: ``mean_error_m`` (the time average of ``‖ŝ_k − s‖``
+over the run, averaged over the runs), ``final_error_m`` (the last step's
+error, averaged over the runs). ``summary`` averages those over sources.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import zlib
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from gmfloc.errors import GmflocError
+from gmfloc.files import finite_or_none
+from gmfloc.models.offset import WithOffset
+from gmfloc.models.radio import RadioSNR
+from gmfloc.radio.calibrate import calibrate_log
+from gmfloc.radio.logs import RadioLog, Track
+from gmfloc.studies.radio import localize_track, validate_setup
+
+__all__ = [
+    "FILTER_METHODS",
+    "GENERIC_MODEL",
+    "METHODS",
+    "PROTOCOLS",
+    "REFERENCE_METHODS",
+    "baseline_strongest",
+    "batch_ls",
+    "evaluate_dataset",
+    "format_table",
+    "track_prior",
+]
+
+FILTER_METHODS = ("gmf", "pf", "pgm-ds", "pgm-du")
+REFERENCE_METHODS = ("baseline-strongest", "batch-ls")
+METHODS = FILTER_METHODS + REFERENCE_METHODS
+PROTOCOLS = ("loo", "generic")
+
+#: the uncalibrated model of ``protocol="generic"``: one line (both branches alike),
+#: slope −10·2.5 dB/decade, intercept 0 (the offset state carries the power), R constant
+GENERIC_MODEL: dict[str, float] = {
+    "p1_los": -25.0,
+    "p2_los": 0.0,
+    "p1_nlos": -25.0,
+    "p2_nlos": 0.0,
+    "R_min": 36.0,
+    "R_max": 36.0,
+}
+#: offset prior std (dB) of the generic protocol; the floor of the loo one
+GENERIC_OFFSET_STD = 10.0
+MIN_OFFSET_STD = 3.0
+#: the source's random walk per second of the log (m²/s): the paper's Q = 0.5 at 1 Hz
+Q_PER_S = 0.5
+#: runs that are tested (default: all): a data set's own split into calibration / test
+TEST_RUNS: dict[str, tuple[str, ...]] = {"kolakowski-ble-flat": ("test_robot",)}
+#: prior std floor (m)
+MIN_PRIOR_STD = 2.0
+
+
+# --- priors and references -------------------------------------------------------
+def track_prior(track: Track) -> tuple[NDArray, NDArray]:
+    """``N(c, σ² I)``: ``c`` the centre of the track's bounding box, ``σ`` half its
+    diagonal (≥ :data:`MIN_PRIOR_STD` m). Uses the platform positions only."""
+    lo, hi = track.xy.min(axis=0), track.xy.max(axis=0)
+    sigma = max(0.5 * float(np.hypot(*(hi - lo))), MIN_PRIOR_STD)
+    return 0.5 * (lo + hi), sigma**2 * np.eye(2)
+
+
+def baseline_strongest(track: Track, start: NDArray) -> NDArray:
+    """The naive online estimate (K, 2): at step ``k`` the platform position of the
+    strongest reading among steps ``1 … k`` (the earliest on ties), ``start`` before
+    the first reading."""
+    z = np.where(np.isfinite(track.snr), track.snr, -np.inf)
+    best = np.maximum.accumulate(z)
+    prev = np.concatenate([[-np.inf], best[:-1]])
+    new = np.isfinite(z) & (z > prev)  # a new maximum is set at this step
+    idx = np.maximum.accumulate(np.where(new, np.arange(len(z)), -1))
+    est = np.where((idx >= 0)[:, None], track.xy[np.maximum(idx, 0)], np.asarray(start)[None])
+    return est
+
+
+def _line_fit_sse(logd: NDArray, z: NDArray) -> NDArray:
+    """Residual sum of squares of the best line ``z ≈ a logd + c`` per row of ``logd``
+    (G, J), in closed form."""
+    xm = logd.mean(axis=1, keepdims=True)
+    zm = z.mean()
+    sxx = np.sum((logd - xm) ** 2, axis=1)
+    sxz = np.sum((logd - xm) * (z - zm)[None], axis=1)
+    return np.sum((z - zm) ** 2) - np.where(sxx > 0, sxz**2 / np.maximum(sxx, 1e-300), 0.0)
+
+
+def batch_ls(
+    xy: NDArray, z: NDArray, d_min: float = 0.5, grid: int = 81
+) -> dict[str, Any]:
+    """Batch least squares of the source position ``s`` and its line ``(p1, p2)`` on
+    all readings ``z`` (J,) taken at ``xy`` (J, 2): ``argmin Σ (z_j − p1 log10
+    max(‖s − p_j‖, d_min) − p2)²``. A ``grid × grid`` search over the readings'
+    bounding box widened by half its size each side (the line in closed form at each
+    node), then :func:`scipy.optimize.least_squares` from the best node."""
+    xy = np.asarray(xy, dtype=float)
+    z = np.asarray(z, dtype=float)
+    if z.size < 4:
+        raise GmflocError(f"batch_ls: need ≥ 4 readings, got {z.size}")
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = 0.5 * np.maximum(hi - lo, 1.0)
+    gx = np.linspace(lo[0] - pad[0], hi[0] + pad[0], grid)
+    gy = np.linspace(lo[1] - pad[1], hi[1] + pad[1], grid)
+    nodes = np.stack(np.meshgrid(gx, gy), axis=-1).reshape(-1, 2)
+    sse = np.empty(len(nodes))
+    for i in range(0, len(nodes), 512):  # chunks keep the (G, J) block small
+        blk = nodes[i : i + 512]
+        d = np.linalg.norm(blk[:, None, :] - xy[None], axis=2)
+        sse[i : i + 512] = _line_fit_sse(np.log10(np.maximum(d, d_min)), z)
+    s0 = nodes[int(np.argmin(sse))]
+    logd0 = np.log10(np.maximum(np.linalg.norm(xy - s0, axis=1), d_min))
+    (p1, p2), *_ = np.linalg.lstsq(np.column_stack([logd0, np.ones_like(z)]), z, rcond=None)
+
+    def resid(theta: NDArray) -> NDArray:
+        d = np.maximum(np.linalg.norm(xy - theta[:2], axis=1), d_min)
+        return theta[2] * np.log10(d) + theta[3] - z
+
+    fit = least_squares(resid, np.array([*s0, p1, p2]), method="lm")
+    theta = fit.x if fit.success and np.all(np.isfinite(fit.x)) else np.array([*s0, p1, p2])
+    rms = float(np.sqrt(np.mean(resid(theta) ** 2)))
+    return {"position": theta[:2], "p1": float(theta[2]), "p2": float(theta[3]), "rms_db": rms}
+
+
+# --- the protocols -----------------------------------------------------------------
+def _source_log(log: RadioLog, robots: Sequence[str]) -> RadioLog:
+    """The rows of ``robots`` (one data set's tracks of some sources), truth kept."""
+    sel = np.isin(log.robot, list(robots))
+    return RadioLog(log.t[sel], log.robot[sel], log.xy[sel], log.snr[sel], log.meta)
+
+
+def _model_for(
+    log: RadioLog, robots_by_source: Mapping[str, list[str]], source: str, protocol: str,
+    estimate_offset: bool,
+) -> tuple[dict[str, float], dict[str, Any]]:
+    """The model the filters get for ``source`` and what it was made of (JSON-able)."""
+    if protocol == "generic":
+        params = {**GENERIC_MODEL}
+        info: dict[str, Any] = {"protocol": "generic", "model": params}
+    else:
+        others = {s: r for s, r in robots_by_source.items() if s != source}
+        if not others:
+            raise GmflocError(f"protocol 'loo': source {source!r} has no other source to "
+                              "calibrate on")
+        train = [r for rs in others.values() for r in rs]
+        cal = calibrate_log(_source_log(log, train), per_source_offset=estimate_offset)
+        params = cal["model"]
+        info = {"protocol": "loo", "calibrated_on": sorted(others), **cal}
+        if estimate_offset:
+            info["offset_std_db"] = max(cal["calibration"]["offset_std_db"], MIN_OFFSET_STD)
+    return params, info
+
+
+def _track_model(
+    params: Mapping[str, float], track: Track, estimate_offset: bool
+) -> RadioSNR | WithOffset:
+    """The model of one run: ``params`` with the random walk scaled to the run's median
+    time step, ``q_var = Q_PER_S · Δt`` (the paper's ``Q = 0.5`` m² at 1 Hz)."""
+    dt = np.diff(track.t)
+    step = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 1.0
+    base = RadioSNR(**{**params, "q_var": Q_PER_S * step})
+    return WithOffset(base) if estimate_offset else base
+
+
+def _prior(track: Track, model: RadioSNR | WithOffset, info: Mapping[str, Any]):
+    mean, cov = track_prior(track)
+    if not isinstance(model, WithOffset):
+        return mean, cov
+    if info["protocol"] == "generic":  # b from the first reading at the prior's 1σ distance
+        z1 = track.snr[np.isfinite(track.snr)][0]
+        b0 = float(z1 - model.base.h(np.array([[math.sqrt(cov[0, 0]), 0.0]]), 0,
+                                     np.zeros(2))[0, 0])
+        return model.prior(mean, cov, b0, GENERIC_OFFSET_STD)
+    return model.prior(mean, cov, 0.0, info["offset_std_db"])
+
+
+def _seed(seed: int, *parts: str) -> np.random.Generator:
+    """A generator for one (run, source, filter): the same whatever else is evaluated."""
+    key = [zlib.crc32(p.encode()) for p in parts]
+    return np.random.default_rng(np.random.SeedSequence([int(seed), *key]))
+
+
+def _errors(est: NDArray, truth: NDArray) -> dict[str, float | None]:
+    err = np.linalg.norm(est - truth[None, :2], axis=1)
+    return {"mean_error_m": finite_or_none(float(err.mean())),
+            "final_error_m": finite_or_none(float(err[-1]))}
+
+
+def _mean(values: Sequence[float | None]) -> float | None:
+    v = [x for x in values if x is not None]
+    return finite_or_none(float(np.mean(v))) if v else None
+
+
+def evaluate_dataset(
+    dataset: Any,
+    filters: Sequence[str] = FILTER_METHODS,
+    n_particles: int = 3000,
+    seed: int = 1,
+    protocol: str = "loo",
+    estimate_offset: bool = False,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    sources: Sequence[str] | None = None,
+    runs: Sequence[str] | None = None,
+    keep_tracks: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Evaluate ``filters`` and the two references on every source of ``dataset`` (a
+    :class:`gmfloc.radio.datasets.Dataset`) under ``protocol`` (module docstring).
+
+    Returns the JSON-able report ``{"dataset", "protocol", "estimate_offset",
+    "particles", "seed", "sources": {id: {method: {"mean_error_m", "final_error_m"}}},
+    "summary": {method: {"mean_error_m", "final_error_m", ...}}, "runs": {id: {run:
+    {method: {...}}}}, "models": {id: {...}}, "batch_ls": {id: {...}}, "elapsed_s",
+    ...}``; with ``keep_tracks`` also ``"tracks"`` (estimates per step, for figures;
+    not JSON-able).
+    """
+    if protocol not in PROTOCOLS:
+        raise GmflocError(f"protocol: expected one of {list(PROTOCOLS)}, got {protocol!r}")
+    if protocol == "generic" and not estimate_offset:
+        raise GmflocError("protocol 'generic' needs estimate_offset=True (--estimate-offset): "
+                          "without calibration the source's power is unknown")
+    filters = list(filters)
+    opts = validate_setup(filters, n_particles, options, RadioSNR())
+    log: RadioLog = dataset.log
+    by_source: dict[str, list[str]] = {}
+    for robot in log.robots():
+        sid = log.meta["assignment"][robot]
+        by_source.setdefault(sid, []).append(robot)
+    wanted = list(by_source) if sources is None else list(sources)
+    unknown = sorted(set(wanted) - set(by_source))
+    if unknown:
+        raise GmflocError(f"sources: unknown {unknown}; the data set has {sorted(by_source)}")
+    run_of = log.meta.get("run") or {r: r.partition("/")[0] for r in log.robots()}
+    all_runs = list(dict.fromkeys(run_of[r] for r in log.robots()))
+    test_runs = list(runs if runs is not None else TEST_RUNS.get(dataset.name, all_runs))
+    bad = sorted(set(test_runs) - set(all_runs))
+    if bad or not test_runs:
+        raise GmflocError(f"runs: unknown {bad or test_runs}; the data set has {all_runs}")
+    t0 = time.perf_counter()
+    per_source: dict[str, Any] = {}
+    per_run: dict[str, Any] = {}
+    models: dict[str, Any] = {}
+    batch: dict[str, Any] = {}
+    iter_times: dict[str, list[float]] = {f: [] for f in filters}
+    tracks: dict[str, Any] = {}
+    for sid in wanted:
+        if progress:
+            progress(sid)
+        params, info = _model_for(log, by_source, sid, protocol, estimate_offset)
+        models[sid] = info
+        truth = np.asarray(log.meta["sources"][sid], dtype=float)[:2]
+        trks = [log.track(r) for r in by_source[sid] if run_of[r] in test_runs]
+        trks = [t for t in trks if t.n_readings > 0]
+        if not trks:
+            continue
+        every = [log.track(r) for r in by_source[sid]]  # the batch fit sees all runs
+        ok = [np.isfinite(t.snr) for t in every]
+        bls = batch_ls(np.concatenate([t.xy[o] for t, o in zip(every, ok, strict=True)]),
+                       np.concatenate([t.snr[o] for t, o in zip(every, ok, strict=True)]),
+                       d_min=RadioSNR(**params).d_min)
+        batch[sid] = {"position": [float(v) for v in bls["position"]], "p1": bls["p1"],
+                      "p2": bls["p2"], "rms_db": bls["rms_db"],
+                      "error_m": float(np.linalg.norm(bls["position"] - truth))}
+        runs: dict[str, Any] = {}
+        for trk in trks:
+            model = _track_model(params, trk, estimate_offset)
+            prior = _prior(trk, model, info)
+            res: dict[str, Any] = {}
+            est: dict[str, NDArray] = {}
+            for name in filters:
+                out = localize_track(trk, name, n_particles, _seed(seed, trk.robot, name),
+                                     prior, model=model, options=opts[name])
+                est[name] = out["mean"]
+                res[name] = _errors(out["mean"], truth)
+                it = out["iter_s"][out["measured"]]
+                iter_times[name].append(float(it.mean()))
+                if out["offset"] is not None:
+                    res[name]["final_offset_db"] = float(out["offset"][-1])
+            est["baseline-strongest"] = baseline_strongest(trk, prior[0][:2])
+            est["batch-ls"] = np.repeat(bls["position"][None], len(trk), axis=0)
+            for name in REFERENCE_METHODS:
+                res[name] = _errors(est[name], truth)
+            runs[trk.robot] = res
+            if keep_tracks:
+                tracks[trk.robot] = {"track": trk, "estimates": est, "source": sid}
+        per_run[sid] = runs
+        per_source[sid] = {
+            m: {k: _mean([r[m][k] for r in runs.values()])
+                for k in ("mean_error_m", "final_error_m")}
+            for m in [*filters, *REFERENCE_METHODS]
+        }
+    summary = {}
+    for m in [*filters, *REFERENCE_METHODS]:
+        summary[m] = {k: _mean([s[m][k] for s in per_source.values()])
+                      for k in ("mean_error_m", "final_error_m")}
+        if m in iter_times:
+            summary[m]["iteration_time_s"] = _mean(iter_times[m])
+    ref = summary["batch-ls"]["mean_error_m"]
+    for m in summary:
+        e = summary[m]["mean_error_m"]
+        summary[m]["vs_batch_ls"] = None if (e is None or not ref) else finite_or_none(e / ref)
+    report: dict[str, Any] = {
+        "dataset": dataset.name,
+        "protocol": protocol,
+        "estimate_offset": bool(estimate_offset),
+        "particles": int(n_particles),
+        "seed": int(seed),
+        "test_runs": test_runs,
+        "filters": filters,
+        "options": opts,
+        "sources": per_source,
+        "summary": summary,
+        "runs": per_run,
+        "models": models,
+        "batch_ls": batch,
+        "dropped": dict(getattr(dataset, "dropped", {}) or {}),
+        "citation": getattr(dataset, "citation", ""),
+        "licence": getattr(dataset, "licence", ""),
+        "elapsed_s": time.perf_counter() - t0,
+    }
+    if keep_tracks:
+        report["tracks"] = tracks
+    return report
+
+
+def format_table(report: Mapping[str, Any]) -> str:
+    """The per-source and summary table of one report (markdown)."""
+    from gmfloc.studies.common import markdown_table
+
+    methods = list(report["summary"])
+
+    def cell(v: float | None) -> str:
+        return "–" if v is None else f"{v:.2f}"
+
+    rows = [["source", *methods]]
+    for sid, res in report["sources"].items():
+        rows.append([sid, *(cell(res[m]["mean_error_m"]) for m in methods)])
+    rows.append(["**mean**", *(f"**{cell(report['summary'][m]['mean_error_m'])}**"
+                               for m in methods)])
+    return markdown_table(rows)
