@@ -1,6 +1,7 @@
 # Two commands do all set-up on a fresh machine (see README):
 #   make demo   — create .venv, install gmfloc, run the main job (gmfloc demo)
-#   make test   — create .venv, install gmfloc[dev], run ruff and the default test suite
+#   make test   — create .venv, install gmfloc[dev], run ruff, the import contracts and the
+#                 default test suite
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -17,7 +18,9 @@ demo: $(VENV)/.installed
 	$(VENV)/bin/gmfloc demo
 
 lint: $(VENV)/.installed
-	$(PY) -m ruff check src tests examples benchmarks
+	$(PY) -m ruff check src tests examples scripts
+	# the layers and no import cycles (pyproject.toml [tool.importlinter])
+	$(VENV)/bin/lint-imports
 
 test: lint
 	$(PY) -m pytest
