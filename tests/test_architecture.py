@@ -112,7 +112,9 @@ def test_the_private_name_check_can_fail(tmp_path, monkeypatch):
         "from gmfloc import a\n"
         "x = a._helper() + a.public() + _helper() + public()\n"
     )
-    (pkg / "c.py").write_text("from gmfloc.a import public\nimport gmfloc.a as aa\ny = aa.public()\n")
+    (pkg / "c.py").write_text(
+        "from gmfloc.a import public\nimport gmfloc.a as aa\ny = aa.public()\n"
+    )
     monkeypatch.setattr(sys.modules[__name__], "SRC", tmp_path)
     assert private_uses(pkg / "b.py") == ["1: from gmfloc.a import _helper", "3: a._helper"]
     assert private_uses(pkg / "c.py") == []

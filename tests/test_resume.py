@@ -20,7 +20,8 @@ import gmfloc.studies.radio as radio
 import gmfloc.studies.tricyclist as tri
 from conftest import run_cli
 from gmfloc.errors import GmflocError
-from gmfloc.studies.montecarlo import MANIFEST, completed_runs, run_file, run_study
+from gmfloc.studies.checkpoints import MANIFEST, completed_runs, run_file
+from gmfloc.studies.montecarlo import run_study
 
 # --- library level ---------------------------------------------------------------------
 CALLS: list[int] = []  # the runs executed in this process (serial back end)

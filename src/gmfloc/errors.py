@@ -21,6 +21,12 @@ class ShapeError(GmflocError):
     """An array has the wrong shape."""
 
 
+def one_line(exc: BaseException) -> str:
+    """``"Type: message"`` of an exception on one line (whitespace runs collapsed)."""
+    msg = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
+
+
 def check_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
     """``value`` as a float array of exactly ``shape`` with finite entries, or a
     :class:`ShapeError` naming ``name`` and what was expected."""

@@ -139,7 +139,7 @@ _RESUME_FREE = "--workers, --scheduler, --json and --no-progress"
 
 
 def _manifest_file(out: Path, kind: str) -> Path:
-    from gmfloc.studies.montecarlo import MANIFEST
+    from gmfloc.studies.checkpoints import MANIFEST
     from gmfloc.studies.radio import BENCH_MANIFEST
 
     return out / CHECKPOINT_DIR / (MANIFEST if kind == "tricyclist" else BENCH_MANIFEST)
@@ -167,7 +167,7 @@ def _refuse_unfinished(out: Path, command: str, kind: str) -> None:
 
 def _resume_manifest(text: str, kind: str) -> tuple[Path, dict[str, Any]]:
     """``(directory, manifest)`` of the study ``--resume text`` continues."""
-    from gmfloc.studies.montecarlo import read_manifest
+    from gmfloc.studies.checkpoints import read_manifest
 
     out = Path(text)
     if not out.is_dir():
@@ -268,7 +268,7 @@ def _discard(ckpt: Path, new_dirs: Sequence[Path]) -> None:
 def _interrupted(ckpt: Path, out: Path, command: str, new_dirs: Sequence[Path] | None) -> int:
     """Ctrl-C: say how to resume (``new_dirs``: a new study's, which is discarded when
     not one run finished; ``None`` when resuming)."""
-    from gmfloc.studies.montecarlo import completed_runs
+    from gmfloc.studies.checkpoints import completed_runs
 
     n = len(completed_runs(ckpt)) + sum(
         len(completed_runs(d)) for d in (ckpt.iterdir() if ckpt.is_dir() else ()) if d.is_dir()
@@ -386,7 +386,8 @@ def _tricyclist_resume_config(
 
 
 def _tricyclist_run(args: argparse.Namespace, argv: list[str]) -> int:
-    from gmfloc.studies.montecarlo import completed_runs, default_workers
+    from gmfloc.studies.checkpoints import completed_runs
+    from gmfloc.studies.montecarlo import default_workers
     from gmfloc.studies.tricyclist import (
         _AllRunsFailed,
         describe_runs,

@@ -452,7 +452,8 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
 
     from gmfloc.models.radio import RadioSNR
     from gmfloc.radio.sim import load_scenario
-    from gmfloc.studies.montecarlo import completed_runs, default_workers
+    from gmfloc.studies.checkpoints import completed_runs
+    from gmfloc.studies.montecarlo import default_workers
     from gmfloc.studies.radio import (
         BENCH_MANIFEST,
         format_table,

@@ -45,39 +45,16 @@ Crash-safe studies (``checkpoint_dir``)::
     study = run_study(my_run, 100, 42, checkpoint_dir="ck", fingerprint={"particles": 7000})
     study.extra["resumed_runs"]   # 57: loaded from ck/, not re-run
 
-With a ``checkpoint_dir`` the driver first writes the manifest
-``checkpoint_dir/study.json`` (``n_runs``, ``master_seed``, the caller's
-JSON-able ``fingerprint`` describing the study, and ``meta``, free data that is
-kept but not compared), then every finished run as soon as it arrives:
-``run-000007.pkl`` (pickle protocol 5) holding run 7's result dict, or its error
-when ``run_fn`` raised. Each file is written to a temporary file in the same
-directory, fsynced and renamed into place (:func:`os.replace`), so a crash
-(even ``SIGKILL`` or a power cut) leaves complete run files only. Calling again
-with the same directory: a manifest whose ``n_runs``, ``master_seed`` or
-``fingerprint`` differ is a :class:`~gmfloc.errors.GmflocError` naming what
-differs (before any run); otherwise the runs whose files are there are loaded,
-not re-run, and the rest are executed. As every run has its own seed the
-:class:`StudyResult` is that of an uninterrupted study (results by run index,
-failures from the files included) except for measured times; ``extra`` says
-``resumed_runs`` and ``discarded_run_files`` (files that could not be read, or
-belong to another study, and were re-run). Runs lost to the back end (a worker
-that died, a result that could not be sent back, a lost Dask worker) are
-failures of this call but are not written, so a resumed study retries them.
-Stale temporary files are removed on resume; a lock file (``.lock``, ``flock``)
-keeps two studies from using one directory at once. The directory is left in
-place when the study ends: the caller removes it when it no longer needs it
-(the ``gmfloc`` commands do after writing their results). The run files are
-pickles: resume only from directories you trust.
+The checkpoint directory's format, its locking and its checks are
+:mod:`gmfloc.studies.checkpoints`. Runs lost to the back end (a worker that died,
+a result that could not be sent back, a lost Dask worker) are failures of this
+call but are not written, so a resumed study retries them.
 """
 
 from __future__ import annotations
 
-import contextlib
-import hashlib
-import json
 import multiprocessing
 import os
-import pickle
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -88,19 +65,14 @@ from typing import Any
 
 import numpy as np
 
-from gmfloc.errors import GmflocError
-from gmfloc.files import atomic_bytes
+from gmfloc.errors import GmflocError, one_line
 from gmfloc.runtime import tune_allocator
+from gmfloc.studies.checkpoints import Checkpoint
 
 __all__ = [
-    "MANIFEST",
     "RunFn",
     "StudyResult",
-    "claim_manifest",
-    "completed_runs",
     "default_workers",
-    "read_manifest",
-    "run_file",
     "run_seed",
     "run_study",
     "seed_record",
@@ -209,236 +181,7 @@ def _call_run(run_fn: RunFn, run_index: int, entropy: int, spawn_key: tuple[int,
             raise TypeError(f"run_fn must return a dict, got {type(out).__name__}")
         return "ok", out
     except Exception as exc:  # a failing run is data, not a crash of the study
-        return "error", _one_line(exc)
-
-
-def _one_line(exc: BaseException) -> str:
-    msg = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
-
-
-# --- checkpoints ------------------------------------------------------------------
-#: the manifest's file name inside a checkpoint directory
-MANIFEST = "study.json"
-
-_FORMAT = "gmfloc-study-checkpoint/1"
-_COMPARED = ("format", "n_runs", "master_seed", "fingerprint")
-_LOCK = ".lock"
-
-
-def run_file(checkpoint_dir: str | os.PathLike, run_index: int) -> Path:
-    """The path of run ``run_index``'s file in ``checkpoint_dir``: ``run-000007.pkl``."""
-    return Path(checkpoint_dir) / f"run-{int(run_index):06d}.pkl"
-
-
-def completed_runs(checkpoint_dir: str | os.PathLike) -> list[int]:
-    """The run indices that have a run file in ``checkpoint_dir`` (not checked further)."""
-    d = Path(checkpoint_dir)
-    if not d.is_dir():
-        return []
-    out = []
-    for p in d.glob("run-*.pkl"):
-        stem = p.stem[4:]
-        if stem.isdigit():
-            out.append(int(stem))
-    return sorted(out)
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, tuple | set | frozenset):
-        return list(obj)
-    raise TypeError(f"{type(obj).__name__} is not JSON-able")
-
-
-def _canonical(obj: Any, what: str) -> Any:
-    """``obj`` as it reads back from JSON (tuples as lists, numpy scalars as numbers)."""
-    try:
-        return json.loads(json.dumps(obj, sort_keys=True, allow_nan=False, default=_json_default))
-    except (TypeError, ValueError) as exc:
-        raise GmflocError(f"{what}: expected JSON-able data: {exc}") from None
-
-
-_ABSENT = object()
-
-
-def _short(value: Any, limit: int = 60) -> str:
-    text = json.dumps(value, sort_keys=True) if value is not _ABSENT else "(absent)"
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _differences(there: Any, here: Any, prefix: str = "") -> list[str]:
-    """``"key.sub: X there, Y here"`` for each leaf where two JSON values differ."""
-    if isinstance(there, dict) and isinstance(here, dict):
-        out: list[str] = []
-        for key in sorted(set(there) | set(here), key=str):
-            path = f"{prefix}.{key}" if prefix else str(key)
-            out += _differences(there.get(key, _ABSENT), here.get(key, _ABSENT), path)
-        return out
-    if there == here and type(there) is type(here):
-        return []
-    return [f"{prefix or 'value'}: {_short(there)} there, {_short(here)} here"]
-
-
-def read_manifest(path: str | os.PathLike) -> dict[str, Any] | None:
-    """The JSON manifest at ``path`` (a file, or a checkpoint directory: its
-    :data:`MANIFEST`); ``None`` when there is none. Raises :class:`GmflocError`
-    when the file cannot be read or is not a JSON object."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / MANIFEST
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        return None
-    except OSError as exc:
-        raise GmflocError(f"checkpoint: cannot read {str(path)!r}: {exc}") from None
-    try:
-        data = json.loads(text)
-    except ValueError as exc:
-        raise GmflocError(f"checkpoint: {str(path)!r} is not valid JSON: {exc}") from None
-    if not isinstance(data, dict):
-        raise GmflocError(f"checkpoint: {str(path)!r} is not a JSON object")
-    return data
-
-
-def claim_manifest(
-    path: str | os.PathLike, manifest: dict[str, Any], compared: Sequence[str]
-) -> dict[str, Any]:
-    """Write ``manifest`` (JSON-able) to ``path`` atomically, or check the one there.
-
-    When ``path`` exists, its values of the keys ``compared`` must equal
-    ``manifest``'s (after a JSON round trip), else :class:`GmflocError` lists the
-    differences; the stored manifest is returned (its other keys as first written).
-    """
-    path = Path(path)
-    manifest = _canonical(manifest, "checkpoint manifest")
-    stored = read_manifest(path)
-    if stored is None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            atomic_bytes(path, (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode())
-        except OSError as exc:
-            raise GmflocError(f"checkpoint: cannot write {str(path)!r}: {exc}") from None
-        return manifest
-    diffs = []
-    for key in compared:
-        diffs += _differences(stored.get(key, _ABSENT), manifest.get(key, _ABSENT), key)
-    if diffs:
-        more = f" (and {len(diffs) - 4} more)" if len(diffs) > 4 else ""
-        raise GmflocError(
-            f"checkpoint: {str(path.parent)!r} holds a different study: "
-            f"{'; '.join(diffs[:4])}{more}"
-        )
-    return stored
-
-
-class _Checkpoint:
-    """A checkpoint directory held (locked) by one study."""
-
-    def __init__(
-        self,
-        directory: Path,
-        n_runs: int,
-        master_seed: int,
-        fingerprint: Any,
-        meta: Any,
-    ) -> None:
-        self.dir = directory
-        try:
-            directory.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise GmflocError(f"checkpoint: cannot create {str(directory)!r}: {exc}") from None
-        self._lock = self._acquire()
-        try:
-            manifest = {
-                "format": _FORMAT,
-                "n_runs": n_runs,
-                "master_seed": master_seed,
-                "fingerprint": _canonical(fingerprint, "fingerprint"),
-                "meta": _canonical(meta, "checkpoint meta"),
-            }
-            self.manifest = claim_manifest(directory / MANIFEST, manifest, _COMPARED)
-            ident = json.dumps({k: manifest[k] for k in _COMPARED}, sort_keys=True)
-            self.key = hashlib.sha256(ident.encode()).hexdigest()[:32]
-            for tmp in directory.glob(".run-*.tmp"):  # a crash mid-write; we hold the lock
-                with contextlib.suppress(OSError):
-                    tmp.unlink()
-        except BaseException:
-            self.close()
-            raise
-
-    def _acquire(self):
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - not on POSIX: no lock
-            return None
-        try:
-            fh = open(self.dir / _LOCK, "a+b")  # held until close()
-        except OSError as exc:
-            raise GmflocError(f"checkpoint: cannot write in {str(self.dir)!r}: {exc}") from None
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            raise GmflocError(
-                f"checkpoint: {str(self.dir)!r} is in use by another running study"
-            ) from None
-        return fh
-
-    def close(self) -> None:
-        if self._lock is not None:
-            self._lock.close()  # releases the flock
-            self._lock = None
-
-    def load(self, indices: Sequence[int]) -> tuple[dict[int, tuple[str, Any]], list[int]]:
-        """``({run: (status, payload)}, [runs whose file was unusable])``."""
-        done: dict[int, tuple[str, Any]] = {}
-        bad: list[int] = []
-        for i in indices:
-            path = run_file(self.dir, i)
-            try:
-                with open(path, "rb") as fh:
-                    rec = pickle.load(fh)
-            except FileNotFoundError:
-                continue
-            except Exception:  # truncated, garbage, an unknown class, ...: re-run it
-                bad.append(i)
-                continue
-            if (
-                isinstance(rec, dict)
-                and rec.get("study") == self.key
-                and rec.get("run") == i
-                and (
-                    (rec.get("status") == "ok" and isinstance(rec.get("payload"), dict))
-                    or (rec.get("status") == "error" and isinstance(rec.get("payload"), str))
-                )
-            ):
-                done[i] = (rec["status"], rec["payload"])
-            else:
-                bad.append(i)
-        return done, bad
-
-    def save(self, i: int, status: str, payload: Any) -> tuple[str, Any]:
-        """Write run ``i``'s file; return ``(status, payload)`` as recorded (a result
-        that cannot be pickled becomes that run's failure, as on a process pool)."""
-        rec = {"study": self.key, "run": i, "status": status, "payload": payload}
-        try:
-            data = pickle.dumps(rec, protocol=5)
-        except Exception as exc:
-            status, payload = "error", f"result not picklable: {_one_line(exc)}"
-            rec.update(status=status, payload=payload)
-            data = pickle.dumps(rec, protocol=5)
-        try:
-            atomic_bytes(run_file(self.dir, i), data)
-        except OSError as exc:
-            raise GmflocError(
-                f"checkpoint: cannot write run {i} to {str(self.dir)!r}: {exc}"
-            ) from None
-        return status, payload
+        return "error", one_line(exc)
 
 
 # --- the driver -------------------------------------------------------------------
@@ -535,7 +278,7 @@ def run_study(
     failures: list[dict[str, Any]] = []
     ckpt = None
     if checkpoint_dir is not None:
-        ckpt = _Checkpoint(Path(checkpoint_dir), n_runs, master_seed, fingerprint,
+        ckpt = Checkpoint(Path(checkpoint_dir), n_runs, master_seed, fingerprint,
                            checkpoint_meta)
 
     def record(i: int, status: str, payload: Any, persist: bool = True) -> None:
@@ -614,7 +357,7 @@ def _run_pool(run_fn, indices, seeds, workers, record, progress, desc, total) ->
                         try:
                             outcome = fut.result()
                         except Exception as exc:  # worker died, result not picklable, ...
-                            record(i, "error", _one_line(exc), persist=False)
+                            record(i, "error", one_line(exc), persist=False)
                         else:
                             record(i, *outcome)
                         bar.update(1)
@@ -635,7 +378,7 @@ def _run_dask(
     try:
         client = Client(address, timeout=f"{float(connect_timeout)}s", set_as_default=False)
     except Exception as exc:
-        raise GmflocError(f"scheduler: cannot connect to {address!r}: {_one_line(exc)}") from None
+        raise GmflocError(f"scheduler: cannot connect to {address!r}: {one_line(exc)}") from None
     try:
         futures = {}
         for i in indices:
@@ -655,7 +398,7 @@ def _run_dask(
                 try:
                     outcome = fut.result()
                 except Exception as exc:  # KilledWorker, lost connection, ...
-                    record(i, "error", _one_line(exc), persist=False)
+                    record(i, "error", one_line(exc), persist=False)
                 else:
                     record(i, *outcome)
                 bar.update(1)

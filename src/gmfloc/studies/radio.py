@@ -73,6 +73,7 @@ from gmfloc.numerics import kernels
 from gmfloc.numerics.gaussian import cholesky, sample_gaussian
 from gmfloc.radio.logs import RadioLog, Track
 from gmfloc.studies import common
+from gmfloc.studies.checkpoints import claim_manifest
 from gmfloc.studies.common import (
     check_positive_int,
     data_seed,
@@ -81,7 +82,7 @@ from gmfloc.studies.common import (
     floats,
     markdown_table,
 )
-from gmfloc.studies.montecarlo import claim_manifest, default_workers, run_study
+from gmfloc.studies.montecarlo import default_workers, run_study
 
 __all__ = [
     "BENCH_MANIFEST",
