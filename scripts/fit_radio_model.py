@@ -1,8 +1,10 @@
-"""Fit the RadioSNR defaults once to simulated data (SPEC §3.2, "choose defaults that fit
-the simulator"): both built-in scenarios, ``--runs`` runs each, every reading of every
-robot, least squares on log-distance per branch (the simulator's true LOS labels), then
-the likelihood scan for ``d_th``. Distances use the robots' *reported* (noisy) poses, as
-a filter sees them. Prints the parameters for ``gmfloc.models.radio.DEFAULTS``::
+"""Fit the RadioSNR defaults once to simulated data.
+
+The paper does not publish ``p1``, ``p2`` or ``d_th``, so the defaults are fitted to
+the built-in simulator: both built-in scenarios, ``--runs`` runs each, every reading of
+every robot, least squares on log-distance per branch (the simulator's true LOS labels),
+then the likelihood scan for ``d_th``. Distances use the robots' *reported* (noisy)
+poses, as a filter sees them. Prints the parameters for ``gmfloc.models.radio.DEFAULTS``::
 
     python scripts/fit_radio_model.py --runs 40 --seed 2026
 """

@@ -1,4 +1,4 @@
-"""GMF variants on the radio study (SPEC §3, issue: radio source localisation).
+"""GMF variants on the radio study (the paper's §V, simulated; see ``docs/radio.md``).
 
 Runs the radio study (both scenarios, same master seed as the committed bench, so every
 variant sees the same simulated runs) for the GMF with each option set below — applied on

@@ -134,8 +134,8 @@ def write(results: Path) -> None:
 INTRO = """# Real data: three public signal-strength data sets
 
 Every filter localises every surveyed radio of three public data sets from the moving
-platform's track (issue 5; how the loaders, calibration and offset work:
-[../radio.md](../radio.md#real-logs-calibration-and-unknown-transmit-power-spec-36)). The
+platform's track (how the loaders, calibration and offset work:
+[../radio.md](../radio.md#real-logs-calibration-and-unknown-transmit-power)). The
 protocol is honest: nothing measured of the source under test is used. Its model is
 calibrated on the *other* sources (leave-one-out), and its own reference power — unknown
 for a hidden radio — is estimated online as an extra state (`--estimate-offset`). Two

@@ -1,4 +1,4 @@
-"""GMF ablations on the blind tricyclist (SPEC §2, issue: tricyclist benchmark).
+"""GMF ablations on the blind tricyclist (the paper's §IV; see ``docs/results/tricyclist.md``).
 
 Runs the ``gmfloc tricyclist`` study once per GMF variant — ``mi_bound``
 replace / project / off, ``init_cov`` identity / prior, ``mean_noise`` on / off,

@@ -1,11 +1,11 @@
-"""Radio source localisation from SNR: the paper's bimodal log-linear model (SPEC §3).
+"""Radio source localisation from SNR: the paper's bimodal log-linear model (§V-B, eq. 17).
 
 State ``s = (x, y)`` (m) — the unknown position of a fixed 5 GHz radio (``dim=3``
-adds a height). Motion (§3.1): a random walk for diversity,
+adds a height). Motion: a random walk for diversity,
 ``s_k = s_{k−1} + w_k``, ``w_k ~ N(0, Q)``, ``Q = q_var · I`` (default 0.5 m² per step),
-so ``F = Γ = I``.
+so ``F = Γ = I`` (the paper's ``Q = 0.5``).
 
-Measurement (§3.2, paper eq. 17): one SNR reading ``z`` (dB) per step, taken at
+Measurement (the paper's §V-B, eq. 17): one SNR reading ``z`` (dB) per step, taken at
 the robot position ``p_k`` — the step's ``context``, so the same model serves
 logs and online use: ``filt.update(k, z, context=robot_xy)``. With
 ``d = max(‖s − p_k‖, d_min)`` the two branches predict
@@ -14,24 +14,32 @@ logs and online use: ``filt.update(k, z, context=robot_xy)``. With
     ẑ_NLOS = p1_nlos · log10 d + p2_nlos
 
 and the LOS prior is gated by distance: ``π_LOS = pi_los_near`` (0.95) if
-``d ≤ d_th``, else ``pi_los_far`` (0.05); ``π_NLOS = 1 − π_LOS``. The full
-likelihood is the two-branch mixture
+``d ≤ d_th``, else ``pi_los_far`` (0.05); ``π_NLOS = 1 − π_LOS``. (The paper
+prints ``π_NLOS = 0.5`` for the far case; we read it as a typo for 0.95, so that
+the two priors sum to one at every distance.) The full likelihood is the
+two-branch mixture
 
     p(z | s) = π_LOS N(z; ẑ_LOS, R_k) + π_NLOS N(z; ẑ_NLOS, R_k).
 
-Adaptive noise (§3.3): ``R_k = R_max − (R_max − R_min) · clip((z − z_lo)/(z_hi − z_lo), 0, 1)``
-dB² — strong readings are trusted (``R_min = 8``), weak ones not (``R_max = 35``).
+Adaptive noise (the paper's linear blend of ``R_min`` and ``R_max`` by SNR)::
 
-Linearisation (§3.4): ``h`` and ``H`` are those of the *dominant* branch (LOS
-when ``d ≤ d_th``), ``H = p1 / (ln 10 · d) · (s − p)ᵀ / d`` (zero inside ``d_min``,
-where ``d`` is clamped). :meth:`RadioSNR.branches` lists both branches for
-filters that use them (GMF's ``weight_cov="S"`` and ``branches="split"``).
+    R_k = R_max − (R_max − R_min) · clip((z − z_lo)/(z_hi − z_lo), 0, 1)   dB²
 
-Default parameters were fitted once to data of the built-in simulator
-(``gmfloc.radio.sim``, both scenarios, 40 runs each) by least squares on log-distance
-per branch and a likelihood scan for ``d_th``:
-``python scripts/fit_radio_model.py`` prints them and the test suite re-fits
-a smaller sample and checks these values. They are not tuned per scenario.
+— strong readings are trusted (``R_min = 8``), weak ones not (``R_max = 35``);
+the paper does not give the blend's end points, ``z_lo = 5`` and ``z_hi = 45``
+dB are ours.
+
+Linearisation: ``h`` and ``H`` are those of the *dominant* branch (LOS when
+``d ≤ d_th``, NLOS otherwise), ``H = p1 / (ln 10 · d) · (s − p)ᵀ / d`` (zero
+inside ``d_min``, where ``d`` is clamped); the Kalman-type updates (GMF, EKF,
+UKF, PGM) use them. :meth:`RadioSNR.branches` lists both branches for filters
+that use them (GMF's ``weight_cov="S"`` and ``branches="split"``).
+
+The paper does not publish ``p1``, ``p2`` or ``d_th``. The defaults were fitted
+once to data of the built-in simulator (``gmfloc.radio.sim``, both scenarios, 40
+runs each) by least squares on log-distance per branch and a likelihood scan for
+``d_th``: ``python scripts/fit_radio_model.py`` prints them and the test suite
+re-fits a smaller sample and checks these values. They are not tuned per scenario.
 """
 
 from __future__ import annotations
@@ -124,7 +132,7 @@ class RadioSNR(Model):
         """The parameters as a JSON-able dict (``RadioSNR(**d)`` rebuilds the model)."""
         return {"dim": self.n, **self.params}
 
-    # --- dynamics (§3.1): a random walk ----------------------------------------
+    # --- dynamics: a random walk -------------------------------------------------
     def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
         return x.copy() if w is None else x + w
 
@@ -138,7 +146,7 @@ class RadioSNR(Model):
     def Q(self, k: int) -> NDArray:
         return self.q_var * np.eye(self.n)
 
-    # --- measurement (§3.2–3.4) ------------------------------------------------
+    # --- measurement (eq. 17, two branches) -------------------------------------
     def _robot(self, context: object) -> NDArray:
         try:
             p = np.asarray(context, dtype=float)
@@ -274,7 +282,7 @@ class RadioSNR(Model):
         return MeasurementTerms(zhat, H, br, ll)
 
     def R(self, k: int, z: NDArray, context: object = None) -> NDArray:
-        """Adaptive ``R_k`` (1, 1) in dB² (§3.3), a linear blend by the reading ``z``."""
+        """Adaptive ``R_k`` (1, 1) in dB², a linear blend by the reading ``z``."""
         z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
         a = min(max((z0 - self.z_lo) / (self.z_hi - self.z_lo), 0.0), 1.0)
         return np.array([[self.R_max - (self.R_max - self.R_min) * a]])
@@ -283,7 +291,7 @@ class RadioSNR(Model):
         self, z: NDArray, x: NDArray, k: int, context: object = None
     ) -> NDArray:
         """``log(π_LOS N(z; ẑ_LOS, R) + π_NLOS N(z; ẑ_NLOS, R))`` (N,), the full bimodal
-        likelihood (§3.2), by log-sum-exp so it never underflows."""
+        likelihood, by log-sum-exp so it never underflows."""
         R = float(self.R(k, z, context)[0, 0])
         z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
         return self._terms(x, context, z0, R, jacobians=False)[3]

@@ -1,4 +1,4 @@
-"""Psiaki's blind tricyclist: the nonlinear, weakly observable benchmark (SPEC §2).
+"""Psiaki's blind tricyclist: the nonlinear, weakly observable benchmark (the paper's §IV).
 
 M. L. Psiaki, "The blind tricyclist problem and a comparative study of nonlinear
 filters: a challenging benchmark for evaluating nonlinear estimation methods",
@@ -6,7 +6,9 @@ filters: a challenging benchmark for evaluating nonlinear estimation methods",
 park; two friends ride merry-go-rounds and shout now and then; each shout gives
 the *relative bearing* from the rider to that friend. Nothing else is measured.
 
-State (``n = 7``), in this order::
+State (``n = 7``), in Psiaki's order (the paper's eq. 15 lists the same states as
+``[X, Y, θ, φ1, φ̇1, φ2, φ̇2]``, but the published scenario values — :data:`X0`,
+:data:`P0` — follow this one)::
 
     x = [X, Y, θ, φ1, φ2, φ̇1, φ̇2]
 
@@ -140,7 +142,7 @@ P0 = np.diag(
 #: |η| at or below which s, c and their derivatives use Taylor series
 ETA_TAYLOR = 0.02
 
-# steer angles of the SPEC's command table (rad)
+# steer angles of Psiaki's command table (rad)
 _GAMMA_R = -0.21480044750582214
 _GAMMA_L = 0.12951931887297355
 # shout schedule: first step and period of each channel
@@ -149,7 +151,7 @@ _SHOUT_PERIOD = 6
 
 
 def commands() -> NDArray:
-    """The ``(282, 2)`` command table ``(V_k, γ_k)``, ``k = 0 … 281`` (SPEC §2).
+    """The ``(282, 2)`` command table ``(V_k, γ_k)``, ``k = 0 … 281`` (Psiaki 2013's scenario).
 
     Row ``k`` acts over ``[t_k, t_{k+1})``, i.e. in the transition ``f(·, k + 1, ·)``.
     """
@@ -222,7 +224,7 @@ def sinc_terms(eta: ArrayLike) -> tuple[NDArray, NDArray, NDArray, NDArray]:
 
 
 class Tricyclist(Model):
-    """The blind tricyclist of SPEC §2 (see the module docstring for the equations).
+    """The blind tricyclist (see the module docstring for the equations).
 
     ``n = 7`` states, ``q = 5`` noise inputs, ``m = 2`` bearing channels (friend 1,
     friend 2; at most one measured per step). Stateless: the constants are the
@@ -373,7 +375,7 @@ class Tricyclist(Model):
         """``wrap(z − ẑ)`` to ``(−π, π]`` (broadcasts)."""
         return wrap_angle(np.asarray(z, dtype=float) - np.asarray(zhat, dtype=float))
 
-    # --- Monte Carlo helpers (SPEC §2 protocol) ---------------------------------
+    # --- Monte Carlo helpers (the protocol of the paper's Table III) -----------
     def simulate(
         self, rng: np.random.Generator, noise: bool = True
     ) -> tuple[NDArray, list[NDArray | None]]:
