@@ -1,6 +1,7 @@
 """Quick start: the six gmfloc filters on a linear-Gaussian model, against the exact Kalman filter.
 
-Run with ``make demo`` (or ``python examples/quickstart.py``). On this model the
+Run with ``python examples/quickstart.py`` (after ``make test`` or ``make demo`` have
+created ``.venv``: ``.venv/bin/python examples/quickstart.py``). On this model the
 Kalman filter is the exact Bayes posterior, so each filter's distance from it
 is its approximation error: EKF and UKF are exact, the sampling filters are
 within Monte Carlo error. Prints one line per filter.

@@ -5,8 +5,8 @@ matrices ``(N, n, n)`` (a single ``(n, n)`` matrix broadcasts). One copy of each
 formula lives here; the filters only compose them.
 
 * :func:`symmetrize`, :func:`floor_eigenvalues`, :func:`make_spd` keep
-  covariances symmetric positive definite (symmetrised after every update,
-  eigenvalues floored where needed; see ``docs/filters.md``).
+  covariances symmetric positive definite (the filters symmetrise after every
+  update and floor eigenvalues only where a matrix needs it).
 * :func:`cholesky` is a batched Cholesky factorisation with a jitter fallback for
   the matrices that are not numerically positive definite.
 * :func:`log_gaussian` is the batched log-density ``log N(r; 0, S)`` of residuals.
