@@ -10,7 +10,7 @@ import pytest
 import gmfloc
 from conftest import F2, H2, MU0, P0, Q2, R2, run_filter
 from gmfloc.models import LinearGaussian
-from gmfloc.numerics import gaussian as g
+from gmfloc.numerics.mi_bound import scaled_sample_covariance
 
 ALL = ["ekf", "gmf", "pf", "pgm-ds", "pgm-du", "ukf"]
 STOCHASTIC = ["gmf", "pf", "pgm-ds", "pgm-du"]
@@ -111,7 +111,7 @@ def test_gmf_project_keeps_components_below_the_bound_after_predict(linear2d):
     run_filter(filt, zs, 3)
     filt.predict(4)
     b = filt.belief
-    P_bound = g.scaled_sample_covariance(b.means, filt.h, b.weights)
+    P_bound = scaled_sample_covariance(b.means, filt.h, b.weights)
     gap = np.linalg.eigvalsh(P_bound - b.covs).min(axis=-1)
     assert gap.min() >= -1e-10 * np.abs(P_bound).max()
     assert filt.last_mi_violations > 0  # the bound was active, not vacuous

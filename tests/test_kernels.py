@@ -88,7 +88,7 @@ def test_mi_replace_shared_matches_the_numpy_reference(n):
     ref[ref_bad] = Pb
     assert np.array_equal(out, ref)
     if n == 2:  # the closed-form NumPy path gives the same verdict
-        from gmfloc.numerics.gaussian import _mi_violated_2x2
+        from gmfloc.numerics.mi_bound import _mi_violated_2x2
 
         assert np.array_equal(_mi_violated_2x2(P, Pb), ref_bad)
 

@@ -53,13 +53,11 @@ from gmfloc.numerics.gaussian import (
     cholesky,
     log_gaussian,
     logsumexp,
-    mi_project,
-    mi_replace,
     propagate_cov,
     sample_gaussian,
-    scaled_sample_covariance,
 )
 from gmfloc.numerics.kalman import ekf_update, innovation_covariance
+from gmfloc.numerics.mi_bound import mi_project, mi_replace, scaled_sample_covariance
 from gmfloc.numerics.resampling import (
     SCHEMES,
     normalize_log_weights,

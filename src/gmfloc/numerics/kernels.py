@@ -12,7 +12,7 @@ arithmetic one component at a time in compiled loops (`numba
   ``F_i P_i F_iᵀ + G_i Q G_iᵀ`` in one pass (eq. 7); both skip the zeros of the
   Jacobians, which are mostly sparse;
 - :func:`cholesky_pivots` — the smallest scale-free Cholesky pivot of each
-  matrix (the test behind :func:`gmfloc.numerics.gaussian.mi_violated`);
+  matrix (the test behind :func:`gmfloc.numerics.mi_bound.mi_violated`);
 - :func:`ekf_update_scalar` — the Joseph-form update for one measured channel
   (unrolled for ``n = 2``), and :func:`innovation_scalar`, its ``S = H P Hᵀ + R``;
 - :func:`mi_replace_shared` — the MI test and replacement (eq. 8) against one bound,
@@ -378,7 +378,7 @@ def warm_up() -> None:
 
 
 def mi_replace_shared(P: NDArray, P_bound: NDArray) -> tuple[NDArray, NDArray]:
-    """:func:`gmfloc.numerics.gaussian.mi_replace` for a stack ``P`` ``(N, n, n)`` and one bound
+    """:func:`gmfloc.numerics.mi_bound.mi_replace` for a stack ``P`` ``(N, n, n)`` and one bound
     ``(n, n)``: ``(P_new, violated)``, the pivots of ``P_bound − P_i`` without forming it."""
     return _compiled().mi_replace_shared(np.ascontiguousarray(P, dtype=float),
                                          np.ascontiguousarray(P_bound, dtype=float))
