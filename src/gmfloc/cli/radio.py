@@ -27,94 +27,53 @@ import argparse
 import csv
 import io
 import json
-import math
 import sys
 import time
 import zlib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from gmfloc.cli.common import (
+    CHECKPOINT_DIR,
+    PROG,
+    Parser,
+    UsageError,
+    check_out_dir,
+    command_line,
+    discard,
+    explicit_options,
+    filter_options_from_cli,
+    finish_study,
+    interrupted,
+    manifest_file,
+    new_dirs,
+    nonneg_int,
+    option_out_conflicts,
+    print_error,
+    refuse_conflicts,
+    refuse_unfinished,
+    require_positive,
+    resume_manifest,
+    run_conflicts,
+    same_json,
+    saved_command,
+    saved_fields,
+    split_names,
+    write_text,
+)
+from gmfloc.cli.radio_inputs import (
+    add_log_arguments,
+    add_offset_arguments,
+    add_study_arguments,
+    load_model,
+    offset_std,
+    prior_mean,
+    read_radio_log,
+)
 from gmfloc.errors import GmflocError
 
 __all__ = ["add_demo_arguments", "add_radio_arguments", "run_demo", "run_radio"]
-
-
-def _cli():  # the shared helpers of gmfloc.cli.main (imported late: cli imports this module)
-    from gmfloc.cli import main as cli
-
-    return cli
-
-
-def _positive(name: str, value: int | None) -> None:
-    if value is not None and value < 1:
-        raise _cli().UsageError(f"--{name}: expected a positive integer, got {value}")
-
-
-def _load_model(path: str | None):
-    from gmfloc.models.radio import RadioSNR
-
-    if path is None:
-        return RadioSNR(), {}
-    try:
-        params = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise _cli().UsageError(f"--model: cannot read {path!r}: {exc}") from None
-    except ValueError as exc:
-        raise _cli().UsageError(f"--model: {path!r} is not valid JSON: {exc}") from None
-    if isinstance(params, dict) and isinstance(params.get("model"), dict):
-        params = params["model"]
-    if not isinstance(params, dict):
-        raise _cli().UsageError(f"--model: {path!r}: expected a JSON object of model parameters")
-    try:
-        model = RadioSNR(**params)
-    except (GmflocError, TypeError) as exc:
-        raise _cli().UsageError(f"--model: {path!r}: {exc}") from None
-    if model.n != 2:
-        raise _cli().UsageError(f"--model: {path!r}: dim must be 2 (logs are 2-D), got {model.n}")
-    return model, params
-
-
-def _is_bag(path: str) -> bool:
-    p = Path(path)
-    return p.suffix.lower() in (".bag", ".mcap", ".db3") or p.is_dir()
-
-
-def _read_log(args: argparse.Namespace):
-    """The log of ``args.log``: a CSV log, or a ROS bag read with ``--pose-topic`` /
-    ``--signal-topic`` / ``--signal-field`` (raises GmflocError)."""
-    from gmfloc.radio.logs import read_log
-
-    if args.pose_topic is None and args.signal_topic is None and not _is_bag(args.log):
-        log = read_log(args.log, truth=args.truth, sentinels=args.sentinel)
-    elif args.pose_topic is None or args.signal_topic is None:
-        raise GmflocError(f"{args.log}: a ROS bag needs --pose-topic and --signal-topic")
-    else:
-        from gmfloc.radio.logs import RadioLog, drop_invalid_readings
-        from gmfloc.radio.rosbag import read_bag
-
-        log = read_bag(args.log, pose_topic=args.pose_topic, signal_topic=args.signal_topic,
-                       signal_field=args.signal_field, truth=args.truth)
-        snr, dropped = drop_invalid_readings(log.snr, args.sentinel)
-        if dropped:
-            meta = {**log.meta, "dropped": {**(log.meta.get("dropped") or {}), **dropped}}
-            log = RadioLog(log.t, log.robot, log.xy, snr, meta)
-    dropped = {k: v for k, v in (log.meta.get("dropped") or {}).items() if v}
-    if dropped:
-        print(f"gmfloc: {args.log}: dropped readings (never used): "
-              + ", ".join(f"{k}: {v}" for k, v in dropped.items()), file=sys.stderr)
-    return log
-
-
-def _log_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", help="CSV log t,robot,x,y,snr, or a ROS 1/2 bag (with the topics)")
-    p.add_argument("--truth", default=None, help="JSON truth file (default: the side file)")
-    p.add_argument("--pose-topic", default=None,
-                   help="bag: nav_msgs/Odometry or geometry_msgs/PoseStamped topic")
-    p.add_argument("--signal-topic", default=None, help="bag: the signal topic")
-    p.add_argument("--signal-field", default="data",
-                   help="bag: dotted numeric field of the signal message (default: %(default)s)")
-    p.add_argument("--sentinel", type=float, action="append", default=[], metavar="VALUE",
-                   help="a reading value that means 'no reading', e.g. -101 (repeatable)")
 
 
 # --- simulate --------------------------------------------------------------------
@@ -124,21 +83,20 @@ def _simulate(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.radio.logs import RadioLog, write_log
     from gmfloc.radio.sim import load_scenario, simulate
 
-    cli = _cli()
     out = Path(args.out)
     if out.suffix.lower() != ".csv":
-        raise cli.UsageError(f"--out: expected a .csv file name, got {args.out!r}")
-    cli._check_out_dir(out.parent if str(out.parent) else Path("."))
+        raise UsageError(f"--out: expected a .csv file name, got {args.out!r}")
+    check_out_dir(out.parent if str(out.parent) else Path("."))
     try:
         sc = load_scenario(args.scenario)
         sim = simulate(sc, np.random.default_rng(args.seed))
     except GmflocError as exc:
-        raise cli.UsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     log = sim.log
     meta = dict(log.meta)
     meta["seed"] = args.seed
     meta["prior"] = {"mean": sc.prior_mean().tolist(), "cov": sc.prior_cov().tolist()}
-    meta["command"] = cli._command_line(argv)
+    meta["command"] = command_line(argv)
     log = RadioLog(t=log.t, robot=log.robot, xy=log.xy, snr=log.snr, meta=meta)
     out.parent.mkdir(parents=True, exist_ok=True)
     csv_path, json_path = write_log(out, log)
@@ -152,19 +110,6 @@ def _simulate(args: argparse.Namespace, argv: list[str]) -> int:
 
 
 # --- localize --------------------------------------------------------------------
-def _localize_options(items: list[str], filt: str) -> dict[str, Any]:
-    opts: dict[str, Any] = {}
-    cli = _cli()
-    for item in items:
-        lhs = item.partition("=")[0]
-        spec = item if "." in lhs else f"{filt}.{item}"
-        for name, kv in cli.parse_filter_options([spec]).items():
-            if name != filt:
-                raise cli.UsageError(f"--option: {item!r} is for filter {name!r}, not {filt!r}")
-            opts.update(kv)
-    return opts
-
-
 def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     import numpy as np
 
@@ -176,17 +121,15 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         validate_setup,
     )
 
-    cli = _cli()
-    _positive("particles", args.particles)
+    require_positive("particles", args.particles)
     out = Path(args.out)
-    cli._check_out_dir(out)
-    model, _ = _load_model(args.model)
-    options = _localize_options(args.option, args.filter)
+    check_out_dir(out)
+    model, _ = load_model(args.model)
+    options = filter_options_from_cli(args.option, default_filter=args.filter)
     try:
-        opts = validate_setup([args.filter], args.particles, {args.filter: options}, model)
-        log = _read_log(args)
-        robots = log.robots() if not args.robot else list(dict.fromkeys(
-            r.strip() for r in args.robot.split(",") if r.strip()))
+        opts = validate_setup([args.filter], args.particles, options, model)
+        log = read_radio_log(args)
+        robots = log.robots() if not args.robot else list(dict.fromkeys(split_names(args.robot)))
         tracks = [log.track(r) for r in robots]
         for tr in tracks:
             if tr.n_readings == 0:
@@ -194,15 +137,12 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         priors = [prior_for(log, tr, args.prior_std) for tr in tracks]
         if args.estimate_offset:  # state (x, y, b): the source's SNR offset b (dB)
             model = WithOffset(model)
-            std = _offset_std(args)
+            std = offset_std(args)
             priors = [model.prior(m, P, 0.0, std) for m, P in priors]
     except GmflocError as exc:
-        raise cli.UsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     per: dict[str, Any] = {}
-    buf = io.StringIO()
-    rows = csv.writer(buf, lineterminator="\n")
-    rows.writerow(["t", "robot", "x", "y", "snr", "est_x", "est_y", "cov_xx", "cov_xy", "cov_yy",
-                   "n_components", "iteration_time_s", "error_m"])
+    results = []
     for tr, prior in zip(tracks, priors, strict=True):
         # each robot's seed depends on its id only, not on which other robots are selected
         rng = np.random.default_rng([args.seed, zlib.crc32(tr.robot.encode())])
@@ -211,24 +151,14 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         per[tr.robot] = {"filter": args.filter, **summarize_localization(res)}
         if res["offset"] is not None:
             per[tr.robot]["final_offset_db"] = float(res["offset"][-1])
-        err = res["error"]
-        for k in range(len(tr)):
-            c = res["cov"][k]
-            rows.writerow([
-                repr(float(tr.t[k])), tr.robot, repr(float(tr.xy[k, 0])), repr(float(tr.xy[k, 1])),
-                "" if not np.isfinite(tr.snr[k]) else f"{tr.snr[k]:g}",
-                f"{res['mean'][k, 0]:.6g}", f"{res['mean'][k, 1]:.6g}",
-                f"{c[0, 0]:.6g}", f"{c[0, 1]:.6g}", f"{c[1, 1]:.6g}",
-                str(int(res["n_components"][k])), f"{res['iter_s'][k]:.6g}",
-                "" if err is None else f"{err[k]:.6g}",
-            ])
+        results.append(res)
     summary = per[tracks[0].robot] if len(tracks) == 1 else {"robots": per}
     try:
         out.mkdir(parents=True, exist_ok=True)
-        cli._write_text(out / "estimates.csv", buf.getvalue())
-        cli._write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        _write_estimates(out / "estimates.csv", tracks, results)
+        write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     except OSError as exc:
-        cli._err(f"cannot write results to {str(out)!r}: {exc}")
+        print_error(f"cannot write results to {str(out)!r}: {exc}")
         return 1
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -242,47 +172,52 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
-def _offset_std(args: argparse.Namespace) -> float:
-    """``--offset-std``, else the model file's ``calibration.offset_std_db``, else 10 dB."""
-    from gmfloc.models.offset import DEFAULT_OFFSET_STD
+def _write_estimates(path: Path, tracks: Sequence[Any], results: Sequence[dict[str, Any]]) -> None:
+    """Write ``estimates.csv`` atomically: one row per step of each track (a
+    :class:`gmfloc.radio.logs.RadioLog` track) with its result of
+    :func:`gmfloc.studies.radio.localize_track`."""
+    import numpy as np
 
-    if args.offset_std is not None:
-        if not (math.isfinite(args.offset_std) and args.offset_std > 0):
-            raise _cli().UsageError(f"--offset-std: expected a positive number of dB, got "
-                                    f"{args.offset_std}")
-        return float(args.offset_std)
-    if args.model is not None:
-        doc = json.loads(Path(args.model).read_text(encoding="utf-8"))  # read by _load_model
-        cal = doc.get("calibration") if isinstance(doc, dict) else None
-        std = cal.get("offset_std_db") if isinstance(cal, dict) else None
-        if isinstance(std, int | float) and math.isfinite(std) and std > 0:
-            return max(float(std), 3.0)
-    return DEFAULT_OFFSET_STD
+    buf = io.StringIO()
+    rows = csv.writer(buf, lineterminator="\n")
+    rows.writerow(["t", "robot", "x", "y", "snr", "est_x", "est_y", "cov_xx", "cov_xy", "cov_yy",
+                   "n_components", "iteration_time_s", "error_m"])
+    for tr, res in zip(tracks, results, strict=True):
+        err = res["error"]
+        for k in range(len(tr)):
+            c = res["cov"][k]
+            rows.writerow([
+                repr(float(tr.t[k])), tr.robot, repr(float(tr.xy[k, 0])), repr(float(tr.xy[k, 1])),
+                "" if not np.isfinite(tr.snr[k]) else f"{tr.snr[k]:g}",
+                f"{res['mean'][k, 0]:.6g}", f"{res['mean'][k, 1]:.6g}",
+                f"{c[0, 0]:.6g}", f"{c[0, 1]:.6g}", f"{c[1, 1]:.6g}",
+                str(int(res["n_components"][k])), f"{res['iter_s'][k]:.6g}",
+                "" if err is None else f"{err[k]:.6g}",
+            ])
+    write_text(path, buf.getvalue())
 
 
 # --- calibrate -------------------------------------------------------------------
 def _calibrate(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.radio.calibrate import calibrate_log
 
-    cli = _cli()
     out = Path(args.out)
-    cli._check_out_dir(out.parent if str(out.parent) else Path("."))
+    check_out_dir(out.parent if str(out.parent) else Path("."))
     try:
-        log = _read_log(args)
-        robots = None if not args.robot else list(dict.fromkeys(
-            r.strip() for r in args.robot.split(",") if r.strip()))
+        log = read_radio_log(args)
+        robots = None if not args.robot else list(dict.fromkeys(split_names(args.robot)))
         for r in robots or []:
             log.track(r)  # an unknown robot is an error, not an empty fit
         doc = calibrate_log(log, robots, per_source_offset=args.per_source_offset)
     except GmflocError as exc:
-        raise cli.UsageError(f"{args.log}: {exc}") from None
+        raise UsageError(f"{args.log}: {exc}") from None
     doc["calibration"]["log"] = str(args.log)
-    doc["calibration"]["command"] = cli._command_line(argv)
+    doc["calibration"]["command"] = command_line(argv)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        cli._write_text(out, json.dumps(doc, indent=2) + "\n")
+        write_text(out, json.dumps(doc, indent=2) + "\n")
     except OSError as exc:
-        cli._err(f"cannot write {str(out)!r}: {exc}")
+        print_error(f"cannot write {str(out)!r}: {exc}")
         return 1
     if args.json:
         print(json.dumps(doc, indent=2))
@@ -307,16 +242,14 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.radio.logs import read_log
     from gmfloc.studies.real import evaluate_dataset, format_table
 
-    cli = _cli()
-    _positive("particles", args.particles)
+    require_positive("particles", args.particles)
     out = None if args.out is None else Path(args.out)
     if out is not None:
-        cli._check_out_dir(out)
-    filters = [f.strip() for f in args.filters.split(",") if f.strip()]
-    sources = None if not args.sources else [s.strip() for s in args.sources.split(",")
-                                              if s.strip()]
-    runs = None if not args.runs else [r.strip() for r in args.runs.split(",") if r.strip()]
-    options = cli.parse_filter_options(args.option)
+        check_out_dir(out)
+    filters = split_names(args.filters)
+    sources = None if not args.sources else split_names(args.sources)
+    runs = None if not args.runs else split_names(args.runs)
+    options = filter_options_from_cli(args.option)
     progress = None
     if not (args.json or args.no_progress):
         def progress(sid: str) -> None:
@@ -338,21 +271,21 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
             estimate_offset=args.estimate_offset, options=options, sources=sources, runs=runs,
             keep_tracks=out is not None and not args.no_figures, progress=progress)
     except GmflocError as exc:
-        raise cli.UsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     tracks = report.pop("tracks", None)
-    report["command"] = cli._command_line(argv)
+    report["command"] = command_line(argv)
     text = json.dumps(report, indent=2) + "\n"
     if out is not None:
         try:
             out.mkdir(parents=True, exist_ok=True)
-            cli._write_text(out / "results.json", text)
-            cli._write_text(out / "table.md", format_table(report) + "\n")
+            write_text(out / "results.json", text)
+            write_text(out / "table.md", format_table(report) + "\n")
             if tracks is not None:
                 from gmfloc.studies.real_plots import plot_dataset
 
                 plot_dataset({**report, "tracks": tracks}, ds, out)
         except OSError as exc:
-            cli._err(f"cannot write results to {str(out)!r}: {exc}")
+            print_error(f"cannot write results to {str(out)!r}: {exc}")
             return 1
     if args.json:
         print(text, end="")
@@ -370,19 +303,6 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
 
 
 # --- track -----------------------------------------------------------------------
-def _prior_mean(text: str | None) -> list[float] | None:
-    if text is None:
-        return None
-    parts = text.split(",")
-    try:
-        xy = [float(v) for v in parts]
-    except ValueError:
-        xy = []
-    if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
-        raise _cli().UsageError(f"--prior-mean: expected X,Y (two finite numbers), got {text!r}")
-    return xy
-
-
 def _track(args: argparse.Namespace, argv: list[str]) -> int:
     """Online tracking: JSON lines in (stdin), one JSON line out per accepted input.
 
@@ -395,20 +315,19 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
 
     from gmfloc.radio.tracking import Tracker, TrackInputError
 
-    cli = _cli()
-    _positive("particles", args.particles)
-    model, _ = _load_model(args.model)
-    options = _localize_options(args.option, args.filter)
-    mean = _prior_mean(args.prior_mean)
+    require_positive("particles", args.particles)
+    model, _ = load_model(args.model)
+    options = filter_options_from_cli(args.option, default_filter=args.filter)[args.filter]
+    mean = prior_mean(args.prior_mean)
     prior = None if mean is None else (np.array(mean), args.prior_std**2 * np.eye(2))
     try:
-        offset = {"estimate_offset": True, "offset_std": _offset_std(args)} \
+        offset = {"estimate_offset": True, "offset_std": offset_std(args)} \
             if args.estimate_offset else {}
         tracker = Tracker(args.filter, args.particles, model=model,
                           rng=np.random.default_rng(args.seed), prior=prior,
                           prior_std=args.prior_std, **offset, **options)
     except GmflocError as exc:
-        raise cli.UsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     binary = getattr(sys.stdin, "buffer", None)  # bytes: a line that is not UTF-8 is just bad
     read = binary.readline if binary is not None else sys.stdin.readline
     out = sys.stdout
@@ -423,10 +342,10 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
             try:
                 est = tracker.feed(line)
             except TrackInputError as exc:
-                print(f"{cli.PROG}: line {lineno}: {exc}", file=sys.stderr, flush=True)
+                print(f"{PROG}: line {lineno}: {exc}", file=sys.stderr, flush=True)
                 continue
             except (ValueError, ArithmeticError) as exc:  # the filter itself failed
-                cli._err(f"line {lineno}: the {args.filter} filter failed: {exc}")
+                print_error(f"line {lineno}: the {args.filter} filter failed: {exc}")
                 end, status = "error", 1
                 break
             if est is not None:
@@ -435,7 +354,7 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
     except KeyboardInterrupt:
         end = "interrupted"
     except BrokenPipeError:
-        cli._err("stdout closed; stopped")
+        print_error("stdout closed; stopped")
         return 1
     summary = {**tracker.summary(), "lines": lineno, "end": end}
     out.write(json.dumps({"summary": summary}, allow_nan=False) + "\n")
@@ -447,90 +366,96 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
 _SCENARIO_SETS = {"both": ["los", "nlos"]}
 
 
+def _bench_resume_config(
+    args: argparse.Namespace, argv: list[str], scenarios: list[str]
+) -> tuple[Path, dict[str, Any], Any, str]:
+    """``(out, config, model, command)`` of the study ``--resume`` continues; explicitly
+    given study options must agree with it."""
+    from gmfloc.models.radio import RadioSNR
+    from gmfloc.studies.radio import validate_setup
+
+    out, manifest = resume_manifest(args.resume, "radio")
+    path = manifest_file(out, "radio")
+    cfg = saved_fields(manifest.get("config"), path, {
+        "scenarios": list, "filters": list, "particles": int, "runs": int, "seed": int,
+        "options": dict, "model_params": dict})
+    given = explicit_options(args, argv)
+    conflicts = []
+    if "scenario" in given and scenarios != cfg["scenarios"]:
+        conflicts.append(f"--scenario {args.scenario} "
+                         f"(the study's: {','.join(cfg['scenarios'])})")
+    conflicts += run_conflicts(args, given, cfg)
+    if "model" in given:
+        try:
+            same = same_json(RadioSNR(**load_model(args.model)[1]).to_dict(),
+                             RadioSNR(**cfg["model_params"]).to_dict())
+        except (GmflocError, TypeError, UsageError):
+            same = False
+        if not same:
+            conflicts.append(f"--model {args.model} (the study's parameters: "
+                             f"{json.dumps(cfg['model_params'])})")
+    conflicts += option_out_conflicts(
+        args, given, cfg, out,
+        lambda opts: validate_setup(cfg["filters"], cfg["particles"], opts,
+                                    RadioSNR(**cfg["model_params"])),
+        (GmflocError, TypeError, UsageError),
+    )
+    refuse_conflicts(out, conflicts)
+    try:
+        model = RadioSNR(**cfg["model_params"])
+    except (GmflocError, TypeError) as exc:
+        raise UsageError(f"--resume: {path}: model parameters: {exc}") from None
+    return out, cfg, model, saved_command(manifest, argv)
+
+
 def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
                 title: str) -> int:
-
-    from gmfloc.models.radio import RadioSNR
+    """``radio bench`` and ``demo``: run (or resume) a study of ``scenarios``."""
     from gmfloc.radio.sim import load_scenario
     from gmfloc.studies.montecarlo import completed_runs, default_workers
     from gmfloc.studies.radio import (
-        BENCH_MANIFEST,
         format_table,
         run_radio_bench,
         scenario_checkpoint_dir,
         validate_setup,
     )
+    from gmfloc.studies.radio_report import write_report
 
-    cli = _cli()
-    _positive("workers", args.workers)
+    require_positive("workers", args.workers)
     me = args._study_parser.prog  # "gmfloc radio bench" or "gmfloc demo"
     resume = args.resume is not None
-    if resume:  # the saved study; explicitly given study options must agree with it
-        out, manifest = cli._resume_manifest(args.resume, "radio")
-        path = out / cli.CHECKPOINT_DIR / BENCH_MANIFEST
-        cfg = cli._saved_fields(manifest.get("config"), path, {
-            "scenarios": list, "filters": list, "particles": int, "runs": int, "seed": int,
-            "options": dict, "model_params": dict})
-        given = cli._explicit_options(args, argv)
-        conflicts = []
-        if "scenario" in given and scenarios != cfg["scenarios"]:
-            conflicts.append(f"--scenario {args.scenario} "
-                             f"(the study's: {','.join(cfg['scenarios'])})")
-        conflicts += cli.run_conflicts(args, given, cfg)
-        if "model" in given:
-            try:
-                same = cli._same_json(RadioSNR(**_load_model(args.model)[1]).to_dict(),
-                                      RadioSNR(**cfg["model_params"]).to_dict())
-            except (GmflocError, TypeError, cli.UsageError):
-                same = False
-            if not same:
-                conflicts.append(f"--model {args.model} (the study's parameters: "
-                                 f"{json.dumps(cfg['model_params'])})")
-        conflicts += cli.option_out_conflicts(
-            args, given, cfg, out,
-            lambda opts: validate_setup(cfg["filters"], cfg["particles"], opts,
-                                        RadioSNR(**cfg["model_params"])),
-            (GmflocError, TypeError, cli.UsageError),
-        )
-        cli._refuse_conflicts(out, conflicts)
+    if resume:
+        out, cfg, model, command = _bench_resume_config(args, argv, scenarios)
         scenarios, filters = cfg["scenarios"], cfg["filters"]
         particles, runs, seed = cfg["particles"], cfg["runs"], cfg["seed"]
         options, model_params = cfg["options"], cfg["model_params"]
-        try:
-            model = RadioSNR(**model_params)
-        except (GmflocError, TypeError) as exc:
-            raise cli.UsageError(f"--resume: {path}: model parameters: {exc}") from None
-        meta = manifest.get("meta")
-        command = meta.get("command") if isinstance(meta, dict) else None
-        if not isinstance(command, str):
-            command = cli._command_line(argv)
     else:
-        _positive("particles", args.particles)
-        _positive("runs", args.runs)
+        require_positive("particles", args.particles)
+        require_positive("runs", args.runs)
         if args.out is None:
-            raise cli.UsageError("--out: the output directory is required (or --resume DIR)")
-        filters = [f.strip() for f in args.filters.split(",") if f.strip()]
+            raise UsageError("--out: the output directory is required (or --resume DIR)")
+        filters = split_names(args.filters)
         particles, runs, seed = args.particles, args.runs, args.seed
-        options = cli.parse_filter_options(args.option)
+        options = filter_options_from_cli(args.option)
         out = Path(args.out)
-        model, model_params = _load_model(getattr(args, "model", None))
-        command = cli._command_line(argv)
-    cli._check_out_dir(out)
+        model, model_params = load_model(getattr(args, "model", None))
+        command = command_line(argv)
+    check_out_dir(out)
     try:
         for s in scenarios:
             load_scenario(s)
         options = validate_setup(filters, particles, options, model)
     except GmflocError as exc:
-        raise cli.UsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     if not resume:
-        cli._refuse_unfinished(out, me, "radio")
+        refuse_unfinished(out, me, "radio")
     workers = args.workers if args.workers is not None else default_workers()
-    ckpt = out / cli.CHECKPOINT_DIR
-    new_dirs = cli._new_dirs(out)
+    ckpt = out / CHECKPOINT_DIR
+    made = new_dirs(out)
     if resume and not args.no_progress:
         done = sum(len(completed_runs(scenario_checkpoint_dir(ckpt, scenarios, j)))
                    for j in range(len(scenarios)))
-        print(f"{cli.PROG}: resuming {out}: {done} of {runs * len(scenarios)} runs done",
+        print(f"{PROG}: resuming {out}: {done} of {runs * len(scenarios)} runs done",
               file=sys.stderr)
     try:
         report, captures = run_radio_bench(
@@ -541,22 +466,20 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         )
     except GmflocError as exc:
         if not resume:
-            cli._discard(ckpt, new_dirs)
+            discard(ckpt, made)
         if "runs failed" in str(exc):
-            cli._err(f"{exc}; nothing written")
+            print_error(f"{exc}; nothing written")
             return 1
-        raise cli.UsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
-        return cli._interrupted(ckpt, out, me, None if resume else new_dirs)
+        return interrupted(ckpt, out, me, None if resume else made)
     report["config"]["command"] = command
     for f in report["failed_runs"]:
-        print(f"{cli.PROG}: scenario {f['scenario']} run {f['run']} failed (seed {f['seed']}): "
+        print(f"{PROG}: scenario {f['scenario']} run {f['run']} failed (seed {f['seed']}): "
               f"{f['error']}", file=sys.stderr)
     table = format_table(report)
-    from gmfloc.studies.radio_report import write_report
-
     t0 = time.perf_counter()
-    return cli.finish_study(
+    return finish_study(
         args, out, ckpt, me, lambda: write_report(out, report, captures, table, command,
                                                   title=title),
         report, table, lambda: f"study {report['config']['study_wall_s']:.1f} s, figures "
@@ -569,61 +492,31 @@ def _bench(args: argparse.Namespace, argv: list[str]) -> int:
     return _bench_like(args, argv, scenarios, "Radio source localisation benchmark")
 
 
-def _common_study_arguments(p: argparse.ArgumentParser, runs: int, out: str | None) -> None:
-    from gmfloc.studies.radio import DEFAULT_FILTERS
-
-    cli = _cli()
-    p.add_argument("--filters", default=",".join(DEFAULT_FILTERS),
-                   help="comma-separated filter names (default: %(default)s)")
-    p.add_argument("--particles", type=int, default=3000, help="N (default: %(default)s)")
-    p.add_argument("--runs", type=int, default=runs, help="Monte Carlo runs (default: %(default)s)")
-    p.add_argument("--seed", type=cli._nonneg_int, default=1, help="master seed")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: CPU count)")
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
-    p.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
-                   help="a filter option, e.g. gmf.branches=split (repeatable)")
-    p.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
-    ckpt = "; finished runs are checkpointed in OUT/.runs/ until the results are written"
-    if out is None:  # required unless --resume (checked when run)
-        p.add_argument("--out", default=None, help=f"output directory (required){ckpt}")
-    else:
-        p.add_argument("--out", default=out, help=f"output directory{ckpt} "
-                                                  "(default: %(default)s)")
-    p.add_argument("--resume", metavar="DIR", default=None,
-                   help="continue the interrupted study whose checkpoints are in DIR/.runs/, "
-                        "with its saved settings, and write its results to DIR (only "
-                        "--workers, --scheduler, --json, --no-progress may be given too)")
-    p.add_argument("--json", action="store_true", help="print the JSON report instead")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(_study_parser=p)
-
-
 def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     """The ``radio`` sub-commands."""
-    cli = _cli()
-    sub = p.add_subparsers(dest="radio_command", metavar="ACTION", parser_class=cli._Parser)
+    sub = p.add_subparsers(dest="radio_command", metavar="ACTION", parser_class=Parser)
     s = sub.add_parser("simulate", help="simulate a scenario and write a log (CSV + JSON)")
     s.add_argument("--scenario", default="nlos", help="los, nlos or a scenario file")
-    s.add_argument("--seed", type=cli._nonneg_int, default=1)
+    s.add_argument("--seed", type=nonneg_int, default=1)
     s.add_argument("--out", required=True, help="the CSV log to write (side file: .json)")
     s.set_defaults(_radio=_simulate)
     loc = sub.add_parser("localize", help="localise each robot's source from a log")
-    _log_arguments(loc)
+    add_log_arguments(loc)
     loc.add_argument("--filter", default="gmf", help="filter name (default: %(default)s)")
     loc.add_argument("--particles", type=int, default=3000)
-    loc.add_argument("--seed", type=cli._nonneg_int, default=1)
+    loc.add_argument("--seed", type=nonneg_int, default=1)
     loc.add_argument("--robot", default=None, help="comma-separated robot ids (default: all)")
     loc.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                      help="a filter option, e.g. mi_bound=project (repeatable)")
     loc.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
     loc.add_argument("--prior-std", type=float, default=30.0,
                      help="prior std (m) around the first position when the log has no prior")
-    _offset_arguments(loc)
+    add_offset_arguments(loc)
     loc.add_argument("--out", required=True, help="output directory")
     loc.add_argument("--json", action="store_true", help="print the JSON summary")
     loc.set_defaults(_radio=_localize)
     cal = sub.add_parser("calibrate", help="fit the radio model to a log with known sources")
-    _log_arguments(cal)
+    add_log_arguments(cal)
     cal.add_argument("--robot", default=None, help="comma-separated robot ids (default: all)")
     cal.add_argument("--per-source-offset", action="store_true",
                      help="shift each source's readings by its own intercept first (a model "
@@ -644,7 +537,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     ev.add_argument("--filters", default="gmf,pf,pgm-ds,pgm-du",
                     help="comma-separated filters (default: %(default)s)")
     ev.add_argument("--particles", type=int, default=3000, help="N (default: %(default)s)")
-    ev.add_argument("--seed", type=cli._nonneg_int, default=1)
+    ev.add_argument("--seed", type=nonneg_int, default=1)
     ev.add_argument("--protocol", choices=("loo", "generic"), default="loo",
                     help="loo: calibrate on the other sources; generic: no calibration "
                          "(needs --estimate-offset) (default: %(default)s)")
@@ -663,12 +556,12 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     ev.set_defaults(_radio=_evaluate)
     b = sub.add_parser("bench", help="the paper's Tables III/IV on simulated scenarios")
     b.add_argument("--scenario", default="both", help="los, nlos, both, or a scenario file")
-    _common_study_arguments(b, runs=20, out=None)
+    add_study_arguments(b, runs=20, out=None)
     b.set_defaults(_radio=_bench)
     tr = sub.add_parser("track", help="online tracking: JSON lines in (stdin), estimates out")
     tr.add_argument("--filter", default="gmf", help="filter name (default: %(default)s)")
     tr.add_argument("--particles", type=int, default=3000, help="N (default: %(default)s)")
-    tr.add_argument("--seed", type=cli._nonneg_int, default=1)
+    tr.add_argument("--seed", type=nonneg_int, default=1)
     tr.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a filter option, e.g. branches=split (repeatable)")
     tr.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
@@ -676,21 +569,14 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
                     help="prior std (m): around --prior-mean, else the first position")
     tr.add_argument("--prior-mean", default=None, metavar="X,Y",
                     help="prior mean (m) (default: the first robot position)")
-    _offset_arguments(tr)
+    add_offset_arguments(tr)
     tr.set_defaults(_radio=_track)
 
 
-def _offset_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--estimate-offset", action="store_true",
-                   help="estimate the source's SNR offset online (state x, y, b)")
-    p.add_argument("--offset-std", type=float, default=None,
-                   help="prior std (dB) of the offset (default: the model file's "
-                        "calibration.offset_std_db, else 10)")
-
-
 def run_radio(args: argparse.Namespace, argv: list[str]) -> int:
+    """Run the ``radio`` action ``args`` names; return the exit status."""
     if getattr(args, "_radio", None) is None:
-        raise _cli().UsageError(
+        raise UsageError(
             "radio: expected an action: simulate, localize, calibrate, evaluate, bench or track"
         )
     return args._radio(args, argv)
@@ -699,7 +585,7 @@ def run_radio(args: argparse.Namespace, argv: list[str]) -> int:
 # --- demo ------------------------------------------------------------------------
 def add_demo_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="nlos", help="scenario (default: %(default)s)")
-    _common_study_arguments(p, runs=2, out="results/demo")
+    add_study_arguments(p, runs=2, out="results/demo")
 
 
 def run_demo(args: argparse.Namespace, argv: list[str]) -> int:

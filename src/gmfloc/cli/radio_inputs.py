@@ -1,0 +1,171 @@
+"""The inputs of the ``gmfloc radio`` commands and ``gmfloc demo``: their argument
+groups (a log, the offset prior, a resumable study) and the readers of what those
+arguments name (the ``--model`` file, the log or ROS bag, ``--offset-std``,
+``--prior-mean``). Bad input raises :class:`gmfloc.cli.common.UsageError`, or
+:class:`gmfloc.errors.GmflocError` from the log readers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from gmfloc.cli.common import UsageError, nonneg_int
+from gmfloc.errors import GmflocError
+
+__all__ = [
+    "add_log_arguments",
+    "add_offset_arguments",
+    "add_study_arguments",
+    "load_model",
+    "offset_std",
+    "prior_mean",
+    "read_radio_log",
+]
+
+
+def add_log_arguments(p: argparse.ArgumentParser) -> None:
+    """A log to read: the positional ``log`` (CSV or ROS bag) and its options."""
+    p.add_argument("log", help="CSV log t,robot,x,y,snr, or a ROS 1/2 bag (with the topics)")
+    p.add_argument("--truth", default=None, help="JSON truth file (default: the side file)")
+    p.add_argument("--pose-topic", default=None,
+                   help="bag: nav_msgs/Odometry or geometry_msgs/PoseStamped topic")
+    p.add_argument("--signal-topic", default=None, help="bag: the signal topic")
+    p.add_argument("--signal-field", default="data",
+                   help="bag: dotted numeric field of the signal message (default: %(default)s)")
+    p.add_argument("--sentinel", type=float, action="append", default=[], metavar="VALUE",
+                   help="a reading value that means 'no reading', e.g. -101 (repeatable)")
+
+
+def add_offset_arguments(p: argparse.ArgumentParser) -> None:
+    """``--estimate-offset`` and ``--offset-std`` (see :func:`offset_std`)."""
+    p.add_argument("--estimate-offset", action="store_true",
+                   help="estimate the source's SNR offset online (state x, y, b)")
+    p.add_argument("--offset-std", type=float, default=None,
+                   help="prior std (dB) of the offset (default: the model file's "
+                        "calibration.offset_std_db, else 10)")
+
+
+def add_study_arguments(p: argparse.ArgumentParser, runs: int, out: str | None) -> None:
+    """The options of a resumable radio study (``radio bench``, ``demo``): ``runs``
+    and ``out`` are the defaults of ``--runs`` and ``--out`` (``None``: required)."""
+    from gmfloc.studies.radio import DEFAULT_FILTERS
+
+    p.add_argument("--filters", default=",".join(DEFAULT_FILTERS),
+                   help="comma-separated filter names (default: %(default)s)")
+    p.add_argument("--particles", type=int, default=3000, help="N (default: %(default)s)")
+    p.add_argument("--runs", type=int, default=runs, help="Monte Carlo runs (default: %(default)s)")
+    p.add_argument("--seed", type=nonneg_int, default=1, help="master seed")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: CPU count)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
+    p.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
+                   help="a filter option, e.g. gmf.branches=split (repeatable)")
+    p.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
+    ckpt = "; finished runs are checkpointed in OUT/.runs/ until the results are written"
+    if out is None:  # required unless --resume (checked when run)
+        p.add_argument("--out", default=None, help=f"output directory (required){ckpt}")
+    else:
+        p.add_argument("--out", default=out, help=f"output directory{ckpt} "
+                                                  "(default: %(default)s)")
+    p.add_argument("--resume", metavar="DIR", default=None,
+                   help="continue the interrupted study whose checkpoints are in DIR/.runs/, "
+                        "with its saved settings, and write its results to DIR (only "
+                        "--workers, --scheduler, --json, --no-progress may be given too)")
+    p.add_argument("--json", action="store_true", help="print the JSON report instead")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(_study_parser=p)
+
+
+def load_model(path: str | None) -> tuple[Any, dict[str, Any]]:
+    """``(RadioSNR model, its parameters)`` of the ``--model`` file ``path`` (a model
+    file of ``gmfloc radio calibrate`` or a JSON object of parameters; ``None``: the
+    default model, ``{}``). Raises :class:`UsageError`."""
+    from gmfloc.models.radio import RadioSNR
+
+    if path is None:
+        return RadioSNR(), {}
+    try:
+        params = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise UsageError(f"--model: cannot read {path!r}: {exc}") from None
+    except ValueError as exc:
+        raise UsageError(f"--model: {path!r} is not valid JSON: {exc}") from None
+    if isinstance(params, dict) and isinstance(params.get("model"), dict):
+        params = params["model"]
+    if not isinstance(params, dict):
+        raise UsageError(f"--model: {path!r}: expected a JSON object of model parameters")
+    try:
+        model = RadioSNR(**params)
+    except (GmflocError, TypeError) as exc:
+        raise UsageError(f"--model: {path!r}: {exc}") from None
+    if model.n != 2:
+        raise UsageError(f"--model: {path!r}: dim must be 2 (logs are 2-D), got {model.n}")
+    return model, params
+
+
+def _is_bag(path: str) -> bool:
+    p = Path(path)
+    return p.suffix.lower() in (".bag", ".mcap", ".db3") or p.is_dir()
+
+
+def read_radio_log(args: argparse.Namespace):
+    """The log of ``args.log``: a CSV log, or a ROS bag read with ``--pose-topic`` /
+    ``--signal-topic`` / ``--signal-field`` (raises GmflocError)."""
+    from gmfloc.radio.logs import read_log
+
+    if args.pose_topic is None and args.signal_topic is None and not _is_bag(args.log):
+        log = read_log(args.log, truth=args.truth, sentinels=args.sentinel)
+    elif args.pose_topic is None or args.signal_topic is None:
+        raise GmflocError(f"{args.log}: a ROS bag needs --pose-topic and --signal-topic")
+    else:
+        from gmfloc.radio.logs import RadioLog, drop_invalid_readings
+        from gmfloc.radio.rosbag import read_bag
+
+        log = read_bag(args.log, pose_topic=args.pose_topic, signal_topic=args.signal_topic,
+                       signal_field=args.signal_field, truth=args.truth)
+        snr, dropped = drop_invalid_readings(log.snr, args.sentinel)
+        if dropped:
+            meta = {**log.meta, "dropped": {**(log.meta.get("dropped") or {}), **dropped}}
+            log = RadioLog(log.t, log.robot, log.xy, snr, meta)
+    dropped = {k: v for k, v in (log.meta.get("dropped") or {}).items() if v}
+    if dropped:
+        print(f"gmfloc: {args.log}: dropped readings (never used): "
+              + ", ".join(f"{k}: {v}" for k, v in dropped.items()), file=sys.stderr)
+    return log
+
+
+def offset_std(args: argparse.Namespace) -> float:
+    """``--offset-std``, else the model file's ``calibration.offset_std_db``, else 10 dB."""
+    from gmfloc.models.offset import DEFAULT_OFFSET_STD
+
+    if args.offset_std is not None:
+        if not (math.isfinite(args.offset_std) and args.offset_std > 0):
+            raise UsageError(f"--offset-std: expected a positive number of dB, got "
+                             f"{args.offset_std}")
+        return float(args.offset_std)
+    if args.model is not None:
+        doc = json.loads(Path(args.model).read_text(encoding="utf-8"))  # read by load_model
+        cal = doc.get("calibration") if isinstance(doc, dict) else None
+        std = cal.get("offset_std_db") if isinstance(cal, dict) else None
+        if isinstance(std, int | float) and math.isfinite(std) and std > 0:
+            return max(float(std), 3.0)
+    return DEFAULT_OFFSET_STD
+
+
+def prior_mean(text: str | None) -> list[float] | None:
+    """``--prior-mean X,Y`` as ``[x, y]`` (``None`` when not given)."""
+    if text is None:
+        return None
+    parts = text.split(",")
+    try:
+        xy = [float(v) for v in parts]
+    except ValueError:
+        xy = []
+    if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
+        raise UsageError(f"--prior-mean: expected X,Y (two finite numbers), got {text!r}")
+    return xy
+

@@ -1,0 +1,196 @@
+"""``gmfloc tricyclist``: the Monte Carlo study of the blind tricyclist benchmark.
+
+::
+
+    gmfloc tricyclist --filters gmf,pf,pgm-ds,pgm-du,ekf,ukf --particles 7000 --runs 100 \\
+        --seed 42 --workers 2 --out results/tricyclist
+
+Runs :func:`gmfloc.studies.tricyclist.run_tricyclist_study`, writes the report folder
+(:func:`gmfloc.studies.tricyclist_report.write_report`: ``results.json``, ``table.md``,
+``rmse.png``, ``nees.png``) and prints the table (``--json``: the JSON report).
+Exit status 1 when every run failed or the results could not be written.
+
+``--resume OUT`` continues an interrupted study with its saved settings (see
+:mod:`gmfloc.cli.common`); only ``--workers``, ``--scheduler``, ``--json`` and
+``--no-progress`` may be given with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from gmfloc.cli.common import (
+    CHECKPOINT_DIR,
+    PROG,
+    UsageError,
+    check_out_dir,
+    command_line,
+    discard,
+    explicit_options,
+    filter_options_from_cli,
+    finish_study,
+    interrupted,
+    manifest_file,
+    new_dirs,
+    nonneg_int,
+    option_out_conflicts,
+    print_error,
+    refuse_conflicts,
+    refuse_unfinished,
+    require_positive,
+    resume_manifest,
+    run_conflicts,
+    saved_command,
+    saved_fields,
+    split_names,
+)
+from gmfloc.errors import GmflocError
+
+__all__ = ["add_tricyclist_arguments", "run_tricyclist"]
+
+_ME = f"{PROG} tricyclist"
+
+
+def add_tricyclist_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``tricyclist`` options."""
+    from gmfloc.studies.tricyclist import DEFAULT_FILTERS
+
+    p.add_argument(
+        "--filters",
+        default=",".join(DEFAULT_FILTERS),
+        help="comma-separated filter names (default: %(default)s)",
+    )
+    p.add_argument("--particles", type=int, default=7000,
+                   help="particles / components N (default: %(default)s)")
+    p.add_argument("--runs", type=int, default=100,
+                   help="Monte Carlo runs M (default: %(default)s)")
+    p.add_argument("--seed", type=nonneg_int, default=42,
+                   help="master seed; run i uses SeedSequence(seed).spawn(M)[i] "
+                        "(default: %(default)s)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: the CPU count; 1: in-process)")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="Dask scheduler address, e.g. tcp://host:8786 (needs gmfloc[dask])")
+    p.add_argument("--out", default="results/tricyclist",
+                   help="output directory for results.json, table.md, rmse.png, nees.png; "
+                        "finished runs are checkpointed in OUT/.runs/ until the results are "
+                        "written (default: %(default)s)")
+    p.add_argument("--resume", metavar="DIR", default=None,
+                   help="continue the interrupted study whose checkpoints are in DIR/.runs/, "
+                        "with its saved settings, and write its results to DIR (only "
+                        "--workers, --scheduler, --json, --no-progress may be given too)")
+    p.add_argument("--json", action="store_true",
+                   help="print the JSON report to stdout instead of the table")
+    p.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
+                   help="filter option override, repeatable (VALUE parsed as JSON if it can "
+                        "be), e.g. --option gmf.mi_bound=project")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(_study_parser=p)
+
+
+def _resume_config(args: argparse.Namespace, argv: list[str]) -> tuple[Path, dict[str, Any], str]:
+    """``(out, config, command)`` of the study ``--resume`` continues."""
+    from gmfloc.studies.tricyclist import validate_setup
+
+    out, manifest = resume_manifest(args.resume, "tricyclist")
+    path = manifest_file(out, "tricyclist")
+    top = saved_fields(manifest, path, {"n_runs": int, "master_seed": int, "fingerprint": dict})
+    fp = saved_fields(top["fingerprint"], path,
+                      {"benchmark": str, "filters": list, "particles": int, "options": dict})
+    if fp["benchmark"] != "tricyclist":
+        raise UsageError(f"--resume: {path} holds a {fp['benchmark']} study, not a tricyclist one")
+    cfg = {"filters": fp["filters"], "particles": fp["particles"], "runs": top["n_runs"],
+           "seed": top["master_seed"], "options": fp["options"]}
+    given = explicit_options(args, argv)
+    conflicts = run_conflicts(args, given, cfg)
+    conflicts += option_out_conflicts(
+        args, given, cfg, out,
+        lambda opts: validate_setup(cfg["filters"], cfg["particles"], opts), (GmflocError,),
+    )
+    refuse_conflicts(out, conflicts)
+    return out, cfg, saved_command(manifest, argv)
+
+
+def _report_failures(failures: Sequence[dict[str, Any]]) -> None:
+    for f in failures:
+        seed = f["seed"]
+        print(
+            f"{PROG}: run {f['run']} failed (seed: SeedSequence({seed['entropy']}, "
+            f"spawn_key={tuple(seed['spawn_key'])})): {f['error']}",
+            file=sys.stderr,
+        )
+
+
+def run_tricyclist(args: argparse.Namespace, argv: list[str]) -> int:
+    """Run the study ``args`` asks for (or resume one); return the exit status."""
+    from gmfloc.studies.montecarlo import completed_runs, default_workers
+    from gmfloc.studies.tricyclist import (
+        describe_runs,
+        format_table,
+        run_tricyclist_study,
+        validate_setup,
+    )
+    from gmfloc.studies.tricyclist_report import write_report
+
+    require_positive("workers", args.workers)
+    resume = args.resume is not None
+    if resume:
+        out, cfg, command = _resume_config(args, argv)
+    else:
+        require_positive("particles", args.particles)
+        require_positive("runs", args.runs)
+        cfg = {"filters": split_names(args.filters), "particles": args.particles,
+               "runs": args.runs, "seed": args.seed,
+               "options": filter_options_from_cli(args.option)}
+        out = Path(args.out)
+        command = command_line(argv)
+    check_out_dir(out)
+    try:
+        options = validate_setup(cfg["filters"], cfg["particles"], cfg["options"])
+    except GmflocError as exc:
+        raise UsageError(str(exc)) from None
+    if not resume:
+        refuse_unfinished(out, _ME, "tricyclist")
+    workers = args.workers if args.workers is not None else default_workers()
+    ckpt = out / CHECKPOINT_DIR
+    made = new_dirs(out)  # a new study removes what it made if it writes nothing
+    if resume and not args.no_progress:
+        print(f"{PROG}: resuming {out}: {len(completed_runs(ckpt))} of {cfg['runs']} runs "
+              f"done", file=sys.stderr)
+
+    try:
+        report = run_tricyclist_study(
+            cfg["filters"],
+            n_particles=cfg["particles"],
+            n_runs=cfg["runs"],
+            seed=cfg["seed"],
+            workers=workers,
+            scheduler=args.scheduler,
+            options=options,
+            progress=not args.no_progress,
+            checkpoint_dir=ckpt,
+            checkpoint_meta={"command": command},
+        )
+    except GmflocError as exc:
+        if not resume:
+            discard(ckpt, made)
+        study = getattr(exc, "study", None)  # every run failed: the study holds why
+        if study is None:  # bad input found by the harness (e.g. the scheduler)
+            raise UsageError(str(exc)) from None
+        _report_failures(study.failures)
+        print_error(f"all {cfg['runs']} runs failed; nothing written")
+        return 1
+    except KeyboardInterrupt:
+        return interrupted(ckpt, out, _ME, None if resume else made)
+
+    report["config"]["command"] = command
+    _report_failures(report["failed_runs"])
+    table = format_table(report)
+    return finish_study(
+        args, out, ckpt, _ME, lambda: write_report(out, report, table, command),
+        report, table, lambda: describe_runs(report) + f"; written to {out}",
+    )

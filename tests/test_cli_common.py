@@ -1,0 +1,77 @@
+"""The CLI package's shape (who imports whom, no private names across modules, size) and
+its one ``--option`` parser."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+import gmfloc.cli
+from gmfloc.cli.common import UsageError, filter_options_from_cli
+
+CLI = Path(gmfloc.cli.__file__).parent
+
+#: the cli modules each cli module may import (nothing else of gmfloc.cli)
+ALLOWED = {
+    "__init__": set(),
+    "common": set(),
+    "radio_inputs": {"common"},
+    "bench": {"common"},
+    "tricyclist": {"common"},
+    "radio": {"common", "radio_inputs"},
+    "main": {"common", "tricyclist", "radio", "bench"},
+}
+
+
+def _imports(path: Path) -> list[tuple[str, list[str]]]:
+    """``(module, imported names)`` of every ``from gmfloc… import`` / ``import gmfloc…``."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("gmfloc"):
+            out.append((node.module, [a.name for a in node.names]))
+        elif isinstance(node, ast.Import):
+            out += [(a.name, []) for a in node.names if a.name.startswith("gmfloc")]
+    return out
+
+
+def test_the_cli_modules_form_a_tree_and_share_only_public_names():
+    modules = {p.stem for p in CLI.glob("*.py")}
+    assert modules == set(ALLOWED), "a new cli module: add it to ALLOWED"
+    for path in sorted(CLI.glob("*.py")):
+        used = set()
+        for module, names in _imports(path):
+            private = [n for n in names if n.startswith("_") and not n.startswith("__")]
+            assert not private, f"{path.name} imports private {private} from {module}"
+            if module == "gmfloc.cli":
+                used |= set(names)  # "from gmfloc.cli import radio"
+            elif module.startswith("gmfloc.cli."):
+                used.add(module.split(".")[2])
+        assert used <= ALLOWED[path.stem], f"{path.name} imports {used - ALLOWED[path.stem]}"
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):  # no "module._x" reach into another cli module
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+                assert not (node.value.id in ALLOWED and node.attr.startswith("_")), (
+                    f"{path.name}: {node.value.id}.{node.attr}")
+        n_lines = len(path.read_text(encoding="utf-8").splitlines())
+        assert n_lines <= 620, f"{path.name}: {n_lines} lines"
+
+
+def test_filter_options_from_cli():
+    f = filter_options_from_cli
+    assert f([]) == {}
+    assert f(["gmf.mi_bound=project", "pf.ess_threshold=0.5", "gmf.x=null", "gmf.y=[1, 2]"]) == {
+        "gmf": {"mi_bound": "project", "x": None, "y": [1, 2]}, "pf": {"ess_threshold": 0.5}}
+    assert f(["gmf.a=1", "gmf.a=2", " pf . b = true"]) == {"gmf": {"a": 2}, "pf": {"b": True}}
+    for bad in ("gmf", "gmf.=1", ".a=1", "a=1"):
+        with pytest.raises(UsageError, match=r"expected FILTER.KEY=VALUE, got '"):
+            f([bad])
+    # one filter: KEY=VALUE is for it, FILTER.KEY=VALUE must name it
+    assert f([], default_filter="gmf") == {"gmf": {}}
+    assert f(["mi_bound=project", "gmf.branches=split"], default_filter="gmf") == {
+        "gmf": {"mi_bound": "project", "branches": "split"}}
+    with pytest.raises(UsageError, match=r"^--option: 'pf.a=1' is for filter 'pf', not 'gmf'$"):
+        f(["pf.a=1"], default_filter="gmf")
+    with pytest.raises(UsageError, match=r"^--option: expected FILTER.KEY=VALUE, got 'gmf.oops'$"):
+        f(["oops"], default_filter="gmf")
