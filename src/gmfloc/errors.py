@@ -21,6 +21,11 @@ class ShapeError(GmflocError):
     """An array has the wrong shape."""
 
 
+class OptionError(GmflocError):
+    """A filter option is unknown, has a bad value, or an option spec is malformed
+    (raised by :mod:`gmfloc.filters.registry`; the message names the option)."""
+
+
 def check_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
     """``value`` as a float array of exactly ``shape`` with finite entries, or a
     :class:`ShapeError` naming ``name`` and what was expected."""

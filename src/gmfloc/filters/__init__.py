@@ -10,22 +10,34 @@ name       filter                                      module
 ``ekf``    extended Kalman filter                       :mod:`.ekf`
 ``ukf``    unscented Kalman filter                      :mod:`.ukf`
 =========  ==========================================  ==================
+
+Registry, option declarations and ``FILTER.KEY=VALUE`` parsing:
+:mod:`.registry`; the run loop (:func:`run_filter`, :func:`filter_step`): :mod:`.run`.
 """
 
-from gmfloc.filters.base import (
+from gmfloc.filters.base import Filter, Mixture, SingleGaussian
+from gmfloc.filters.ekf import EKF, EKFOptions
+from gmfloc.filters.gmf import GMF, GMFOptions
+from gmfloc.filters.pf import PF, PFOptions
+from gmfloc.filters.pgm import PGMDS, PGMDU, PGMDSOptions, PGMDUOptions, PGMOptions
+from gmfloc.filters.registry import (
     FILTERS,
-    Filter,
-    Mixture,
+    FilterOptions,
+    Range,
     available_filters,
     filter_options,
+    is_deterministic,
     make_filter,
+    option,
+    options_table,
+    options_type,
+    parse_option,
+    parse_options,
     register,
+    validate_options,
 )
-from gmfloc.filters.ekf import EKF
-from gmfloc.filters.gmf import GMF
-from gmfloc.filters.pf import PF
-from gmfloc.filters.pgm import PGMDS, PGMDU
-from gmfloc.filters.ukf import UKF
+from gmfloc.filters.run import FilterRun, StepResult, filter_step, run_filter
+from gmfloc.filters.ukf import UKF, UKFOptions
 
 __all__ = [
     "EKF",
@@ -35,10 +47,31 @@ __all__ = [
     "PGMDS",
     "PGMDU",
     "UKF",
+    "EKFOptions",
     "Filter",
+    "FilterOptions",
+    "FilterRun",
+    "GMFOptions",
     "Mixture",
+    "PFOptions",
+    "PGMDSOptions",
+    "PGMDUOptions",
+    "PGMOptions",
+    "Range",
+    "SingleGaussian",
+    "StepResult",
+    "UKFOptions",
     "available_filters",
     "filter_options",
+    "filter_step",
+    "is_deterministic",
     "make_filter",
+    "option",
+    "options_table",
+    "options_type",
+    "parse_option",
+    "parse_options",
     "register",
+    "run_filter",
+    "validate_options",
 ]

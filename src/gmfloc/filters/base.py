@@ -1,4 +1,4 @@
-"""What every filter shares: the belief type, the interface, input checks, the registry.
+"""What every filter shares: the belief type, the interface, input checks.
 
 Every filter is used the same way::
 
@@ -13,17 +13,16 @@ Every filter is used the same way::
 ``covs=None`` for the point masses of a particle filter) for plotting and
 inspection, and ``filt.n_components`` the number of mixture components in use.
 
-A filter class registers itself under its name with :func:`register`;
-:func:`make_filter` checks the option names against the class signature, so an
-unknown option is a ``ValueError`` naming it and the valid ones.
+A filter class registers itself under its name with
+:func:`gmfloc.filters.registry.register`; its options are the fields of its
+``Options`` declaration (a :class:`~gmfloc.filters.registry.FilterOptions`
+dataclass), given as keywords and kept, checked, in ``filt.options``.
 """
 
 from __future__ import annotations
 
-import inspect
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,16 +31,26 @@ from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError, che
 from gmfloc.models.protocol import Model
 from gmfloc.numerics.gaussian import mixture_moments, sqrt_psd
 
+if TYPE_CHECKING:
+    from gmfloc.filters.registry import FilterOptions
+
 __all__ = [
-    "FILTERS",
     "Filter",
     "Mixture",
     "SingleGaussian",
-    "available_filters",
-    "check_choice",
-    "make_filter",
-    "register",
+    "uniform_log_w",
 ]
+
+#: names that moved to :mod:`gmfloc.filters.registry`, still found here for old imports
+_MOVED = ("FILTERS", "available_filters", "filter_options", "make_filter", "register")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _MOVED:
+        from gmfloc.filters import registry
+
+        return getattr(registry, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -64,6 +73,11 @@ class Mixture:
     def __len__(self) -> int:
         return int(self.means.shape[0])
 
+    def copy(self) -> Mixture:
+        """A copy that owns its arrays (a snapshot the filter's later steps cannot change)."""
+        return Mixture(self.log_w.copy(), self.means.copy(),
+                       None if self.covs is None else self.covs.copy())
+
     def moments(self) -> tuple[NDArray, NDArray]:
         """Mean and covariance of the mixture
         (:func:`~gmfloc.numerics.gaussian.mixture_moments`)."""
@@ -75,37 +89,31 @@ def uniform_log_w(N: int) -> NDArray:
     return np.full(N, -np.log(N))
 
 
-def check_choice(name: str, value: Any, allowed: tuple[Any, ...]) -> Any:
-    """Return ``value`` if it is one of ``allowed``, else raise naming the option."""
-    if value not in allowed:
-        raise GmflocError(f"{name}: expected one of {allowed!r}, got {value!r}")
-    return value
-
-
-def check_fraction(name: str, value: Any) -> float:
-    """A float in ``(0, 1]``."""
-    v = float(value)
-    if not (0.0 < v <= 1.0):
-        raise GmflocError(f"{name}: expected a number in (0, 1], got {value!r}")
-    return v
-
-
 class Filter:
     """Base class of all filters: validation and the shared interface.
 
     Subclasses implement ``_initialize(mean, cov, L)``, ``_predict(k)``,
-    ``_update(k, z, context)`` and the ``belief`` property.
+    ``_update(k, z, context)`` and the ``belief`` property, and declare their options
+    as ``Options``. ``options`` are keywords of that declaration (an unknown one or a
+    bad value is an :class:`~gmfloc.errors.OptionError`), kept in ``self.options``.
+
+    A deterministic filter (``stochastic = False``: EKF, UKF) accepts any positive
+    integer ``n_particles`` and any ``rng`` (generator, int seed or ``None``) and
+    ignores them: ``N = 1`` and ``rng`` is ``None``.
     """
 
     name: ClassVar[str] = ""
     #: False for deterministic filters (EKF, UKF), which need no generator
     stochastic: ClassVar[bool] = True
+    #: the option declaration (set by ``register``)
+    Options: ClassVar[type[FilterOptions]]
 
     def __init__(
         self,
         model: Model,
         n_particles: int = 1000,
         rng: np.random.Generator | int | None = None,
+        **options: Any,
     ) -> None:
         for attr in ("n", "q", "m", "f", "h"):
             if not hasattr(model, attr):
@@ -115,17 +123,21 @@ class Filter:
         if n_particles < 1 or (self.stochastic and n_particles < 2):
             raise GmflocError(f"n_particles: expected an integer >= 2, got {n_particles}")
         self.model = model
-        self.N = int(n_particles)
-        if isinstance(rng, np.random.Generator):
-            self.rng = rng
-        elif isinstance(rng, int | np.integer) and not isinstance(rng, bool):
-            self.rng = np.random.default_rng(int(rng))
-        elif rng is None and not self.stochastic:
-            self.rng = np.random.default_rng(0)  # never drawn from
-        else:
+        self.N = int(n_particles) if self.stochastic else 1
+        self.rng: np.random.Generator | None
+        seed = isinstance(rng, int | np.integer) and not isinstance(rng, bool)
+        if not (isinstance(rng, np.random.Generator) or seed or (
+                rng is None and not self.stochastic)):
             raise GmflocError(
                 f"rng: expected a numpy.random.Generator or an int seed, got {rng!r}"
             )
+        if not self.stochastic:
+            self.rng = None  # never drawn from
+        elif isinstance(rng, np.random.Generator):
+            self.rng = rng
+        else:
+            self.rng = np.random.default_rng(int(rng))  # type: ignore[arg-type]
+        self.options = type(self).Options.from_mapping(options)
         self._ready = False
         self.k: int | None = None
 
@@ -232,7 +244,7 @@ class Filter:
             diag = np.diag(G).copy() if np.count_nonzero(G - np.diag(np.diag(G))) == 0 else None
             cache = self._noise_cache = (Q.copy(), G, diag)
         _, G, diag = cache
-        eps = self.rng.standard_normal((N, G.shape[1]))
+        eps = self.rng.standard_normal((N, G.shape[1]))  # type: ignore[union-attr]
         if diag is None or G.shape[0] != G.shape[1]:
             return eps @ G.T
         for j in range(diag.shape[0]):
@@ -261,66 +273,3 @@ class SingleGaussian(Filter):
 
     def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
         self._x, self._P = mean[None].copy(), cov[None].copy()
-
-
-FILTERS: dict[str, type[Filter]] = {}
-
-F = TypeVar("F", bound=type[Filter])
-
-
-def register(name: str) -> Callable[[F], F]:
-    """Class decorator: make a filter available to :func:`make_filter` under ``name``."""
-
-    def deco(cls: F) -> F:
-        cls.name = name
-        FILTERS[name] = cls
-        return cls
-
-    return deco
-
-
-def available_filters() -> list[str]:
-    """Names accepted by :func:`make_filter`."""
-    return sorted(FILTERS)
-
-
-def filter_options(name: str) -> dict[str, Any]:
-    """The options of filter ``name`` with their defaults."""
-    cls = _lookup(name)
-    sig = inspect.signature(cls.__init__)
-    return {
-        p.name: p.default
-        for p in sig.parameters.values()
-        if p.kind is p.KEYWORD_ONLY
-    }
-
-
-def _lookup(name: str) -> type[Filter]:
-    try:
-        return FILTERS[name]
-    except KeyError:
-        raise GmflocError(
-            f"name: unknown filter {name!r}; expected one of {available_filters()}"
-        ) from None
-
-
-def make_filter(
-    name: str,
-    model: Model,
-    n_particles: int = 1000,
-    rng: np.random.Generator | int | None = None,
-    **options: Any,
-) -> Filter:
-    """Build the filter registered as ``name`` (see :func:`available_filters`).
-
-    ``options`` are the filter's keyword options (see :func:`filter_options`);
-    an unknown one is a ``ValueError`` that lists the valid ones.
-    """
-    cls = _lookup(name)
-    valid = filter_options(name)
-    unknown = sorted(set(options) - set(valid))
-    if unknown:
-        raise GmflocError(
-            f"options: unknown option(s) {unknown} for filter {name!r}; valid: {sorted(valid)}"
-        )
-    return cls(model, n_particles=n_particles, rng=rng, **options)

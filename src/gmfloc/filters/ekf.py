@@ -1,4 +1,4 @@
-"""EKF — the extended Kalman filter (SPEC §1.4 baseline).
+"""EKF — the extended Kalman filter (a single-Gaussian baseline).
 
 One Gaussian ``N(x, P)``. Predict: ``x ← f(x, 0)``,
 ``P ← F P Fᵀ + Γ Q Γᵀ`` (the paper's eq. 7 for one component). Update: the
@@ -9,28 +9,29 @@ exact Kalman filter.
 
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
+
 from numpy.typing import NDArray
 
-from gmfloc.filters.base import SingleGaussian, register
-from gmfloc.models.protocol import Model
+from gmfloc.filters.base import SingleGaussian
+from gmfloc.filters.registry import FilterOptions, register
 from gmfloc.numerics.gaussian import propagate_cov
 from gmfloc.numerics.kalman import ekf_update
 
-__all__ = ["EKF"]
+__all__ = ["EKF", "EKFOptions"]
+
+
+@dataclass(frozen=True)
+class EKFOptions(FilterOptions):
+    """The EKF has no options."""
 
 
 @register("ekf")
 class EKF(SingleGaussian):
-    """Extended Kalman filter; ``n_particles`` and ``rng`` are accepted and unused."""
+    """Extended Kalman filter; no options. Deterministic: ``n_particles`` and ``rng``
+    are accepted and ignored (``N = 1``)."""
 
-    def __init__(
-        self,
-        model: Model,
-        n_particles: int = 1,
-        rng: np.random.Generator | int | None = None,
-    ) -> None:
-        super().__init__(model, n_particles, rng)
+    Options = EKFOptions
 
     def _predict(self, k: int) -> None:
         model, x, P = self.model, self._x, self._P

@@ -1,35 +1,34 @@
-"""GMF — the paper's Gaussian Mixture Filter (SPEC §1.1).
+"""GMF — the paper's Gaussian Mixture Filter.
 
 Every particle is a Gaussian component ``(w_i, x_i, P_i)``, ``i = 1 … N``, with
-bandwidth ``h = N^(−1/5)``:
+bandwidth ``h = N^(−1/5)`` (option ``bandwidth`` overrides it). The options are
+declared once, with their defaults and allowed values, in :class:`GMFOptions`;
+the steps below say which option switches what.
 
-1. **Initialisation** (eq. 4–5): ``x_i ~ N(μ0, P0)``, ``P_i = h² I``
-   (``init_cov="identity"``, the paper) or ``h² P0`` (``"prior"``), ``w_i = 1/N``.
+1. **Initialisation** (eq. 4–5): ``x_i ~ N(μ0, P0)``, ``P_i = h² I`` (the paper;
+   ``init_cov``: or ``h² P0``), ``w_i = 1/N``.
 2. **Time propagation** (eq. 6–7): ``x_i ← f(x_i, w_i)`` with a fresh
-   ``w_i ~ N(0, Q)`` (``mean_noise=True``, the paper's eq. 6; ``False``: the
-   classic Gaussian-sum ``f(x_i, 0)``), ``P_i ← F_i P_i F_iᵀ + Γ_i Q Γ_iᵀ``.
+   ``w_i ~ N(0, Q)`` (the paper's eq. 6; ``mean_noise`` off: the classic
+   Gaussian-sum ``f(x_i, 0)``), ``P_i ← F_i P_i F_iᵀ + Γ_i Q Γ_iᵀ``.
 3. **MI bounding** (eq. 8): ``P_bound = h² Ĉ``, ``Ĉ`` the weighted sample
    covariance of the propagated means; a component with ``P_i ≰ P_bound`` is
-   replaced by ``P_bound`` (``mi_bound="replace"``, the paper), projected
-   below it (``"project"``), or left alone (``"off"``).
+   replaced by ``P_bound`` (the paper), projected below it, or left alone
+   (``mi_bound``).
 4. **Measurement update** (eq. 9–13): per component, an EKF step in Joseph
    form; weight (eq. 11) ``log w_i += log p(z | x_i)`` with the model's full
-   likelihood at the predicted mean (``weight_cov="R"``: for a Gaussian model
-   ``log N(ν_i; 0, R)``, the paper's literal form) or ``log N(ν_i; 0, S_i)``
-   (``"S"``, the Gaussian-sum textbook form; for a model with several
-   likelihood branches, ``log Σ_b π_b N(ν_ib; 0, S_ib)`` with each branch's
-   innovation variance, SPEC §3.4).
-   ``branches="split"`` (beyond the paper, SPEC §3.4): every component forks
-   into one child per likelihood branch (the radio model's LOS and NLOS), each
-   updated with its own branch's ``ẑ_b, H_b`` and weighted by
-   ``π_b N(ν_ib; 0, S_ib)``; resampling then draws ``N`` from the ``2N``
-   children, whatever ``resample`` says.
-5. **Resampling** (eq. 14): after every step with a measurement
-   (``resample="always"``; ``"ess"``: only when ``N_eff < ess_threshold · N``;
-   ``None``: never — with ``mi_bound="off"`` this is a plain Gaussian-sum
-   filter), draw ancestors ``a_i`` by ``scheme``, sample
-   ``x_i ~ N(x_{a_i}, P_{a_i})``, reset every ``P_i`` to the scaled sample
-   covariance (eq. 8) of the new means and set ``w_i = 1/N``.
+   likelihood at the predicted mean (for a Gaussian model ``log N(ν_i; 0, R)``,
+   the paper's literal form) or ``log N(ν_i; 0, S_i)`` (``weight_cov``, the
+   Gaussian-sum textbook form; for a model with several likelihood branches,
+   ``log Σ_b π_b N(ν_ib; 0, S_ib)`` with each branch's innovation variance).
+   Beyond the paper, ``branches`` can split every component into one child per
+   likelihood branch (the radio model's LOS and NLOS), each updated with its own
+   branch's ``ẑ_b, H_b`` and weighted by ``π_b N(ν_ib; 0, S_ib)``; resampling
+   then draws ``N`` from the ``2N`` children, whatever ``resample`` says.
+5. **Resampling** (eq. 14): after every step with a measurement, only when
+   ``N_eff < τ · N`` (``ess_threshold``), or never (``resample``; never, with no
+   MI bound, is a plain Gaussian-sum filter), draw ancestors ``a_i`` by
+   ``scheme``, sample ``x_i ~ N(x_{a_i}, P_{a_i})``, reset every ``P_i`` to the
+   scaled sample covariance (eq. 8) of the new means and set ``w_i = 1/N``.
 
 Estimate: ``x̂ = Σ w_i x_i``, ``P̂ = Σ w_i (P_i + (x_i − x̂)(x_i − x̂)ᵀ)``.
 Number of mixtures: ``N``.
@@ -37,17 +36,14 @@ Number of mixtures: ``N``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any, Literal
+
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.filters.base import (
-    Filter,
-    Mixture,
-    check_choice,
-    check_fraction,
-    register,
-    uniform_log_w,
-)
+from gmfloc.filters.base import Filter, Mixture, uniform_log_w
+from gmfloc.filters.registry import FilterOptions, Range, Scheme, option, register
 from gmfloc.models.protocol import Model, measurement_terms
 from gmfloc.numerics.gaussian import (
     cholesky,
@@ -61,61 +57,65 @@ from gmfloc.numerics.gaussian import (
 )
 from gmfloc.numerics.kalman import ekf_update, innovation_covariance
 from gmfloc.numerics.resampling import (
-    SCHEMES,
     normalize_log_weights,
     normalize_with_ess,
     resample,
     resample_weights,
 )
 
-__all__ = ["GMF"]
+__all__ = ["GMF", "GMFOptions"]
 
 _MI = {"replace": mi_replace, "project": mi_project}
 
 
+@dataclass(frozen=True)
+class GMFOptions(FilterOptions):
+    """The GMF's options (the module docstring places them in the algorithm)."""
+
+    init_cov: Literal["identity", "prior"] = option(
+        "identity", "initial component covariance: h² I (eq. 5) or h² P0")
+    mean_noise: bool = option(
+        True, "propagate means with sampled noise, f(x_i, w_i) (eq. 6); False: f(x_i, 0)")
+    mi_bound: Literal["replace", "project", "off"] = option(
+        "replace", "a component above P_bound (eq. 8): replaced by it, projected below it, "
+        "or left alone")
+    weight_cov: Literal["R", "S"] = option(
+        "R", "weight (eq. 11) by the likelihood at the predicted mean (N(ν; 0, R)) or by "
+        "N(ν; 0, S_i)")
+    resample: Literal["always", "ess"] | None = option(
+        "always", "resample (eq. 14) after every measurement, when N_eff < τN, or never")
+    scheme: Scheme = option("systematic", "how resampling draws the ancestors")  # noqa: RUF009
+    ess_threshold: float = option(
+        0.5, "τ of resample=\"ess\"", within=Range(0.0, 1.0, lo_open=True))
+    bandwidth: float | None = option(
+        None, "the bandwidth h; None: N^(−1/5)", within=Range(0.0, lo_open=True))
+    branches: Literal["dominant", "split"] = option(
+        "dominant", "split: one child component per likelihood branch (LOS/NLOS) at "
+        "each update")
+
+
 @register("gmf")
 class GMF(Filter):
-    """The proposed Gaussian Mixture Filter (see the module docstring).
-
-    Options (keyword-only): ``init_cov`` ``"identity"`` | ``"prior"``;
-    ``mean_noise`` bool; ``mi_bound`` ``"replace"`` | ``"project"`` | ``"off"``;
-    ``weight_cov`` ``"R"`` | ``"S"``; ``resample`` ``"always"`` | ``"ess"`` |
-    ``None``; ``scheme`` a resampling scheme name; ``ess_threshold`` τ in (0, 1].
-    ``bandwidth`` overrides ``h = N^(−1/5)``; ``branches`` ``"dominant"`` |
-    ``"split"`` (see the module docstring).
+    """The proposed Gaussian Mixture Filter (see the module docstring); options:
+    :class:`GMFOptions`.
 
     After each step, ``last_mi_violations`` is the number of components whose
     covariance broke the MI bound in the last prediction.
     """
+
+    Options = GMFOptions
+    options: GMFOptions
 
     def __init__(
         self,
         model: Model,
         n_particles: int = 1000,
         rng: np.random.Generator | int | None = None,
-        *,
-        init_cov: str = "identity",
-        mean_noise: bool = True,
-        mi_bound: str = "replace",
-        weight_cov: str = "R",
-        resample: str | None = "always",
-        scheme: str = "systematic",
-        ess_threshold: float = 0.5,
-        bandwidth: float | None = None,
-        branches: str = "dominant",
+        **options: Any,
     ) -> None:
-        super().__init__(model, n_particles, rng)
-        self.init_cov = check_choice("init_cov", init_cov, ("identity", "prior"))
-        self.mean_noise = bool(check_choice("mean_noise", mean_noise, (True, False)))
-        self.mi_bound = check_choice("mi_bound", mi_bound, ("replace", "project", "off"))
-        self.weight_cov = check_choice("weight_cov", weight_cov, ("R", "S"))
-        self.resample = check_choice("resample", resample, ("always", "ess", None))
-        self.scheme = check_choice("scheme", scheme, tuple(SCHEMES))
-        self.ess_threshold = check_fraction("ess_threshold", ess_threshold)
-        self.branches = check_choice("branches", branches, ("dominant", "split"))
-        self.h = self.N ** (-0.2) if bandwidth is None else float(bandwidth)
-        if not self.h > 0:
-            raise ValueError(f"bandwidth: expected a positive number, got {bandwidth!r}")
+        super().__init__(model, n_particles, rng, **options)
+        bw = self.options.bandwidth
+        self.h = self.N ** (-0.2) if bw is None else bw
         self.last_mi_violations = 0
 
     @property
@@ -126,7 +126,7 @@ class GMF(Filter):
     def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
         n, N, h = self.model.n, self.N, self.h
         self._x = sample_gaussian(self.rng, mean, L, size=N)  # eq. (4)
-        base = np.eye(n) if self.init_cov == "identity" else cov
+        base = np.eye(n) if self.options.init_cov == "identity" else cov
         self._P = np.broadcast_to(h**2 * base, (N, n, n)).copy()  # eq. (5)
         self._log_w = uniform_log_w(N)
 
@@ -136,20 +136,20 @@ class GMF(Filter):
         G = model.Gamma(x, k)
         Q = model.Q(k)
         P = propagate_cov(F, P, G, Q)  # eq. (7)
-        w = self._noise(k, self.N) if self.mean_noise else None
+        w = self._noise(k, self.N) if self.options.mean_noise else None
         x = model.f(x, k, w)  # eq. (6)
-        if self.mi_bound != "off":
+        if self.options.mi_bound != "off":
             P_bound = scaled_sample_covariance(x, self.h, np.exp(self._log_w))  # eq. (8)
-            P, violated = _MI[self.mi_bound](P, P_bound)
+            P, violated = _MI[self.options.mi_bound](P, P_bound)
             self.last_mi_violations = int(violated.sum())
         self._x, self._P = x, P
 
     def _update(self, k: int, z: NDArray, context: object) -> None:
-        if self.branches == "split":
+        if self.options.branches == "split":
             self._update_split(k, z, context)
             return
         model, x, P = self.model, self._x, self._P
-        by_r = self.weight_cov == "R"
+        by_r = self.options.weight_cov == "R"
         # h, H and the likelihood terms from one evaluation where the model offers it
         terms = measurement_terms(model, x, k, context, z if by_r else None, branches=not by_r)
         R = model.R(k, z, context)
@@ -161,8 +161,9 @@ class GMF(Filter):
             log_lik = _log_likelihood_of_branches(model, z, P, terms.branches, R)
         self._log_w, W, n_eff = normalize_with_ess(self._log_w + log_lik)
         self._x, self._P = x_new, P_new
-        if self.resample == "always" or (
-            self.resample == "ess" and n_eff < self.ess_threshold * self.N
+        mode = self.options.resample
+        if mode == "always" or (
+            mode == "ess" and n_eff < self.options.ess_threshold * self.N
         ):
             self._resample(W)
 
@@ -189,9 +190,9 @@ class GMF(Filter):
         drawn ``c`` times is not recomputed ``c`` times).
         """
         if W is None:
-            a = resample(self.scheme, self._log_w, self.rng, self.N)
+            a = resample(self.options.scheme, self._log_w, self.rng, self.N)
         else:
-            a = resample_weights(self.scheme, W, self.rng, self.N)
+            a = resample_weights(self.options.scheme, W, self.rng, self.N)
         parents, inverse = _distinct(a)
         # np.take: fancy indexing of rows with 2–49 entries costs ~8× a take
         L = cholesky(np.take(self._P, parents, axis=0))

@@ -1,50 +1,43 @@
-"""PF — the SIR particle filter of Gordon, Salmond & Smith (1993) (SPEC §1.2).
+"""PF — the SIR particle filter of Gordon, Salmond & Smith (1993).
 
 ``x_j ~ N(μ0, P0)``; predict ``x_j ← f(x_j, w_j)``, ``w_j ~ N(0, Q)``;
 update ``log w_j += log p(z | x_j)`` (the model's full likelihood, the paper's
-eq. 2 approximation of eq. 1); resample by ``scheme`` when
-``N_eff = 1/Σ w² < ess_threshold · N`` (τ = 0.5 by default; the tricyclist
-reference code used 5000 of 7000, τ = 5/7). Estimate: the weighted mean and
-covariance of the particles.
+eq. 2 approximation of eq. 1); resample when ``N_eff = 1/Σ w² < τ · N`` (the
+tricyclist reference code used 5000 of 7000, τ = 5/7). Estimate: the weighted
+mean and covariance of the particles. Options: :class:`PFOptions`.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.filters.base import (
-    Filter,
-    Mixture,
-    check_choice,
-    check_fraction,
-    register,
-    uniform_log_w,
-)
-from gmfloc.models.protocol import Model
+from gmfloc.filters.base import Filter, Mixture, uniform_log_w
+from gmfloc.filters.registry import FilterOptions, Range, Scheme, option, register
 from gmfloc.numerics.gaussian import sample_gaussian
-from gmfloc.numerics.resampling import SCHEMES, normalize_with_ess, resample_weights
+from gmfloc.numerics.resampling import normalize_with_ess, resample_weights
 
-__all__ = ["PF"]
+__all__ = ["PF", "PFOptions"]
+
+
+@dataclass(frozen=True)
+class PFOptions(FilterOptions):
+    """The PF's options."""
+
+    ess_threshold: float = option(
+        0.5, "resample when N_eff < τN (τ = 1: after every measurement)",
+        within=Range(0.0, 1.0, lo_open=True))
+    scheme: Scheme = option("systematic", "how resampling draws the ancestors")  # noqa: RUF009
 
 
 @register("pf")
 class PF(Filter):
-    """SIR particle filter. Options: ``ess_threshold`` τ in (0, 1] (1 = resample
-    every step with a measurement), ``scheme`` a resampling scheme name."""
+    """SIR particle filter (see the module docstring); options: :class:`PFOptions`."""
 
-    def __init__(
-        self,
-        model: Model,
-        n_particles: int = 1000,
-        rng: np.random.Generator | int | None = None,
-        *,
-        ess_threshold: float = 0.5,
-        scheme: str = "systematic",
-    ) -> None:
-        super().__init__(model, n_particles, rng)
-        self.ess_threshold = check_fraction("ess_threshold", ess_threshold)
-        self.scheme = check_choice("scheme", scheme, tuple(SCHEMES))
+    Options = PFOptions
+    options: PFOptions
 
     @property
     def belief(self) -> Mixture:
@@ -61,7 +54,7 @@ class PF(Filter):
     def _update(self, k: int, z: NDArray, context: object) -> None:
         log_lik = self.model.log_likelihood(z, self._x, k, context)
         self._log_w, W, n_eff = normalize_with_ess(self._log_w + log_lik)
-        if n_eff < self.ess_threshold * self.N:
-            a = resample_weights(self.scheme, W, self.rng)
+        if n_eff < self.options.ess_threshold * self.N:
+            a = resample_weights(self.options.scheme, W, self.rng)
             self._x = np.take(self._x, a, axis=0)  # (fancy indexing costs ~8× on (N, n))
             self._log_w = uniform_log_w(self.N)

@@ -1,13 +1,15 @@
-"""PGM-DS and PGM-DU — particle Gaussian mixture filters with DBSCAN (SPEC §1.3).
+"""PGM-DS and PGM-DU — particle Gaussian mixture filters with DBSCAN.
 
 Particles as in the PF, with a Gaussian mixture built from them at every step
-that has a measurement (Kim et al., the paper's §II-B and Table I):
+that has a measurement (Kim et al., the paper's §II-B and Table I). The options
+are declared once in :class:`PGMDSOptions` and :class:`PGMDUOptions`; the steps
+below name the ones they use.
 
 1. predict the particles as in the PF;
-2. cluster them with DBSCAN (``eps``, ``min_pts``; ``dbscan_method="auto"``
-   uses the exact grid variant of :mod:`gmfloc.numerics.dbscan` on dense clouds and
-   scikit-learn's DBSCAN otherwise); noise points (label −1) take no part; no
-   cluster at all → one cluster of all particles;
+2. cluster them with DBSCAN (``eps``, ``min_pts``; ``dbscan_method`` picks the
+   exact grid variant of :mod:`gmfloc.numerics.dbscan` on dense clouds and
+   scikit-learn's DBSCAN otherwise, or forces one); noise points (label −1) take
+   no part; no cluster at all → one cluster of all particles;
 3. merge, repeatedly, the two clusters whose Mahalanobis distance between
    means under the average of their covariances (+1e-8 I) is smallest and
    below ``merge_threshold`` (default ``χ²⁻¹(0.05, n)``, compared with the
@@ -25,8 +27,8 @@ that has a measurement (Kim et al., the paper's §II-B and Table I):
      transform of ``(μ_c, Σ_c)`` (``alpha, beta, kappa``);
 
    then ``K = P_xz P_zz⁻¹``, ``μ_c += K (z − ẑ_c)``, ``Σ_c −= K P_zz Kᵀ`` and
-   ``π_c ∝ π_c N(z − ẑ_c; 0, R)`` (``weight_cov="R"``, the reference) or
-   ``N(z − ẑ_c; 0, P_zz)`` (``"S"``);
+   ``π_c ∝ π_c N(z − ẑ_c; 0, R)`` (the reference) or ``N(z − ẑ_c; 0, P_zz)``
+   (``weight_cov``);
 5. symmetrise and eigen-floor every ``Σ_c``, draw ``N`` new particles from
    ``Σ π_c N(μ_c, Σ_c)`` (components chosen by ``scheme``).
 
@@ -36,26 +38,23 @@ the mixture built at the last update (a single Gaussian, the prior, before the
 first); ``particles`` the current particle cloud. ``n_components`` is the
 number of clusters of the last update.
 
-``refine="kmeans"`` (off by default) also fits K-means with ``K = 1 … C−1``
-clusters (at most 8) and keeps the mixture with the highest likelihood of the
-particles, as the reference implementation tried.
+``refine="kmeans"`` also fits K-means with ``K = 1 … C−1`` clusters (at most 8)
+and keeps the mixture with the highest likelihood of the particles, as the
+reference implementation tried.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.special import chdtri
 from sklearn.cluster import KMeans
 
-from gmfloc.filters.base import (
-    Filter,
-    Mixture,
-    check_choice,
-    register,
-    uniform_log_w,
-)
-from gmfloc.filters.ukf import check_ut_params
+from gmfloc.filters.base import Filter, Mixture, uniform_log_w
+from gmfloc.filters.registry import FilterOptions, Range, Scheme, option, register
 from gmfloc.models.protocol import Model
 from gmfloc.numerics.dbscan import dbscan
 from gmfloc.numerics.gaussian import (
@@ -67,10 +66,62 @@ from gmfloc.numerics.gaussian import (
     symmetrize,
     weighted_mean_cov,
 )
-from gmfloc.numerics.kalman import gain_update, sigma_points, unscented_measurement
-from gmfloc.numerics.resampling import SCHEMES, normalize_log_weights, resample
+from gmfloc.numerics.kalman import (
+    check_ut_params,
+    gain_update,
+    sigma_points,
+    unscented_measurement,
+)
+from gmfloc.numerics.resampling import normalize_log_weights, resample
 
-__all__ = ["PGMDS", "PGMDU", "cluster_moments", "dbscan_clusters", "merge_clusters"]
+__all__ = [
+    "PGMDS",
+    "PGMDU",
+    "PGMDSOptions",
+    "PGMDUOptions",
+    "PGMOptions",
+    "cluster_moments",
+    "dbscan_clusters",
+    "merge_clusters",
+]
+
+
+@dataclass(frozen=True)
+class PGMOptions(FilterOptions):
+    """The options PGM-DS and PGM-DU share (eps, min_pts: the paper's tricyclist values)."""
+
+    eps: float = option(5.0, "DBSCAN neighbourhood radius", within=Range(0.0, lo_open=True))
+    min_pts: int = option(8, "DBSCAN minimum neighbours of a core point", within=Range(1))
+    merge_threshold: float | None = option(
+        None, "merge clusters closer than this Mahalanobis distance; None: χ²⁻¹(0.05, n)",
+        within=Range(0.0))
+    weight_cov: Literal["R", "S"] = option(
+        "R", "reweight components by N(z − ẑ_c; 0, R) or N(z − ẑ_c; 0, P_zz)")
+    refine: Literal["kmeans"] | None = option(
+        None, "also try K-means with fewer clusters, keep the likeliest mixture")
+    scheme: Scheme = option("systematic", "how the new particles' components are drawn")  # noqa: RUF009
+    dbscan_method: Literal["auto", "grid", "pairs", "sklearn"] = option(
+        "auto", "DBSCAN implementation (auto: grid on dense clouds, else scikit-learn)")
+
+
+@dataclass(frozen=True)
+class PGMDSOptions(PGMOptions):
+    """PGM-DS's options: the shared ones and the innovation form."""
+
+    innovation: Literal["reference", "consistent"] = option(
+        "reference", "predicted measurements h(x_j) + v_j (R counted twice) or h(x_j)")
+
+
+@dataclass(frozen=True)
+class PGMDUOptions(PGMOptions):
+    """PGM-DU's options: the shared ones and the UT parameters (the paper's values)."""
+
+    alpha: float = option(0.01, "UT spread α", allowed="a number > 0, finite")
+    beta: float = option(2.0, "UT prior-knowledge parameter β", allowed="a finite number")
+    kappa: float = option(0.0, "UT secondary scaling κ", allowed="a finite number")
+
+    def check(self) -> None:
+        check_ut_params(self.alpha, self.beta, self.kappa)
 
 
 def cluster_moments(y: NDArray, labels: NDArray, C: int) -> tuple[NDArray, NDArray, NDArray]:
@@ -154,36 +205,18 @@ def merge_clusters(
 class _PGM(Filter):
     """Common machinery of PGM-DS and PGM-DU (see the module docstring)."""
 
+    options: PGMOptions
+
     def __init__(
         self,
         model: Model,
-        n_particles: int,
-        rng: np.random.Generator | int | None,
-        eps: float,
-        min_pts: int,
-        merge_threshold: float | None,
-        weight_cov: str,
-        refine: str | None,
-        scheme: str,
-        dbscan_method: str,
+        n_particles: int = 1000,
+        rng: np.random.Generator | int | None = None,
+        **options: Any,
     ) -> None:
-        super().__init__(model, n_particles, rng)
-        if not (float(eps) > 0):
-            raise ValueError(f"eps: expected a positive number, got {eps!r}")
-        if isinstance(min_pts, bool) or not isinstance(min_pts, int | np.integer) or min_pts < 1:
-            raise ValueError(f"min_pts: expected a positive integer, got {min_pts!r}")
-        self.eps = float(eps)
-        self.min_pts = int(min_pts)
-        if merge_threshold is None:
-            merge_threshold = float(chdtri(model.n, 0.95))  # χ²⁻¹(0.05, n)
-        if not float(merge_threshold) >= 0:
-            raise ValueError(f"merge_threshold: expected a number >= 0, got {merge_threshold!r}")
-        self.merge_threshold = float(merge_threshold)
-        self.weight_cov = check_choice("weight_cov", weight_cov, ("R", "S"))
-        self.refine = check_choice("refine", refine, (None, "kmeans"))
-        self.scheme = check_choice("scheme", scheme, tuple(SCHEMES))
-        self.dbscan_method = check_choice("dbscan_method", dbscan_method,
-                                          ("auto", "grid", "pairs", "sklearn"))
+        super().__init__(model, n_particles, rng, **options)
+        mt = self.options.merge_threshold
+        self.merge_threshold = float(chdtri(model.n, 0.95)) if mt is None else mt  # χ²⁻¹(0.05, n)
 
     # --- belief ------------------------------------------------------------------
     @property
@@ -224,18 +257,19 @@ class _PGM(Filter):
         zhat, Pxz, Pzz, Sigma = self._measurement_moments(k, z, context, x, labels, C, mu, Sigma, R)
         nu = self.model.residual(z, zhat)
         mu, Sigma = gain_update(mu, Sigma, nu, Pxz, Pzz)
-        S_w = R if self.weight_cov == "R" else Pzz
+        S_w = R if self.options.weight_cov == "R" else Pzz
         log_pi = normalize_log_weights(log_pi + log_gaussian(nu, S_w))
         Sigma = floor_eigenvalues(Sigma, rel=1e-9, abs_floor=1e-12)
-        comp = resample(self.scheme, log_pi, self.rng, self.N)
+        comp = resample(self.options.scheme, log_pi, self.rng, self.N)
         self._x = sample_gaussian(self.rng, mu[comp], cholesky(Sigma)[comp])
         self._mix = Mixture(log_pi, mu, Sigma)
         self._fresh = True
 
     def _clusters(self, x: NDArray) -> tuple[NDArray, int]:
-        labels, C = dbscan_clusters(x, self.eps, self.min_pts, self.dbscan_method)
+        o = self.options
+        labels, C = dbscan_clusters(x, o.eps, o.min_pts, o.dbscan_method)
         labels, C = merge_clusters(x, labels, C, self.merge_threshold)
-        if self.refine == "kmeans" and C > 1:
+        if o.refine == "kmeans" and C > 1:
             labels, C = self._kmeans_refine(x, labels, C)
         return labels, C
 
@@ -266,37 +300,16 @@ class _PGM(Filter):
 
 @register("pgm-ds")
 class PGMDS(_PGM):
-    """PGM filter with DBSCAN and sample (particle) statistics for the update.
+    """PGM filter with DBSCAN and sample (particle) statistics for the update;
+    options: :class:`PGMDSOptions`."""
 
-    Options: ``eps`` (default 5.0), ``min_pts`` (8), ``merge_threshold``
-    (``χ²⁻¹(0.05, n)``), ``weight_cov`` ``"R"`` | ``"S"``, ``refine``
-    ``None`` | ``"kmeans"``, ``scheme``, ``innovation`` ``"reference"`` |
-    ``"consistent"``. Defaults for eps/min_pts are the paper's tricyclist values.
-    """
-
-    def __init__(
-        self,
-        model: Model,
-        n_particles: int = 1000,
-        rng: np.random.Generator | int | None = None,
-        *,
-        eps: float = 5.0,
-        min_pts: int = 8,
-        merge_threshold: float | None = None,
-        weight_cov: str = "R",
-        refine: str | None = None,
-        scheme: str = "systematic",
-        dbscan_method: str = "auto",
-        innovation: str = "reference",
-    ) -> None:
-        super().__init__(model, n_particles, rng, eps, min_pts, merge_threshold, weight_cov,
-                         refine, scheme, dbscan_method)
-        self.innovation = check_choice("innovation", innovation, ("reference", "consistent"))
+    Options = PGMDSOptions
+    options: PGMDSOptions
 
     def _measurement_moments(self, k, z, context, x, labels, C, mu, Sigma, R):
         model, n = self.model, self.model.n
         zeta = model.h(x, k, context)
-        if self.innovation == "reference":
+        if self.options.innovation == "reference":
             zeta = zeta + sample_gaussian(self.rng, np.zeros(R.shape[0]), cholesky(R), x.shape[0])
         ref = model.h(mu, k, context)  # angles are averaged relative to h(μ_c)
         dz = model.residual(zeta, ref[np.maximum(labels, 0)])
@@ -309,38 +322,16 @@ class PGMDS(_PGM):
 
 @register("pgm-du")
 class PGMDU(_PGM):
-    """PGM filter with DBSCAN and the unscented transform for the update.
+    """PGM filter with DBSCAN and the unscented transform for the update;
+    options: :class:`PGMDUOptions`."""
 
-    Options as :class:`PGMDS` (without ``innovation``) plus the UT
-    parameters ``alpha`` (0.01), ``beta`` (2), ``kappa`` (0), the paper's
-    tricyclist values.
-    """
-
-    def __init__(
-        self,
-        model: Model,
-        n_particles: int = 1000,
-        rng: np.random.Generator | int | None = None,
-        *,
-        eps: float = 5.0,
-        min_pts: int = 8,
-        merge_threshold: float | None = None,
-        weight_cov: str = "R",
-        refine: str | None = None,
-        scheme: str = "systematic",
-        dbscan_method: str = "auto",
-        alpha: float = 0.01,
-        beta: float = 2.0,
-        kappa: float = 0.0,
-    ) -> None:
-        super().__init__(model, n_particles, rng, eps, min_pts, merge_threshold, weight_cov,
-                         refine, scheme, dbscan_method)
-        self.alpha, self.beta, self.kappa = check_ut_params(alpha, beta, kappa)
+    Options = PGMDUOptions
+    options: PGMDUOptions
 
     def _measurement_moments(self, k, z, context, x, labels, C, mu, Sigma, R):
-        n = self.model.n
+        n, o = self.model.n, self.options
         Sigma = floor_eigenvalues(Sigma, rel=1e-9, abs_floor=1e-12)
-        X, Wm, Wc = sigma_points(mu, Sigma, self.alpha, self.beta, self.kappa)
+        X, Wm, Wc = sigma_points(mu, Sigma, o.alpha, o.beta, o.kappa)
         Z = self.model.h(X.reshape(-1, n), k, context).reshape(C, X.shape[1], -1)
         zhat, Pxz, Pzz = unscented_measurement(X, Z, Wm, Wc, R, self.model.residual)
         return zhat, Pxz, Pzz, Sigma

@@ -1,4 +1,4 @@
-"""UKF — the unscented Kalman filter (SPEC §1.4 baseline).
+"""UKF — the unscented Kalman filter (a single-Gaussian baseline).
 
 One Gaussian ``N(x, P)``. Predict: sigma points of the *augmented* state
 ``[x; w] ~ N([x; 0], blkdiag(P, Q))`` (dimension ``n + q``) pushed through
@@ -8,49 +8,53 @@ of ``N(x, P)`` through ``h``, ``P_zz = Σ Wc δz δzᵀ + R``,
 ``K = P_xz P_zz⁻¹`` (:mod:`gmfloc.numerics.kalman`). On a linear-Gaussian model this is
 the exact Kalman filter.
 
-Options ``alpha, beta, kappa`` (scaled UT); the defaults ``α = 1, β = 2, κ = 0``
-give positive, well-conditioned weights (``W0m = 0``).
+Options (:class:`UKFOptions`): the scaled-UT parameters; the defaults
+``α = 1, β = 2, κ = 0`` give positive, well-conditioned weights (``W0m = 0``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.filters.base import SingleGaussian, register
-from gmfloc.models.protocol import Model
-from gmfloc.numerics.kalman import gain_update, sigma_points, unscented_measurement
+from gmfloc.filters.base import SingleGaussian
+from gmfloc.filters.registry import FilterOptions, option, register
+from gmfloc.numerics.kalman import (
+    check_ut_params,
+    gain_update,
+    sigma_points,
+    unscented_measurement,
+)
 
-__all__ = ["UKF", "check_ut_params"]
+__all__ = ["UKF", "UKFOptions"]
 
 
-def check_ut_params(alpha: float, beta: float, kappa: float) -> tuple[float, float, float]:
-    """Validate unscented-transform parameters (``α > 0``, finite ``β, κ``)."""
-    a, b, c = float(alpha), float(beta), float(kappa)
-    if not (a > 0 and np.isfinite(a)):
-        raise ValueError(f"alpha: expected a positive number, got {alpha!r}")
-    for name, v in (("beta", b), ("kappa", c)):
-        if not np.isfinite(v):
-            raise ValueError(f"{name}: expected a finite number, got {v!r}")
-    return a, b, c
+@dataclass(frozen=True)
+class UKFOptions(FilterOptions):
+    """The UKF's options: the scaled unscented transform's α, β, κ."""
+
+    alpha: float = option(1.0, "UT spread α", allowed="a number > 0, finite")
+    beta: float = option(2.0, "UT prior-knowledge parameter β", allowed="a finite number")
+    kappa: float = option(0.0, "UT secondary scaling κ", allowed="a finite number")
+
+    def check(self) -> None:
+        check_ut_params(self.alpha, self.beta, self.kappa)
 
 
 @register("ukf")
 class UKF(SingleGaussian):
-    """Unscented Kalman filter; ``n_particles`` and ``rng`` are accepted and unused."""
+    """Unscented Kalman filter; options: :class:`UKFOptions`. Deterministic:
+    ``n_particles`` and ``rng`` are accepted and ignored (``N = 1``)."""
 
-    def __init__(
-        self,
-        model: Model,
-        n_particles: int = 1,
-        rng: np.random.Generator | int | None = None,
-        *,
-        alpha: float = 1.0,
-        beta: float = 2.0,
-        kappa: float = 0.0,
-    ) -> None:
-        super().__init__(model, n_particles, rng)
-        self.alpha, self.beta, self.kappa = check_ut_params(alpha, beta, kappa)
+    Options = UKFOptions
+    options: UKFOptions
+
+    @property
+    def _ut(self) -> tuple[float, float, float]:
+        o = self.options
+        return o.alpha, o.beta, o.kappa
 
     def _predict(self, k: int) -> None:
         model = self.model
@@ -60,7 +64,7 @@ class UKF(SingleGaussian):
         aug_cov = np.zeros((1, n + q, n + q))
         aug_cov[0, :n, :n] = self._P[0]
         aug_cov[0, n:, n:] = Q
-        X, Wm, Wc = sigma_points(aug_mean, aug_cov, self.alpha, self.beta, self.kappa)
+        X, Wm, Wc = sigma_points(aug_mean, aug_cov, *self._ut)
         Y = model.f(X[0, :, :n], k, X[0, :, n:])  # (2(n+q)+1, n)
         mean = Wm @ Y
         d = Y - mean
@@ -70,7 +74,7 @@ class UKF(SingleGaussian):
 
     def _update(self, k: int, z: NDArray, context: object) -> None:
         model = self.model
-        X, Wm, Wc = sigma_points(self._x, self._P, self.alpha, self.beta, self.kappa)
+        X, Wm, Wc = sigma_points(self._x, self._P, *self._ut)
         Z = model.h(X[0], k, context)[None]
         zhat, Pxz, Pzz = unscented_measurement(
             X, Z, Wm, Wc, model.R(k, z, context), model.residual

@@ -26,10 +26,12 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from gmfloc.errors import GmflocError
 from gmfloc.numerics import kernels
 from gmfloc.numerics.gaussian import cholesky, congruence, mT, symmetrize
 
 __all__ = [
+    "check_ut_params",
     "ekf_update",
     "gain_update",
     "innovation_covariance",
@@ -147,6 +149,18 @@ def gain_update(
     mu_new = mu + (K @ nu[..., None])[..., 0]
     Sigma_new = symmetrize(Sigma - congruence(K, Pzz, symmetric=False))
     return mu_new, Sigma_new
+
+
+def check_ut_params(alpha: float, beta: float, kappa: float) -> tuple[float, float, float]:
+    """Validated unscented-transform parameters as floats: ``α > 0`` finite, ``β, κ``
+    finite; otherwise a :class:`~gmfloc.errors.GmflocError` naming the parameter."""
+    a, b, c = float(alpha), float(beta), float(kappa)
+    if not (a > 0 and np.isfinite(a)):
+        raise GmflocError(f"alpha: expected a positive finite number, got {alpha!r}")
+    for name, v in (("beta", b), ("kappa", c)):
+        if not np.isfinite(v):
+            raise GmflocError(f"{name}: expected a finite number, got {v!r}")
+    return a, b, c
 
 
 def sigma_points(

@@ -1,9 +1,10 @@
 """What every Monte Carlo benchmark shares: options, validation, seeds, tables.
 
 - :func:`resolve_options` — a benchmark's per-filter defaults updated by the
-  user's overrides, every name checked against the filter registry;
-- :func:`validate_setup` — builds each filter once on the benchmark's model, so
-  a bad option value fails before any run starts;
+  user's overrides, every name and value checked by the filter registry
+  (:func:`gmfloc.filters.validate_options`);
+- :func:`validate_setup` — also builds each filter once on the benchmark's model,
+  so that anything wrong fails before any run starts;
 - :func:`data_seed` / :func:`filter_seed` — the child seeds of one run: the data
   get ``spawn_key + (0,)``, filter ``name`` gets ``spawn_key + (1, crc32(name))``,
   so a filter's draws do not depend on which other filters run;
@@ -18,9 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from gmfloc.errors import GmflocError
+from gmfloc.errors import GmflocError, OptionError
 from gmfloc.files import finite_or_none, floats
-from gmfloc.filters.base import FILTERS, available_filters, filter_options, make_filter
+from gmfloc.filters.registry import (
+    available_filters,
+    is_deterministic,
+    make_filter,
+    validate_options,
+)
 from gmfloc.models.protocol import Model
 
 __all__ = [
@@ -50,7 +56,8 @@ def resolve_options(
     """The options each filter runs with: ``defaults`` updated by ``overrides``.
 
     Raises :class:`GmflocError` for an unknown filter, an override for a filter
-    not in ``filters``, or an option the filter does not have.
+    not in ``filters``, or an option the filter does not have or a bad value
+    (:func:`gmfloc.filters.validate_options`). The values are returned as given.
     """
     filters = list(filters)
     known = available_filters()
@@ -66,12 +73,10 @@ def resolve_options(
     out: dict[str, dict[str, Any]] = {}
     for name in filters:
         opts = {**defaults.get(name, {}), **dict(overrides.get(name, {}))}
-        valid = filter_options(name)
-        unknown = sorted(set(opts) - set(valid))
-        if unknown:
-            raise GmflocError(
-                f"option: unknown option(s) {unknown} for filter {name!r}; valid: {sorted(valid)}"
-            )
+        try:
+            validate_options(name, opts)
+        except OptionError as exc:
+            raise GmflocError(f"option: {exc}") from None
         out[name] = opts
     return out
 
@@ -85,8 +90,8 @@ def validate_setup(
 ) -> dict[str, dict[str, Any]]:
     """Check everything a run needs without running it; return the resolved options.
 
-    Builds each filter once on ``model`` (no initialisation) so that a bad
-    option *value* fails here, not in every run.
+    Builds each filter once on ``model`` (no initialisation) so that whatever
+    fails at construction fails here, not in every run.
     """
     filters = list(filters)
     if not filters:
@@ -96,17 +101,11 @@ def validate_setup(
     n_particles = check_positive_int("particles", n_particles)
     resolved = resolve_options(filters, options, defaults)
     for name in filters:
-        stochastic = FILTERS[name].stochastic
-        if stochastic and n_particles < 2:
+        if not is_deterministic(name) and n_particles < 2:
             raise GmflocError(f"particles: {name} needs at least 2 particles, got {n_particles}")
         try:
-            make_filter(
-                name,
-                model,
-                n_particles=n_particles if stochastic else 1,
-                rng=np.random.default_rng(0) if stochastic else None,
-                **resolved[name],
-            )
+            make_filter(name, model, n_particles=n_particles, rng=np.random.default_rng(0),
+                        **resolved[name])
         except (TypeError, ValueError) as exc:
             msg = " ".join(str(exc).split())
             raise GmflocError(f"option: filter {name!r} rejects its options: {msg}") from None

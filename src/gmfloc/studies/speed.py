@@ -61,6 +61,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.errors import GmflocError
+from gmfloc.filters.registry import available_filters, is_deterministic, make_filter
+from gmfloc.filters.run import run_filter
 
 __all__ = [
     "ALL_FILTERS",
@@ -77,7 +79,8 @@ __all__ = [
     "steps_for",
 ]
 
-ALL_FILTERS = ("gmf", "pf", "pgm-ds", "pgm-du", "ekf", "ukf")
+#: every registered filter, the deterministic ones (no N) last
+ALL_FILTERS = tuple(sorted(available_filters(), key=is_deterministic))
 MODELS = ("radio", "tricyclist")
 DEFAULT_SIZES = (100, 300, 1000, 3000, 10_000, 30_000, 100_000)
 QUICK_SIZES = (100, 300)
@@ -88,7 +91,6 @@ PEER_SIZES = (100, 300, 1000, 3000)
 RADIO_SOURCE = np.array([6.0, -4.0])
 #: the measured steps the tricyclist sequence offers (282 steps, one shout in three)
 _TRICYCLIST_MEASURED = 94
-_DETERMINISTIC = ("ekf", "ukf")
 
 
 # --- configuration --------------------------------------------------------------
@@ -181,30 +183,27 @@ def _options(model: str, name: str) -> dict[str, Any]:
 
 
 def _make(name: str, seq: _Sequence, N: int, seed: int, options: dict[str, Any]) -> Any:
-    from gmfloc.filters.base import make_filter
-
-    det = name in _DETERMINISTIC
-    filt = make_filter(name, seq.model, n_particles=1 if det else N,
-                       rng=None if det else np.random.default_rng(seed), **options)
+    filt = make_filter(name, seq.model, n_particles=N, rng=np.random.default_rng(seed),
+                       **options)
     filt.initialize(seq.mean, seq.cov)
     return filt
 
 
 def _time_filter(filt: Any, seq: _Sequence, warmup: int, steps: int) -> NDArray:
-    """Per-step times (s) of ``steps`` measured steps after ``warmup`` untimed ones."""
-    times = []
-    clock = time.perf_counter
-    for j in range(warmup + steps):
+    """Per-step times (s) of ``steps`` measured steps after ``warmup`` untimed ones: the
+    ``predict`` + ``update`` of each measured step (:func:`gmfloc.filters.run_filter`
+    with ``estimate=False``), the silent steps before each run in between."""
+    n = warmup + steps
+    zs: dict[int, tuple[NDArray | None, Any]] = {}
+    for j in range(n):
         for k in seq.silent[j]:
-            filt.predict(k)
+            zs[k] = (None, None)
         k, z, ctx = seq.measured[j]
-        t0 = clock()
-        filt.predict(k)
-        filt.update(k, z, context=ctx)
-        t1 = clock()
-        if j >= warmup:
-            times.append(t1 - t0)
-    return np.asarray(times)
+        zs[k] = (z, ctx)
+    first, last = min(zs), max(zs)
+    run = run_filter(filt, (zs[k] for k in range(first, last + 1)), estimate=False,
+                     first=first, warm_up=False)
+    return run.seconds[run.measured][warmup:]
 
 
 def _peak_mib(name: str, seq: _Sequence, N: int, seed: int, options: dict[str, Any]) -> float:
@@ -349,7 +348,7 @@ def run_speed(
         exponents[model] = {}
         for name in filters:
             opts = _options(model, name)
-            if name in _DETERMINISTIC:
+            if is_deterministic(name):
                 Ns = [1]
             elif name.startswith("pgm"):
                 Ns = [N for N in sizes if N <= PGM_MAX_N]
@@ -375,7 +374,7 @@ def run_speed(
                                floor_ratio=med / floors[N] if floors[N] > 0 else None,
                                peak_mib=peak, steps=int(t.size))
                 results.append(row)
-            if name not in _DETERMINISTIC:
+            if not is_deterministic(name):
                 mine = [r for r in results if r["model"] == model and r["filter"] == name]
                 exponents[model][name] = scaling_exponent(
                     [r["N"] for r in mine],
@@ -457,7 +456,7 @@ def plot_speed(report: dict[str, Any], path: Any) -> Any:
                    if r["model"] == model and r["filter"] == name and r["median_s"]]
             if not pts:
                 continue
-            if name in _DETERMINISTIC:
+            if name in available_filters() and is_deterministic(name):
                 ax.axhline(pts[0][1], linestyle="--", linewidth=1.0, label=f"{name} (no N)",
                            color="grey" if name == "ekf" else "black")
                 continue

@@ -1,4 +1,4 @@
-"""The blind-tricyclist Monte Carlo study (SPEC §2) on :mod:`gmfloc.studies.montecarlo`.
+"""The blind-tricyclist Monte Carlo study (Psiaki 2013) on :mod:`gmfloc.studies.montecarlo`.
 
 One run (:func:`tricyclist_run`): simulate the truth from ``x0`` with process
 and bearing noise, draw the filters' initial mean ``x̂0 = x0 + chol(P0)·randn``,
@@ -17,9 +17,9 @@ Per step ``k = 0 … 282`` (``k = 0``: the filter's belief right after
   ``χ²(7)`` (the prior's angle spread, ``5π/6``, exceeds ``π``),
 - the number of mixture components ``filter.n_components``,
 
-and the wall-clock time of the filter loop (``time.perf_counter`` around
-``predict``/``update``/``estimate`` for ``k = 1 … 282``; ``initialize`` and the
-metrics are outside it).
+and the wall-clock time of the filter loop (the sum over ``k = 1 … 282`` of
+``time.perf_counter`` around each step's ``predict``/``update``/``estimate``,
+:func:`gmfloc.filters.run_filter`; ``initialize`` and the metrics are outside it).
 
 Randomness: the run's :class:`~numpy.random.SeedSequence` (``entropy``,
 ``spawn_key``) gives the data generator ``spawn_key + (0,)`` and filter
@@ -55,7 +55,6 @@ from __future__ import annotations
 import functools
 import os
 import platform
-import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -65,7 +64,8 @@ from scipy.special import chdtri
 
 import gmfloc
 from gmfloc.errors import GmflocError
-from gmfloc.filters.base import FILTERS, make_filter
+from gmfloc.filters.registry import make_filter
+from gmfloc.filters.run import run_filter
 from gmfloc.models.protocol import wrap_angle
 from gmfloc.models.tricyclist import DT, N_STEPS, P0, Tricyclist
 from gmfloc.numerics import kernels
@@ -188,29 +188,24 @@ def tricyclist_run(
     options = options or {}
     K = N_STEPS
     out: dict[str, Any] = {}
+    steps = [(zs[k], None) for k in range(1, K + 1)]
     for name in filters:
-        stochastic = FILTERS[name].stochastic
         filt = make_filter(
             name,
             model,
-            n_particles=int(n_particles) if stochastic else 1,
-            rng=np.random.default_rng(filter_seed(seed_seq, name)) if stochastic else None,
+            n_particles=int(n_particles),
+            rng=np.random.default_rng(filter_seed(seed_seq, name)),
             **dict(options.get(name, {})),
         )
-        means = np.empty((K + 1, model.n))
-        covs = np.empty((K + 1, model.n, model.n))
-        ncomp = np.empty(K + 1, dtype=np.int64)
         filt.initialize(x0_hat, P0)
         kernels.warm_up()  # not part of the timed loop
-        means[0], covs[0] = filt.estimate()
-        ncomp[0] = filt.n_components
-        t0 = time.perf_counter()
-        for k in range(1, K + 1):
-            filt.predict(k)
-            filt.update(k, zs[k])
-            means[k], covs[k] = filt.estimate()
-            ncomp[k] = filt.n_components
-        elapsed = time.perf_counter() - t0
+        m0, c0 = filt.estimate()  # k = 0: the belief right after initialize
+        n0 = filt.n_components
+        run = run_filter(filt, steps, warm_up=False)
+        means = np.concatenate([m0[None], run.mean])
+        covs = np.concatenate([c0[None], run.cov])
+        ncomp = np.concatenate([np.array([n0], dtype=np.int64), run.n_components])
+        elapsed = float(run.seconds.sum())
         err = truth - means
         err[:, ANGLE_STATES] = wrap_angle(err[:, ANGLE_STATES])
         out[name] = {
