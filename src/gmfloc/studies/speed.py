@@ -451,6 +451,7 @@ def plot_speed(report: dict[str, Any], path: Any) -> Any:
     models = report["config"]["models"]
     fig, axes = new_axes(nrows=len(models), height=3.8 * len(models))
     for ax, model in zip(axes, models, strict=True):
+        n_flat = 0  # deterministic filters drawn so far (alternate grey and black)
         for name in report["config"]["filters"]:
             pts = [(r["N"], r["median_s"]) for r in report["results"]
                    if r["model"] == model and r["filter"] == name and r["median_s"]]
@@ -458,7 +459,8 @@ def plot_speed(report: dict[str, Any], path: Any) -> Any:
                 continue
             if name in available_filters() and is_deterministic(name):
                 ax.axhline(pts[0][1], linestyle="--", linewidth=1.0, label=f"{name} (no N)",
-                           color="grey" if name == "ekf" else "black")
+                           color=("grey", "black")[n_flat % 2])
+                n_flat += 1
                 continue
             a = np.array(pts, dtype=float)
             ax.plot(a[:, 0], a[:, 1], marker="o", linewidth=1.3, label=name)
