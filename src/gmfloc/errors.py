@@ -21,6 +21,11 @@ class ShapeError(GmflocError):
     """An array has the wrong shape."""
 
 
+class OptionError(GmflocError):
+    """A filter option is unknown, has a bad value, or an option spec is malformed
+    (raised by :mod:`gmfloc.filters.registry`; the message names the option)."""
+
+
 def one_line(exc: BaseException) -> str:
     """``"Type: message"`` of an exception on one line (whitespace runs collapsed)."""
     msg = " ".join(str(exc).split())
