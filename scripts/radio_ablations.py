@@ -17,7 +17,8 @@ import shlex
 from pathlib import Path
 
 from gmfloc.files import atomic_write
-from gmfloc.studies.radio import PAPER_GMF, run_radio_bench
+from gmfloc.radio.localize import PAPER_GMF
+from gmfloc.studies.radio import run_radio_bench
 
 VARIANTS: dict[str, dict[str, object]] = {
     "the paper's GMF (resample always, mean noise, weight R)": {},

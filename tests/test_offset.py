@@ -1,4 +1,4 @@
-"""The offset-augmented model (unknown transmit power, issue 5): exact on a linear
+"""The offset-augmented model (unknown transmit power): exact on a linear
 model, the radio likelihood shifted, Jacobians, every filter recovers the offset."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from gmfloc import make_filter
 from gmfloc.errors import GmflocError
 from gmfloc.models import LinearGaussian, RadioSNR, check_model
 from gmfloc.models.offset import WithOffset
-from gmfloc.studies.radio import DEFAULT_OPTIONS
+from gmfloc.radio.localize import DEFAULT_OPTIONS
 
 ROBOT = np.array([3.0, -2.0])
 #: (position m, offset dB): PGM-DU, the paper's weakest filter, clusters (x, y, b)

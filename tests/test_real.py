@@ -11,6 +11,7 @@ import pytest
 from conftest import run_cli
 from gmfloc.errors import GmflocError
 from gmfloc.models import RadioSNR
+from gmfloc.radio.baselines import baseline_strongest, batch_ls
 from gmfloc.radio.calibrate import (
     calibrate_log,
     fit_noise_levels,
@@ -21,8 +22,6 @@ from gmfloc.radio.datasets import load_dataset
 from gmfloc.radio.logs import RadioLog, Track, write_log
 from gmfloc.studies.real import (
     METHODS,
-    baseline_strongest,
-    batch_ls,
     evaluate_dataset,
     format_table,
     track_prior,

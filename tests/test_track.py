@@ -19,10 +19,10 @@ from hypothesis import strategies as st
 
 from gmfloc.cli.main import main
 from gmfloc.errors import GmflocError
+from gmfloc.radio.localize import localize_track, validate_setup
 from gmfloc.radio.logs import Track
 from gmfloc.radio.sim import load_scenario, simulate
 from gmfloc.radio.tracking import Tracker, TrackEstimate, TrackInputError, parse_line
-from gmfloc.studies.radio import localize_track, validate_setup
 
 N = 150  # particles: small, these tests check plumbing, not accuracy
 ROOT = Path(__file__).resolve().parents[1]

@@ -169,7 +169,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     import numpy as np
 
     from gmfloc.models.offset import WithOffset
-    from gmfloc.studies.radio import (
+    from gmfloc.radio.localize import (
         localize_track,
         prior_for,
         summarize_localization,
@@ -451,6 +451,7 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
                 title: str) -> int:
 
     from gmfloc.models.radio import RadioSNR
+    from gmfloc.radio.localize import validate_setup
     from gmfloc.radio.sim import load_scenario
     from gmfloc.studies.montecarlo import completed_runs, default_workers
     from gmfloc.studies.radio import (
@@ -458,7 +459,6 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         format_table,
         run_radio_bench,
         scenario_checkpoint_dir,
-        validate_setup,
     )
 
     cli = _cli()

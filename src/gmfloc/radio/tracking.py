@@ -1,6 +1,6 @@
 """Online tracking: one radio source, localised one robot reading at a time.
 
-:func:`gmfloc.studies.radio.localize_track` runs a filter over a whole log
+:func:`gmfloc.radio.localize.localize_track` runs a filter over a whole log
 that is already on disk. A robot in the field has no log yet: its pose and
 SNR arrive one at a time, and it wants the current estimate after each. A
 :class:`Tracker` is that loop turned inside out — the caller owns the loop and
@@ -14,7 +14,8 @@ hands it one input per call::
     tracker.summary()                                      # counts, mean time, last estimate
 
 Each accepted input is step ``k = 1, 2, …`` of the :class:`~gmfloc.models.RadioSNR`
-model, exactly as in ``localize_track``: ``predict(k)``, then
+model, exactly as in ``localize_track`` (the same
+:func:`~gmfloc.radio.localize.filter_step`): ``predict(k)``, then
 ``update(k, snr, context=(x, y))`` when there is a reading, then
 ``estimate()``; the iteration time covers those three calls. With the same
 prior and the same generator a tracker gives the same numbers as
@@ -22,8 +23,9 @@ prior and the same generator a tracker gives the same numbers as
 filter).
 
 **Prior.** ``prior=(mean, cov)`` when given; otherwise it is set at the first
-step as ``N(p_1, prior_std² I)`` around the robot's first position — the rule of
-:func:`~gmfloc.studies.radio.prior_for` for a log without a prior.
+step as ``N(p_1, prior_std² I)`` around the robot's first position
+(:func:`~gmfloc.radio.localize.position_prior`, the rule of
+:func:`~gmfloc.radio.localize.prior_for` for a log without a prior).
 
 **Bad input is refused before anything changes.** ``t``, ``x`` and ``y`` must be
 finite real numbers (not booleans), ``snr`` ``None`` / NaN (no reading) or a
@@ -43,7 +45,6 @@ from __future__ import annotations
 import json
 import math
 import numbers
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,11 +53,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
 from gmfloc.files import finite_or_none, floats
-from gmfloc.filters.base import FILTERS, make_filter
+from gmfloc.filters.base import FILTERS
 from gmfloc.models.offset import DEFAULT_OFFSET_STD, WithOffset
 from gmfloc.models.radio import RadioSNR
-from gmfloc.radio.logs import RadioLog
-from gmfloc.studies.radio import PRIOR_STD_M, prior_for, validate_setup
+from gmfloc.radio.localize import (
+    PRIOR_STD_M,
+    build_filter,
+    check_prior_std,
+    filter_step,
+    position_prior,
+    validate_setup,
+)
 
 __all__ = [
     "MAX_ABS_POSITION_M",
@@ -180,7 +187,7 @@ class Tracker:
     ``RadioSNR()``), ``rng`` a generator or an int seed (``None``: fresh entropy),
     ``prior`` ``(mean (2,), cov (2, 2))`` or ``None`` for ``N(p_1, prior_std² I)``,
     ``options`` the filter's keyword options on top of the study's defaults
-    (:data:`~gmfloc.studies.radio.DEFAULT_OPTIONS`). ``estimate_offset`` adds the
+    (:data:`~gmfloc.radio.localize.DEFAULT_OPTIONS`). ``estimate_offset`` adds the
     source's SNR offset to the state (:class:`~gmfloc.models.offset.WithOffset`, prior
     ``N(0, offset_std²)`` dB; a 2-entry ``prior`` is extended with it); the estimate
     stays the position and ``offset_db`` reports the offset. Bad settings raise
@@ -213,23 +220,12 @@ class Tracker:
         self.filter_name = filter
         resolved = validate_setup([filter], n_particles, {filter: options}, self.model)
         self.options: dict[str, Any] = resolved[filter]
-        if isinstance(prior_std, bool) or not isinstance(prior_std, numbers.Real) or not (
-            math.isfinite(prior_std) and prior_std > 0
-        ):
-            raise GmflocError(f"prior_std: expected a positive number of metres, got {prior_std!r}")
-        self.prior_std = float(prior_std)
-        stochastic = FILTERS[filter].stochastic
-        if stochastic and rng is None:
+        self.prior_std = check_prior_std(prior_std)
+        if FILTERS[filter].stochastic and rng is None:
             rng = np.random.default_rng()
-        self.filter = make_filter(
-            filter,
-            self.model,
-            n_particles=int(n_particles) if stochastic else 1,
-            rng=rng if stochastic else None,
-            **self.options,
-        )
+        self.filter = build_filter(filter, self.model, n_particles, rng, self.options)
         if warm_up:
-            self._warm_up(n_particles if stochastic else 1)
+            self._warm_up(n_particles)
         if prior is not None:
             try:
                 mean, cov = prior
@@ -254,8 +250,8 @@ class Tracker:
     def _warm_up(self, n_particles: int) -> None:
         """One throwaway step on a copy of the filter with its own generator, so that the
         first real step does not pay for loading compiled kernels (a few 0.1 s)."""
-        filt = make_filter(self.filter_name, self.model, n_particles=n_particles,
-                           rng=np.random.default_rng(0), **self.options)
+        filt = build_filter(self.filter_name, self.model, n_particles,
+                            np.random.default_rng(0), self.options)
         filt.initialize(*self._with_offset(np.zeros(2), np.eye(2)))
         filt.predict(1)
         filt.update(1, 30.0, context=np.array([5.0, 0.0]))
@@ -282,19 +278,11 @@ class Tracker:
             raise
         p = np.array([xv, yv])
         if not self._initialized:
-            first = RadioLog(t=[tv], robot=["r"], xy=[p], snr=[np.nan])
-            self.filter.initialize(*self._with_offset(*prior_for(first, first.track("r"),
-                                                                  self.prior_std)))
+            self.filter.initialize(*self._with_offset(*position_prior(p, self.prior_std)))
             self._initialized = True
         k = self.k + 1
-        filt = self.filter
-        t0 = time.perf_counter()
-        filt.predict(k)
-        if z is not None:
-            filt.update(k, z, context=p)
-        mean, cov = filt.estimate()
-        dt = time.perf_counter() - t0
-        n = int(filt.n_components)
+        s = filter_step(self.filter, k, z, context=p)
+        mean, cov, dt, n = s.mean, s.cov, s.seconds, s.n_components
         self.k, self.last_t = k, tv
         if z is not None:
             self.readings += 1

@@ -1,25 +1,9 @@
-"""Radio source localisation: one robot's log through a filter, and the paper's study.
+"""The paper's radio study: simulated runs, every filter on the same data (Tables III/IV).
 
-**Localising one track** (:func:`localize_track`). A robot's rows
-``(t_k, p_k, z_k)`` (SLAM position, SNR or NaN) are steps ``k = 1 … K`` of
-the :class:`~gmfloc.models.RadioSNR` model: ``predict(k)`` (the source's random
-walk, ``Q`` per row), then ``update(k, z_k, context=p_k)`` when there is a
-reading (none: predict only), then ``estimate()``. It records per step the
-estimate and its covariance, the error ``‖ŝ_k − s‖`` when the truth ``s`` is
-known, the number of mixture components, and the wall time of the iteration
-(predict + update + estimate; ``time.perf_counter``).
-
-Prior (:func:`prior_for`): the side file's ``prior`` (``{"mean", "cov"}``)
-when given — the simulator writes the allowed exploration area's centre and
-half-extents as 1σ —, else ``N(p_1, prior_std² I)`` around the robot's first
-position with ``prior_std = 30 m``: the paper's robots start "without
-utilizing any prior information".
-
-**The study** (:func:`run_radio_bench`, SPEC §3.7, paper Tables III/IV). One
-run simulates a scenario (:func:`gmfloc.radio.sim.simulate`, fresh shadowing,
-fading, routes and pose noise from the run's seed) and localises source ``r``
-with robot ``r``'s track, every filter on the same data. Per scenario and
-filter:
+:func:`run_radio_bench`: one run simulates a scenario (:func:`gmfloc.radio.sim.simulate`,
+fresh shadowing, fading, routes and pose noise from the run's seed) and localises
+source ``r`` with robot ``r``'s track (:func:`gmfloc.radio.localize.localize_track`),
+every filter on the same data. Per scenario and filter:
 
 - ``mean_error_m`` / ``std_error_m``: mean / standard deviation over all
   (run, robot) pairs of the time-averaged position error;
@@ -30,10 +14,9 @@ filter:
 - ``ring_circular_variance`` / ``ring_radial_cv``: how ring-shaped the belief is
   at ``t = RING_STEP`` s (:func:`ring_statistics`), mean over pairs.
 
-Per-filter defaults (:data:`DEFAULT_OPTIONS`, also used by ``gmfloc radio localize``):
-PGM-DS/DU at the paper's DBSCAN and UT settings; GMF with ``resample="ess"``,
-``mean_noise=False``, ``weight_cov="S"`` — a documented departure from the paper's GMF
-(:data:`PAPER_GMF`), justified by the ablations in ``docs/results/radio_ablations.md``.
+Per-filter options: the radio presets :data:`gmfloc.radio.localize.DEFAULT_OPTIONS`
+updated by the caller's; the prior is the scenario's allowed exploration area
+(centre, half-extents as 1σ).
 
 Seeds as in every benchmark (:mod:`gmfloc.studies.common`). Python use::
 
@@ -52,7 +35,6 @@ instead of re-running them (:mod:`gmfloc.studies.montecarlo`).
 from __future__ import annotations
 
 import functools
-import math
 import os
 import platform
 import re
@@ -66,18 +48,18 @@ from numpy.typing import NDArray
 
 import gmfloc
 from gmfloc.errors import GmflocError
-from gmfloc.filters.base import FILTERS, Mixture, make_filter
-from gmfloc.models.offset import WithOffset
+from gmfloc.filters.base import Mixture
 from gmfloc.models.radio import RadioSNR
-from gmfloc.numerics import kernels
 from gmfloc.numerics.gaussian import cholesky, sample_gaussian
-from gmfloc.radio.logs import RadioLog, Track
-from gmfloc.studies import common
+from gmfloc.radio.localize import (
+    DEFAULT_OPTIONS,  # noqa: F401  (gmfloc.studies.speed's)
+    localize_track,
+    validate_setup,
+)
 from gmfloc.studies.common import (
     check_positive_int,
     data_seed,
     filter_seed,
-    finite_or_none,
     floats,
     markdown_table,
 )
@@ -86,38 +68,17 @@ from gmfloc.studies.montecarlo import claim_manifest, default_workers, run_study
 __all__ = [
     "BENCH_MANIFEST",
     "DEFAULT_FILTERS",
-    "DEFAULT_OPTIONS",
     "FILTER_METRICS",
-    "PAPER_GMF",
-    "PRIOR_STD_M",
     "bench_config",
     "format_table",
-    "localize_track",
-    "prior_for",
     "radio_run",
     "ring_statistics",
     "run_radio_bench",
     "scenario_checkpoint_dir",
-    "summarize_localization",
-    "validate_setup",
 ]
 
 #: the paper's four filters (the CLI default)
 DEFAULT_FILTERS = ("gmf", "pgm-ds", "pgm-du", "pf")
-
-#: PGM: the paper's settings (SPEC §3.7), DBSCAN minPts = 4, eps = 1.0 m, UT α = 0.001,
-#: β = 2, κ = 0. GMF: resampling when N_eff < N/2 instead of after every reading, the
-#: classic Gaussian-sum mean propagation and the S-weights — not the paper's defaults: in
-#: this simulator the paper-literal GMF is second to the PF in ``nlos`` (10.75 vs 9.19 m),
-#: this one is the best filter in both scenarios (docs/results/radio.md and
-#: radio_ablations.md; ``--option gmf.resample=always --option gmf.mean_noise=true
-#: --option gmf.weight_cov=R`` gives the paper's GMF back).
-PAPER_GMF: dict[str, Any] = {"resample": "always", "mean_noise": True, "weight_cov": "R"}
-DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
-    "gmf": {"resample": "ess", "mean_noise": False, "weight_cov": "S"},
-    "pgm-ds": {"eps": 1.0, "min_pts": 4},
-    "pgm-du": {"eps": 1.0, "min_pts": 4, "alpha": 0.001, "beta": 2.0, "kappa": 0.0},
-}
 
 #: the keys of each ``report["scenarios"][s]["filters"][f]``
 FILTER_METRICS = (
@@ -130,40 +91,6 @@ FILTER_METRICS = (
     "ring_circular_variance",
     "ring_radial_cv",
 )
-
-#: prior standard deviation (m) around the first robot position when a log has no prior
-PRIOR_STD_M = 30.0
-
-
-def validate_setup(
-    filters: Sequence[str],
-    n_particles: int,
-    options: Mapping[str, Mapping[str, Any]] | None = None,
-    model: RadioSNR | None = None,
-) -> dict[str, dict[str, Any]]:
-    """Check filters, particle count and options on the radio model; return the options."""
-    return common.validate_setup(
-        filters, n_particles, options, DEFAULT_OPTIONS, model or RadioSNR()
-    )
-
-
-def prior_for(
-    log: RadioLog, track: Track, prior_std: float = PRIOR_STD_M
-) -> tuple[NDArray, NDArray]:
-    """The filters' prior ``(mean (2,), cov (2, 2))`` for ``track`` (see the module docstring)."""
-    prior = log.meta.get("prior")
-    if isinstance(prior, Mapping) and "mean" in prior and "cov" in prior:
-        mean = np.asarray(prior["mean"], dtype=float)
-        cov = np.asarray(prior["cov"], dtype=float)
-        if mean.shape != (2,) or cov.shape != (2, 2) or not (
-            np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
-        ):
-            raise GmflocError("prior: expected {'mean': [x, y], 'cov': [[.., ..], [.., ..]]}")
-        return mean, cov
-    if not (math.isfinite(prior_std) and prior_std > 0):
-        raise GmflocError(f"prior_std: expected a positive number of metres, got {prior_std!r}")
-    return track.xy[0].astype(float), prior_std**2 * np.eye(2)
-
 
 #: step (s after the start) at which every run measures how ring-shaped each belief is
 RING_STEP = 10
@@ -191,100 +118,6 @@ def ring_statistics(
     return {
         "circular_variance": float(1.0 - np.abs(np.mean(np.exp(1j * phi)))),
         "radial_cv": float(np.std(r) / max(np.mean(r), 1e-12)),
-    }
-
-
-def _copy_belief(b: Mixture) -> Mixture:
-    return Mixture(b.log_w.copy(), b.means.copy(), None if b.covs is None else b.covs.copy())
-
-
-def localize_track(
-    track: Track,
-    filter_name: str,
-    n_particles: int,
-    rng: np.random.Generator | None,
-    prior: tuple[NDArray, NDArray],
-    model: RadioSNR | WithOffset | None = None,
-    options: Mapping[str, Any] | None = None,
-    capture_steps: Sequence[int] = (),
-) -> dict[str, Any]:
-    """Run one filter over one robot's track (see the module docstring).
-
-    ``model`` may be a :class:`~gmfloc.models.offset.WithOffset` radio model (the
-    prior then has 3 entries: position and SNR offset).
-
-    Returns ``{"mean" (K, 2), "cov" (K, 2, 2), "error" (K,) or None,
-    "n_components" (K,), "iter_s" (K,), "measured" (K,) bool, "beliefs"
-    {step: Mixture}, "offset" (K,) dB or None}`` — ``beliefs`` for the 1-based
-    steps in ``capture_steps``, ``offset`` the offset estimate with ``WithOffset``.
-    """
-    model = model or RadioSNR()
-    stochastic = FILTERS[filter_name].stochastic if filter_name in FILTERS else True
-    filt = make_filter(
-        filter_name,
-        model,
-        n_particles=int(n_particles) if stochastic else 1,
-        rng=rng if stochastic else None,
-        **dict(options or {}),
-    )
-    K = len(track)
-    if K == 0:
-        raise GmflocError(f"robot {track.robot!r}: the track has no rows")
-    if track.n_readings == 0:
-        raise GmflocError(f"robot {track.robot!r}: no readings at all (every snr is empty)")
-    mean = np.empty((K, 2))
-    cov = np.empty((K, 2, 2))
-    ncomp = np.empty(K, dtype=np.int64)
-    iter_s = np.empty(K)
-    measured = np.isfinite(track.snr)
-    capture = set(int(s) for s in capture_steps)
-    beliefs: dict[int, Mixture] = {}
-    offset = np.empty(K) if isinstance(model, WithOffset) else None  # state (x, y, b)
-    filt.initialize(*prior)
-    kernels.warm_up()  # not part of any iteration's time
-    clock = time.perf_counter
-    for k in range(1, K + 1):
-        z = track.snr[k - 1]
-        t0 = clock()
-        filt.predict(k)
-        if measured[k - 1]:
-            filt.update(k, z, context=track.xy[k - 1])
-        m, P = filt.estimate()
-        iter_s[k - 1] = clock() - t0
-        mean[k - 1], cov[k - 1] = m[:2], P[:2, :2]  # the position (state may add an offset)
-        if offset is not None:
-            offset[k - 1] = m[2]
-        ncomp[k - 1] = filt.n_components
-        if k in capture:
-            beliefs[k] = _copy_belief(filt.belief)
-    error = None
-    if track.source_xy is not None:
-        error = np.linalg.norm(mean - track.source_xy[None, :2], axis=1)
-    return {
-        "mean": mean,
-        "cov": cov,
-        "error": error,
-        "n_components": ncomp,
-        "iter_s": iter_s,
-        "measured": measured,
-        "beliefs": beliefs,
-        "offset": offset,
-    }
-
-
-def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
-    """The scalar figures of one :func:`localize_track` result (JSON-able)."""
-    err = res["error"]
-    measured = res["measured"]
-    it = res["iter_s"][measured]
-    return {
-        "steps": int(res["mean"].shape[0]),
-        "readings": int(measured.sum()),
-        "mean_error_m": None if err is None else finite_or_none(float(np.mean(err))),
-        "final_error_m": None if err is None else finite_or_none(float(err[-1])),
-        "iteration_time_s": finite_or_none(float(np.mean(it))) if it.size else None,
-        "mean_mixtures": float(np.mean(res["n_components"])),
-        "final_estimate": floats(res["mean"][-1]),
     }
 
 

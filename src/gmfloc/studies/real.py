@@ -1,11 +1,11 @@
-"""Localising the sources of real public data sets, honestly (issue 5).
+"""Localising the sources of real public data sets, honestly (nothing fitted on the test source).
 
 For every source ``s`` of a data set (:mod:`gmfloc.radio.datasets`) and every test
 run in which it is heard (all runs, except where the data set names its own
 test run: :data:`TEST_RUNS` — Kolakowski's ``test_robot``; its ``calibration``
 run, the robot parked at survey points for 2.7 h, is calibration data), each
 filter localises ``s`` from the moving platform's track alone, as
-:func:`gmfloc.studies.radio.localize_track` does on simulated logs. What the
+:func:`gmfloc.radio.localize.localize_track` does on simulated logs. What the
 filters may know about ``s``'s radio is set by the
 *protocol*:
 
@@ -35,7 +35,8 @@ Prior (no truth used): ``N(c, σ² I)`` with ``c`` the centre of the run's
 track bounding box and ``σ`` half its diagonal (≥ 2 m): the source is
 somewhere around the area the platform covers.
 
-References reported beside the filters, on the same steps:
+References reported beside the filters, on the same steps
+(:mod:`gmfloc.radio.baselines`):
 
 - ``baseline-strongest``: at each step the platform position of the strongest
   reading so far (the prior mean before the first reading);
@@ -55,21 +56,20 @@ from __future__ import annotations
 
 import math
 import time
-import zlib
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from gmfloc.errors import GmflocError
 from gmfloc.files import finite_or_none
 from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
+from gmfloc.radio.baselines import baseline_strongest, batch_ls
 from gmfloc.radio.calibrate import calibrate_log
+from gmfloc.radio.localize import localize_track, track_rng, validate_setup
 from gmfloc.radio.logs import RadioLog, Track
-from gmfloc.studies.radio import localize_track, validate_setup
 
 __all__ = [
     "FILTER_METHODS",
@@ -77,8 +77,6 @@ __all__ = [
     "METHODS",
     "PROTOCOLS",
     "REFERENCE_METHODS",
-    "baseline_strongest",
-    "batch_ls",
     "evaluate_dataset",
     "format_table",
     "track_prior",
@@ -110,72 +108,13 @@ TEST_RUNS: dict[str, tuple[str, ...]] = {"kolakowski-ble-flat": ("test_robot",)}
 MIN_PRIOR_STD = 2.0
 
 
-# --- priors and references -------------------------------------------------------
+# --- priors ----------------------------------------------------------------------
 def track_prior(track: Track) -> tuple[NDArray, NDArray]:
     """``N(c, σ² I)``: ``c`` the centre of the track's bounding box, ``σ`` half its
     diagonal (≥ :data:`MIN_PRIOR_STD` m). Uses the platform positions only."""
     lo, hi = track.xy.min(axis=0), track.xy.max(axis=0)
     sigma = max(0.5 * float(np.hypot(*(hi - lo))), MIN_PRIOR_STD)
     return 0.5 * (lo + hi), sigma**2 * np.eye(2)
-
-
-def baseline_strongest(track: Track, start: NDArray) -> NDArray:
-    """The naive online estimate (K, 2): at step ``k`` the platform position of the
-    strongest reading among steps ``1 … k`` (the earliest on ties), ``start`` before
-    the first reading."""
-    z = np.where(np.isfinite(track.snr), track.snr, -np.inf)
-    best = np.maximum.accumulate(z)
-    prev = np.concatenate([[-np.inf], best[:-1]])
-    new = np.isfinite(z) & (z > prev)  # a new maximum is set at this step
-    idx = np.maximum.accumulate(np.where(new, np.arange(len(z)), -1))
-    est = np.where((idx >= 0)[:, None], track.xy[np.maximum(idx, 0)], np.asarray(start)[None])
-    return est
-
-
-def _line_fit_sse(logd: NDArray, z: NDArray) -> NDArray:
-    """Residual sum of squares of the best line ``z ≈ a logd + c`` per row of ``logd``
-    (G, J), in closed form."""
-    xm = logd.mean(axis=1, keepdims=True)
-    zm = z.mean()
-    sxx = np.sum((logd - xm) ** 2, axis=1)
-    sxz = np.sum((logd - xm) * (z - zm)[None], axis=1)
-    return np.sum((z - zm) ** 2) - np.where(sxx > 0, sxz**2 / np.maximum(sxx, 1e-300), 0.0)
-
-
-def batch_ls(
-    xy: NDArray, z: NDArray, d_min: float = 0.5, grid: int = 81
-) -> dict[str, Any]:
-    """Batch least squares of the source position ``s`` and its line ``(p1, p2)`` on
-    all readings ``z`` (J,) taken at ``xy`` (J, 2): ``argmin Σ (z_j − p1 log10
-    max(‖s − p_j‖, d_min) − p2)²``. A ``grid × grid`` search over the readings'
-    bounding box widened by half its size each side (the line in closed form at each
-    node), then :func:`scipy.optimize.least_squares` from the best node."""
-    xy = np.asarray(xy, dtype=float)
-    z = np.asarray(z, dtype=float)
-    if z.size < 4:
-        raise GmflocError(f"batch_ls: need ≥ 4 readings, got {z.size}")
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    pad = 0.5 * np.maximum(hi - lo, 1.0)
-    gx = np.linspace(lo[0] - pad[0], hi[0] + pad[0], grid)
-    gy = np.linspace(lo[1] - pad[1], hi[1] + pad[1], grid)
-    nodes = np.stack(np.meshgrid(gx, gy), axis=-1).reshape(-1, 2)
-    sse = np.empty(len(nodes))
-    for i in range(0, len(nodes), 512):  # chunks keep the (G, J) block small
-        blk = nodes[i : i + 512]
-        d = np.linalg.norm(blk[:, None, :] - xy[None], axis=2)
-        sse[i : i + 512] = _line_fit_sse(np.log10(np.maximum(d, d_min)), z)
-    s0 = nodes[int(np.argmin(sse))]
-    logd0 = np.log10(np.maximum(np.linalg.norm(xy - s0, axis=1), d_min))
-    (p1, p2), *_ = np.linalg.lstsq(np.column_stack([logd0, np.ones_like(z)]), z, rcond=None)
-
-    def resid(theta: NDArray) -> NDArray:
-        d = np.maximum(np.linalg.norm(xy - theta[:2], axis=1), d_min)
-        return theta[2] * np.log10(d) + theta[3] - z
-
-    fit = least_squares(resid, np.array([*s0, p1, p2]), method="lm")
-    theta = fit.x if fit.success and np.all(np.isfinite(fit.x)) else np.array([*s0, p1, p2])
-    rms = float(np.sqrt(np.mean(resid(theta) ** 2)))
-    return {"position": theta[:2], "p1": float(theta[2]), "p2": float(theta[3]), "rms_db": rms}
 
 
 # --- the protocols -----------------------------------------------------------------
@@ -228,12 +167,6 @@ def _prior(track: Track, model: RadioSNR | WithOffset, info: Mapping[str, Any]):
                                      np.zeros(2))[0, 0])
         return model.prior(mean, cov, b0, GENERIC_OFFSET_STD)
     return model.prior(mean, cov, 0.0, info["offset_std_db"])
-
-
-def _seed(seed: int, *parts: str) -> np.random.Generator:
-    """A generator for one (run, source, filter): the same whatever else is evaluated."""
-    key = [zlib.crc32(p.encode()) for p in parts]
-    return np.random.default_rng(np.random.SeedSequence([int(seed), *key]))
 
 
 def _errors(est: NDArray, truth: NDArray) -> dict[str, float | None]:
@@ -324,7 +257,7 @@ def evaluate_dataset(
             res: dict[str, Any] = {}
             est: dict[str, NDArray] = {}
             for name in filters:
-                out = localize_track(trk, name, n_particles, _seed(seed, trk.robot, name),
+                out = localize_track(trk, name, n_particles, track_rng(seed, trk.robot, name),
                                      prior, model=model, options=opts[name])
                 est[name] = out["mean"]
                 res[name] = _errors(out["mean"], truth)

@@ -1,0 +1,377 @@
+"""Localising one radio source from one robot's track: priors, presets, the filter loop.
+
+**The loop** (:func:`localize_track`). A robot's rows ``(t_k, p_k, z_k)`` (SLAM
+position, SNR or NaN) are steps ``k = 1 … K`` of the :class:`~gmfloc.models.RadioSNR`
+model: ``predict(k)`` (the source's random walk, ``Q`` per row), then
+``update(k, z_k, context=p_k)`` when there is a reading (none: predict only), then
+``estimate()`` — one :func:`filter_step`, the loop body shared with the online
+:class:`~gmfloc.radio.tracking.Tracker`. It records per step the estimate and its
+covariance, the error ``‖ŝ_k − s‖`` when the truth ``s`` is known, the number of
+mixture components, and the wall time of the iteration (predict + update +
+estimate; ``time.perf_counter``).
+
+**Priors.** :func:`position_prior` is the one rule for a robot that knows nothing
+of the source: ``N(p_1, prior_std² I)`` around the robot's first position, with
+``prior_std = 30 m`` (:data:`PRIOR_STD_M`) — the paper's robots start "without
+utilizing any prior information". :func:`prior_for` takes a log's side-file
+``prior`` (``{"mean", "cov"}``: the simulator writes the allowed exploration
+area's centre and half-extents as 1σ) when there is one, else that rule.
+
+**Seeds.** :func:`track_rng` is the generator of one named thing (a robot, a
+robot's filter …) under a user's integer seed: the same whatever else is run.
+
+**Presets** (:data:`DEFAULT_OPTIONS`, used by ``gmfloc radio localize | track |
+bench``): PGM-DS/DU at the paper's DBSCAN and UT settings; GMF with
+``resample="ess"``, ``mean_noise=False``, ``weight_cov="S"`` — a documented
+departure from the paper's GMF (:data:`PAPER_GMF`), justified by the ablations in
+``docs/results/radio_ablations.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import time
+import zlib
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gmfloc.errors import GmflocError
+from gmfloc.files import finite_or_none, floats
+from gmfloc.filters.base import (
+    FILTERS,
+    Filter,
+    Mixture,
+    available_filters,
+    filter_options,
+    make_filter,
+)
+from gmfloc.models.offset import WithOffset
+from gmfloc.models.radio import RadioSNR
+from gmfloc.numerics import kernels
+from gmfloc.radio.logs import RadioLog, Track
+
+__all__ = [
+    "DEFAULT_OPTIONS",
+    "PAPER_GMF",
+    "PRIOR_STD_M",
+    "FilterRun",
+    "StepResult",
+    "build_filter",
+    "check_prior_std",
+    "filter_step",
+    "localize_track",
+    "position_prior",
+    "prior_for",
+    "run_filter",
+    "summarize_localization",
+    "track_rng",
+    "validate_setup",
+]
+
+#: PGM: the paper's settings (Section V), DBSCAN minPts = 4, eps = 1.0 m, UT α = 0.001,
+#: β = 2, κ = 0. GMF: resampling when N_eff < N/2 instead of after every reading, the
+#: classic Gaussian-sum mean propagation and the S-weights — not the paper's defaults: in
+#: this simulator the paper-literal GMF is second to the PF in ``nlos`` (10.75 vs 9.19 m),
+#: this one is the best filter in both scenarios (docs/results/radio.md and
+#: radio_ablations.md; ``--option gmf.resample=always --option gmf.mean_noise=true
+#: --option gmf.weight_cov=R`` gives the paper's GMF back).
+PAPER_GMF: dict[str, Any] = {"resample": "always", "mean_noise": True, "weight_cov": "R"}
+DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    "gmf": {"resample": "ess", "mean_noise": False, "weight_cov": "S"},
+    "pgm-ds": {"eps": 1.0, "min_pts": 4},
+    "pgm-du": {"eps": 1.0, "min_pts": 4, "alpha": 0.001, "beta": 2.0, "kappa": 0.0},
+}
+
+#: prior standard deviation (m) around the first robot position when a log has no prior
+PRIOR_STD_M = 30.0
+
+
+# --- set-up ------------------------------------------------------------------------
+def validate_setup(
+    filters: Sequence[str],
+    n_particles: int,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    model: Any = None,
+) -> dict[str, dict[str, Any]]:
+    """Check filters, particle count and options on the radio model; return the options.
+
+    The options each filter runs with are :data:`DEFAULT_OPTIONS` updated by
+    ``options``. Raises :class:`GmflocError` for no or duplicate filter names, an
+    unknown filter, an override for a filter not run, an unknown option, too few
+    particles, or an option value the filter rejects (each filter is built once on
+    ``model``, default ``RadioSNR()``, without initialisation).
+    """
+    model = model or RadioSNR()
+    filters = list(filters)
+    if not filters:
+        raise GmflocError("filters: expected at least one filter name")
+    if len(set(filters)) != len(filters):
+        raise GmflocError(f"filters: duplicate names in {filters}")
+    if isinstance(n_particles, bool) or not isinstance(n_particles, int | np.integer) or (
+        n_particles < 1
+    ):
+        raise GmflocError(f"particles: expected a positive integer, got {n_particles!r}")
+    n_particles = int(n_particles)
+    known = available_filters()
+    for name in filters:
+        if name not in known:
+            raise GmflocError(f"filters: unknown filter {name!r}; expected some of {known}")
+    overrides = dict(options or {})
+    for name in overrides:
+        if name not in filters:
+            raise GmflocError(
+                f"option: filter {name!r} is not among the filters run ({','.join(filters)})"
+            )
+    resolved: dict[str, dict[str, Any]] = {}
+    for name in filters:
+        opts = {**DEFAULT_OPTIONS.get(name, {}), **dict(overrides.get(name, {}))}
+        unknown = sorted(set(opts) - set(filter_options(name)))
+        if unknown:
+            raise GmflocError(
+                f"option: unknown option(s) {unknown} for filter {name!r}; "
+                f"valid: {sorted(filter_options(name))}"
+            )
+        resolved[name] = opts
+    for name in filters:
+        if FILTERS[name].stochastic and n_particles < 2:
+            raise GmflocError(f"particles: {name} needs at least 2 particles, got {n_particles}")
+        try:
+            build_filter(name, model, n_particles, np.random.default_rng(0), resolved[name])
+        except (TypeError, ValueError) as exc:
+            msg = " ".join(str(exc).split())
+            raise GmflocError(f"option: filter {name!r} rejects its options: {msg}") from None
+    return resolved
+
+
+def build_filter(
+    name: str,
+    model: Any,
+    n_particles: int,
+    rng: np.random.Generator | int | None,
+    options: Mapping[str, Any] | None = None,
+) -> Filter:
+    """``make_filter(name, model, n_particles, rng, **options)``; the deterministic
+    EKF/UKF get ``n_particles=1`` and no generator (they use neither)."""
+    stochastic = FILTERS[name].stochastic if name in FILTERS else True
+    return make_filter(
+        name,
+        model,
+        n_particles=int(n_particles) if stochastic else 1,
+        rng=rng if stochastic else None,
+        **dict(options or {}),
+    )
+
+
+def check_prior_std(prior_std: object) -> float:
+    """``prior_std`` as a float if it is a positive finite real number (not a boolean),
+    else a :class:`GmflocError`."""
+    if isinstance(prior_std, bool) or not isinstance(prior_std, numbers.Real) or not (
+        math.isfinite(prior_std) and prior_std > 0
+    ):
+        raise GmflocError(f"prior_std: expected a positive number of metres, got {prior_std!r}")
+    return float(prior_std)
+
+
+def position_prior(
+    first_xy: ArrayLike, prior_std: float = PRIOR_STD_M
+) -> tuple[NDArray, NDArray]:
+    """``N(p_1, prior_std² I)``: mean ``(2,)`` the robot's first position ``first_xy``,
+    covariance ``(2, 2)``; :class:`GmflocError` for a bad ``prior_std``."""
+    std = check_prior_std(prior_std)
+    mean = np.array(first_xy, dtype=float)
+    if mean.shape != (2,):
+        raise GmflocError(f"first_xy: expected (x, y), got shape {mean.shape}")
+    return mean, std**2 * np.eye(2)
+
+
+def prior_for(
+    log: RadioLog, track: Track, prior_std: float = PRIOR_STD_M
+) -> tuple[NDArray, NDArray]:
+    """The filters' prior ``(mean (2,), cov (2, 2))`` for ``track``: ``log``'s side-file
+    ``prior`` when it has one, else :func:`position_prior` of the track's first row."""
+    prior = log.meta.get("prior")
+    if isinstance(prior, Mapping) and "mean" in prior and "cov" in prior:
+        mean = np.asarray(prior["mean"], dtype=float)
+        cov = np.asarray(prior["cov"], dtype=float)
+        if mean.shape != (2,) or cov.shape != (2, 2) or not (
+            np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
+        ):
+            raise GmflocError("prior: expected {'mean': [x, y], 'cov': [[.., ..], [.., ..]]}")
+        return mean, cov
+    return position_prior(track.xy[0], prior_std)
+
+
+def track_rng(seed: int, *names: str) -> np.random.Generator:
+    """The generator of one named thing under the integer ``seed``:
+    ``SeedSequence([seed, crc32(names[0]), crc32(names[1]), …])``. It depends on
+    ``seed`` and ``names`` only — not on which other robots or filters are run."""
+    key = [zlib.crc32(name.encode()) for name in names]
+    return np.random.default_rng(np.random.SeedSequence([int(seed), *key]))
+
+
+# --- the filter loop ---------------------------------------------------------------
+# filter_step / run_filter: to be replaced by gmfloc.filters.run (same signatures).
+@dataclass(frozen=True, eq=False)
+class StepResult:
+    """One step of :func:`filter_step`: ``k``, the estimate ``mean (n,)`` and ``cov
+    (n, n)`` (``None`` without ``estimate``), the mixture size, the wall time of
+    predict + update + estimate, and whether there was a reading."""
+
+    k: int
+    mean: NDArray | None
+    cov: NDArray | None
+    n_components: int
+    seconds: float
+    measured: bool
+
+
+def filter_step(
+    filt: Filter,
+    k: int,
+    z: Any = None,
+    context: object = None,
+    *,
+    estimate: bool = True,
+    clock: Callable[[], float] = time.perf_counter,
+) -> StepResult:
+    """``predict(k)``, ``update(k, z, context)`` when ``z`` is not ``None``, then
+    ``estimate()`` (skipped with ``estimate=False``), timed together by ``clock``."""
+    t0 = clock()
+    filt.predict(k)
+    if z is not None:
+        filt.update(k, z, context=context)
+    m, P = filt.estimate() if estimate else (None, None)
+    seconds = clock() - t0
+    return StepResult(int(k), m, P, int(filt.n_components), seconds, z is not None)
+
+
+@dataclass(frozen=True, eq=False)
+class FilterRun:
+    """The steps of :func:`run_filter`: ``mean (K, n)``, ``cov (K, n, n)`` (NaN without
+    ``estimate``), ``n_components (K,)``, ``seconds (K,)``, ``measured (K,)`` and
+    ``beliefs`` (copies of the belief after the captured 1-based steps)."""
+
+    mean: NDArray
+    cov: NDArray
+    n_components: NDArray
+    seconds: NDArray
+    measured: NDArray
+    beliefs: dict[int, Mixture]
+
+
+def _copy_belief(b: Mixture) -> Mixture:
+    return Mixture(b.log_w.copy(), b.means.copy(), None if b.covs is None else b.covs.copy())
+
+
+def run_filter(
+    filt: Filter,
+    steps: Iterable[tuple[Any, object]],
+    *,
+    prior: tuple[ArrayLike, ArrayLike] | None = None,
+    capture: Iterable[int] = (),
+    estimate: bool = True,
+    first: int = 1,
+    warm_up: bool = True,
+) -> FilterRun:
+    """:func:`filter_step` over ``steps`` (``(z, context)`` pairs, ``z`` ``None``: no
+    reading), numbered ``first, first + 1, …``. ``prior``: initialise ``filt`` with it
+    first; ``warm_up``: load the compiled kernels before the first (timed) step."""
+    if prior is not None:
+        filt.initialize(*prior)
+    if warm_up:
+        kernels.warm_up()  # not part of any iteration's time
+    wanted = set(int(s) for s in capture)
+    n = int(filt.model.n)
+    means: list[NDArray] = []
+    covs: list[NDArray] = []
+    ncomp: list[int] = []
+    seconds: list[float] = []
+    measured: list[bool] = []
+    beliefs: dict[int, Mixture] = {}
+    for k, (z, context) in enumerate(steps, start=first):
+        s = filter_step(filt, k, z, context, estimate=estimate)
+        means.append(s.mean if estimate else np.full(n, np.nan))
+        covs.append(s.cov if estimate else np.full((n, n), np.nan))
+        ncomp.append(s.n_components)
+        seconds.append(s.seconds)
+        measured.append(s.measured)
+        if k in wanted:
+            beliefs[k] = _copy_belief(filt.belief)
+    K = len(seconds)
+    return FilterRun(
+        np.array(means, dtype=float).reshape(K, n),
+        np.array(covs, dtype=float).reshape(K, n, n),
+        np.array(ncomp, dtype=np.int64),
+        np.array(seconds, dtype=float),
+        np.array(measured, dtype=bool),
+        beliefs,
+    )
+
+
+# --- one track ---------------------------------------------------------------------
+def localize_track(
+    track: Track,
+    filter_name: str,
+    n_particles: int,
+    rng: np.random.Generator | None,
+    prior: tuple[NDArray, NDArray],
+    model: RadioSNR | WithOffset | None = None,
+    options: Mapping[str, Any] | None = None,
+    capture_steps: Sequence[int] = (),
+) -> dict[str, Any]:
+    """Run one filter over one robot's track (see the module docstring).
+
+    ``model`` may be a :class:`~gmfloc.models.offset.WithOffset` radio model (the
+    prior then has 3 entries: position and SNR offset).
+
+    Returns ``{"mean" (K, 2), "cov" (K, 2, 2), "error" (K,) or None,
+    "n_components" (K,), "iter_s" (K,), "measured" (K,) bool, "beliefs"
+    {step: Mixture}, "offset" (K,) dB or None}`` — ``beliefs`` for the 1-based
+    steps in ``capture_steps``, ``offset`` the offset estimate with ``WithOffset``.
+    """
+    model = model or RadioSNR()
+    filt = build_filter(filter_name, model, n_particles, rng, options)
+    if len(track) == 0:
+        raise GmflocError(f"robot {track.robot!r}: the track has no rows")
+    if track.n_readings == 0:
+        raise GmflocError(f"robot {track.robot!r}: no readings at all (every snr is empty)")
+    measured = np.isfinite(track.snr)
+    steps = ((track.snr[i] if measured[i] else None, track.xy[i]) for i in range(len(track)))
+    run = run_filter(filt, steps, prior=prior, capture=capture_steps)
+    mean = run.mean[:, :2].copy()  # the position (the state may add an offset)
+    cov = run.cov[:, :2, :2].copy()
+    offset = run.mean[:, 2].copy() if isinstance(model, WithOffset) else None  # (x, y, b)
+    error = None
+    if track.source_xy is not None:
+        error = np.linalg.norm(mean - track.source_xy[None, :2], axis=1)
+    return {
+        "mean": mean,
+        "cov": cov,
+        "error": error,
+        "n_components": run.n_components,
+        "iter_s": run.seconds,
+        "measured": measured,
+        "beliefs": run.beliefs,
+        "offset": offset,
+    }
+
+
+def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
+    """The scalar figures of one :func:`localize_track` result (JSON-able)."""
+    err = res["error"]
+    measured = res["measured"]
+    it = res["iter_s"][measured]
+    return {
+        "steps": int(res["mean"].shape[0]),
+        "readings": int(measured.sum()),
+        "mean_error_m": None if err is None else finite_or_none(float(np.mean(err))),
+        "final_error_m": None if err is None else finite_or_none(float(err[-1])),
+        "iteration_time_s": finite_or_none(float(np.mean(it))) if it.size else None,
+        "mean_mixtures": float(np.mean(res["n_components"])),
+        "final_estimate": floats(res["mean"][-1]),
+    }
