@@ -428,3 +428,53 @@ def test_invalid_readings_are_dropped_and_counted(tmp_path):
     assert log.meta["dropped"] == {"sentinel -101": 2, "out of range": 1}
     plain = read_log(p)  # no sentinel declared: -101 is a (weak) reading
     assert plain.snr[0] == -101 and plain.meta["dropped"] == {"out of range": 1}
+
+
+# --- the estimates CSV -------------------------------------------------------------------
+def _estimates_result(K, with_error=True):
+    k = np.arange(K, dtype=float)
+    return {
+        "mean": np.column_stack([1.0 + k / 3, -2.0 - k]),
+        "cov": np.array([[[4.0 + i, 0.25], [0.25, 9.0]] for i in range(K)]),
+        "n_components": np.arange(K) + 1,
+        "iter_s": 1e-4 * (k + 1),
+        "error": 0.5 + k if with_error else None,
+    }
+
+
+def test_estimates_csv_format_and_round_trip(tmp_path):
+    from gmfloc.radio.logs import ESTIMATE_COLUMNS, read_estimates, write_estimates
+
+    a = Track("r1", np.array([0.0, 1.0]), np.array([[2.1, 3.0], [2.5, 3.25]]),
+              np.array([41.0, np.nan]), None)
+    b = Track("r0", np.array([0.5]), np.array([[0.1 + 0.2, -1.0]]), np.array([-3.5]), None)
+    path = write_estimates(tmp_path / "est.csv", [(a, _estimates_result(2)),
+                                                  (b, _estimates_result(1, False))])
+    assert path == tmp_path / "est.csv"
+    assert path.read_text(encoding="utf-8") == (
+        ",".join(ESTIMATE_COLUMNS) + "\n"
+        "0.0,r1,2.1,3.0,41,1,-2,4,0.25,9,1,0.0001,0.5\n"
+        "1.0,r1,2.5,3.25,,1.33333,-3,5,0.25,9,2,0.0002,1.5\n"
+        "0.5,r0,0.30000000000000004,-1.0,-3.5,1,-2,4,0.25,9,1,0.0001,\n"
+    )
+    back = read_estimates(path)
+    assert list(back) == ["r1", "r0"]
+    np.testing.assert_array_equal(back["r1"]["snr"], [41.0, np.nan])
+    np.testing.assert_array_equal(back["r1"]["xy"], a.xy)
+    np.testing.assert_allclose(back["r1"]["mean"], _estimates_result(2)["mean"], rtol=1e-5)
+    np.testing.assert_array_equal(back["r1"]["cov"], _estimates_result(2)["cov"])
+    np.testing.assert_array_equal(back["r1"]["n_components"], [1, 2])
+    np.testing.assert_array_equal(back["r1"]["error_m"], [0.5, 1.5])
+    assert back["r0"]["error_m"] is None
+    assert back["r0"]["xy"][0, 0] == 0.1 + 0.2  # positions are not rounded
+
+
+def test_read_estimates_refuses_other_files(tmp_path):
+    from gmfloc.radio.logs import read_estimates
+
+    with pytest.raises(LogFormatError, match="header"):
+        read_estimates(write_text(tmp_path, GOOD))
+    p = write_text(tmp_path, "t,robot,x,y,snr,est_x,est_y,cov_xx,cov_xy,cov_yy,n_components,"
+                   "iteration_time_s,error_m\n0,r1,1,2\n", "e.csv")
+    with pytest.raises(LogFormatError, match="line 2"):
+        read_estimates(p)

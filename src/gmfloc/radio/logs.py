@@ -20,6 +20,11 @@ Rows of one robot must not go back in time. A missing side file, or one without
 field, a NaN or infinite pose, a robot's time going backwards) is a
 :class:`LogFormatError` naming the file, the line and the problem — never a
 partly read log. :func:`write_log` writes both files atomically.
+
+The *estimates CSV* of ``gmfloc radio localize`` (:func:`write_estimates`,
+:func:`read_estimates`) is the log's rows with a filter's output appended
+(:data:`ESTIMATE_COLUMNS`): the estimate, its covariance, the mixture size, the
+iteration time and, when the truth is known, the error (m).
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ import io as _io
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,13 +47,17 @@ from gmfloc.files import atomic_write
 
 __all__ = [
     "COLUMNS",
+    "ESTIMATE_COLUMNS",
     "SNR_RANGE",
     "LogFormatError",
     "RadioLog",
     "Track",
     "drop_invalid_readings",
+    "read_estimates",
     "read_log",
+    "read_meta",
     "side_file",
+    "write_estimates",
     "write_log",
 ]
 
@@ -285,7 +294,7 @@ def read_log(
     meta_path = Path(truth) if truth is not None else side_file(path)
     meta: dict[str, Any] = {}
     if truth is not None or meta_path.exists():
-        meta = _read_meta(meta_path)
+        meta = read_meta(meta_path)
     snr_arr, dropped = drop_invalid_readings(np.array(snr, dtype=float), sentinels)
     if dropped:
         meta = {**meta, "dropped": dropped}
@@ -294,7 +303,11 @@ def read_log(
     )
 
 
-def _read_meta(path: Path) -> dict[str, Any]:
+def read_meta(path: str | os.PathLike) -> dict[str, Any]:
+    """Read and check a side file (JSON object; ``sources`` ids → ``[x, y]`` or
+    ``[x, y, z]`` finite numbers, ``assignment`` robot ids → source ids); a
+    :class:`LogFormatError` naming the file otherwise."""
+    path = Path(path)
     try:
         meta = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -322,3 +335,76 @@ def _read_meta(path: Path) -> dict[str, Any]:
     ):
         raise LogFormatError(f"{path}: 'assignment' must map robot ids to source ids (strings)")
     return meta
+
+
+#: the estimates CSV's header, in this order
+ESTIMATE_COLUMNS = ("t", "robot", "x", "y", "snr", "est_x", "est_y", "cov_xx", "cov_xy",
+                    "cov_yy", "n_components", "iteration_time_s", "error_m")
+
+
+def write_estimates(
+    path: str | os.PathLike, results: Iterable[tuple[Track, Mapping[str, Any]]]
+) -> Path:
+    """Write the estimates CSV at ``path`` (atomically): for each ``(track, result)``,
+    ``result`` as :func:`gmfloc.radio.localize.localize_track` returns it (``"mean"``
+    (K, 2), ``"cov"`` (K, 2, 2), ``"n_components"`` (K,), ``"iter_s"`` (K,),
+    ``"error"`` (K,) or ``None``), one row per step of ``track``.
+
+    The log's columns unrounded (``repr``; the SNR ``%g``, empty for no reading), the
+    filter's columns ``%.6g``, the error empty when the truth is unknown. Returns ``path``.
+    """
+    path = Path(path)
+    buf = _io.StringIO()
+    rows = csv.writer(buf, lineterminator="\n")
+    rows.writerow(ESTIMATE_COLUMNS)
+    for tr, res in results:
+        err = res["error"]
+        for k in range(len(tr)):
+            c = res["cov"][k]
+            rows.writerow([
+                repr(float(tr.t[k])), tr.robot, repr(float(tr.xy[k, 0])), repr(float(tr.xy[k, 1])),
+                "" if not np.isfinite(tr.snr[k]) else f"{tr.snr[k]:g}",
+                f"{res['mean'][k, 0]:.6g}", f"{res['mean'][k, 1]:.6g}",
+                f"{c[0, 0]:.6g}", f"{c[0, 1]:.6g}", f"{c[1, 1]:.6g}",
+                str(int(res["n_components"][k])), f"{res['iter_s'][k]:.6g}",
+                "" if err is None else f"{err[k]:.6g}",
+            ])
+    data = buf.getvalue().encode("utf-8")
+    atomic_write(path, lambda fh: fh.write(data))
+    return path
+
+
+def read_estimates(path: str | os.PathLike) -> dict[str, dict[str, NDArray | None]]:
+    """Read an estimates CSV: per robot (in file order) ``{"t" (K,), "xy" (K, 2), "snr"
+    (K,) NaN for no reading, "mean" (K, 2), "cov" (K, 2, 2), "n_components" (K,),
+    "iteration_time_s" (K,), "error_m" (K,) or None}``; :class:`LogFormatError` for a
+    file of another header or a malformed row."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise LogFormatError(f"{path}: cannot read: {exc}") from None
+    reader = csv.reader(_io.StringIO(text))
+    header = next(reader, None)
+    if header is None or tuple(header) != ESTIMATE_COLUMNS:
+        raise LogFormatError(f"{path}: line 1: expected the header {','.join(ESTIMATE_COLUMNS)}")
+    cols: dict[str, list[list[float]]] = {}
+    for lineno, row in enumerate(reader, start=2):
+        if len(row) != len(ESTIMATE_COLUMNS):
+            raise LogFormatError(f"{path}: line {lineno}: expected {len(ESTIMATE_COLUMNS)} "
+                                 f"fields, got {len(row)}")
+        where = f"{path}: line {lineno}"
+        vals = [_number(v, name, where, allow_empty=name not in ("t", "x", "y", "n_components"))
+                for name, v in zip(ESTIMATE_COLUMNS, row, strict=True) if name != "robot"]
+        cols.setdefault(row[1], []).append(vals)
+    out: dict[str, dict[str, NDArray | None]] = {}
+    for robot, vals in cols.items():
+        a = np.array(vals, dtype=float)
+        err = a[:, 11]
+        out[robot] = {
+            "t": a[:, 0], "xy": a[:, 1:3], "snr": a[:, 3], "mean": a[:, 4:6],
+            "cov": np.stack([a[:, 6], a[:, 7], a[:, 7], a[:, 8]], axis=1).reshape(-1, 2, 2),
+            "n_components": a[:, 9].astype(np.int64), "iteration_time_s": a[:, 10],
+            "error_m": None if np.all(np.isnan(err)) else err,
+        }
+    return out

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.radio.logs import LogFormatError, RadioLog, _read_meta
+from gmfloc.radio.logs import LogFormatError, RadioLog, read_meta
 
 __all__ = ["POSE_TYPES", "read_bag"]
 
@@ -152,7 +152,7 @@ def read_bag(
 
     meta: dict[str, Any] = {}
     if truth is not None:
-        meta = dict(truth) if isinstance(truth, Mapping) else _read_meta(Path(truth))
+        meta = dict(truth) if isinstance(truth, Mapping) else read_meta(Path(truth))
 
     read_errors: tuple[type[BaseException], ...] = (
         ReaderError1, ReaderError2, OSError, KeyError, ValueError, EOFError
