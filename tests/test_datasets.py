@@ -1,4 +1,4 @@
-"""gmfloc.radio.datasets on the three real data sets in ../shared/data/real.
+"""gmfloc.radio.datasets on the three real data sets (in data_root()).
 
 The data are required: a missing folder FAILS these tests (it does not skip them), so CI
 cannot pass silently without the real data.
@@ -29,7 +29,7 @@ def _require_data():
     if missing:
         pytest.fail(
             f"real data sets missing under {ROOT}: {missing} (set {datasets.ENV_VAR} or "
-            "provide ../shared/data/real)"
+            "provide the data folder beside the repository)"
         )
 
 
