@@ -134,7 +134,7 @@ def environment_inputs():
 def test_plot_environment(tmp_path):
     tracks, sources, estimates = environment_inputs()
     kw = {"area": (-18, -18, 18, 18), "start_box": (-17, -17, -12, -12), "title": "Env"}
-    fig = rp._draw_environment(WALLS, tracks, sources, estimates, **kw)
+    fig = rp.draw_environment(WALLS, tracks, sources, estimates, **kw)
     (ax,) = fig.axes
     assert labels(ax) == ("Env", "x (m)", "y (m)")
     assert ax.get_aspect() == 1.0
@@ -172,7 +172,7 @@ def test_plot_error_vs_time_pads_runs_of_different_lengths(tmp_path):
     rng = np.random.default_rng(1)
     errors = {"gmf": rng.gamma(2.0, 5.0, (10, 40)),
               "pf": [np.full(20, 3.0), np.full(40, 5.0)]}
-    fig = rp._draw_error_vs_time(errors, dt=0.5, title="Err")
+    fig = rp.draw_error_vs_time(errors, dt=0.5, title="Err")
     (ax,) = fig.axes
     assert labels(ax) == ("Err", "time t (s)", "position error ‖ŝ − s‖ (m)")
     pf = next(line for line in ax.lines if line.get_label().startswith("pf"))
@@ -194,7 +194,7 @@ def test_plot_violins(tmp_path):
     rng = np.random.default_rng(2)
     values = {"gmf": rng.gamma(2, 5, 30), "pf": rng.gamma(3, 5, 30), "ekf": [7.0],
               "pgm-ds": np.r_[rng.gamma(2, 6, 20), np.nan]}
-    fig = rp._draw_violins(values, ylabel="average position error (m)", title="Errors")
+    fig = rp.draw_violins(values, ylabel="average position error (m)", title="Errors")
     (ax,) = fig.axes
     assert labels(ax) == ("Errors", "filter", "average position error (m)")
     assert [t.get_text() for t in ax.get_xticklabels()] == list(values)
@@ -202,7 +202,7 @@ def test_plot_violins(tmp_path):
     assert_png(rp.plot_violins(values, tmp_path / "v.png", ylabel="error (m)", title="E"))
     times = {"gmf": rng.normal(220, 20, 30), "pf": rng.normal(80, 5, 30),
              "pgm-ds": np.r_[rng.normal(800, 50, 30), 0.0]}
-    fig = rp._draw_violins(times, ylabel="iteration time (ms)", title="Times", log=True)
+    fig = rp.draw_violins(times, ylabel="iteration time (ms)", title="Times", log=True)
     ticks = [t.get_text() for t in fig.axes[0].get_yticklabels()]
     assert "100" in ticks
     assert_png(rp.plot_violins(times, tmp_path / "t.png", ylabel="time (ms)", title="T",
@@ -230,7 +230,7 @@ def scatter_points(rng):
 
 def test_plot_error_time_scatter(tmp_path):
     points = scatter_points(np.random.default_rng(4))
-    fig = rp._draw_error_time_scatter(points, title="Trade-off")
+    fig = rp.draw_error_time_scatter(points, title="Trade-off")
     axes = fig.axes
     assert [ax.get_title() for ax in axes] == ["los", "nlos", "averaged over scenarios"]
     assert "Trade-off" in fig.get_suptitle()
@@ -239,7 +239,7 @@ def test_plot_error_time_scatter(tmp_path):
     assert axes[0].get_yscale() == "log"  # 0.5 ms to 800 ms
     legend = [t.get_text() for t in axes[2].get_legend().get_texts()]
     assert "gmf (30 runs)" in legend and "pgm-du (1 run)" in legend
-    lin = rp._draw_error_time_scatter({"one": {"gmf": points["los"]["gmf"]}})
+    lin = rp.draw_error_time_scatter({"one": {"gmf": points["los"]["gmf"]}})
     assert len(lin.axes) == 1 and lin.axes[0].get_yscale() == "linear"
     assert_png(rp.plot_error_time_scatter(points, tmp_path / "s.png"))
     with pytest.raises(GmflocError, match="points"):
@@ -269,7 +269,7 @@ def snapshots():
 
 
 def test_plot_belief_snapshots_shows_the_ring(tmp_path):
-    fig = rp._draw_belief_snapshots(snapshots(), walls=WALLS, title="Beliefs", grid_n=60)
+    fig = rp.draw_belief_snapshots(snapshots(), walls=WALLS, title="Beliefs", grid_n=60)
     assert fig.get_suptitle() == "Beliefs"
     axes = np.array(fig.axes).reshape(2, 4)  # rows: times, columns: pf, pgm-ds, gmf, ekf
     assert axes[0, 0].get_title().startswith("pf, t = 10 s")
@@ -294,7 +294,7 @@ def test_plot_belief_snapshots_shows_the_ring(tmp_path):
 
 def test_plot_belief_snapshots_view_box_without_walls(tmp_path):
     snaps = snapshots()[:1]
-    fig = rp._draw_belief_snapshots(snaps, grid_n=40)
+    fig = rp.draw_belief_snapshots(snaps, grid_n=40)
     x0, x1 = fig.axes[0].get_xlim()
     assert -18 < x0 < -15 and 10 < x1 < 13  # the track (from x = -15), the ring (r = 10), margin
     assert_png(rp.plot_belief_snapshots(snaps, tmp_path / "b.png", box=(-12, -12, 12, 12),
@@ -339,7 +339,7 @@ def test_animate_belief_writes_a_gif(tmp_path):
 
 
 def test_animate_belief_caps_the_frames_at_60():
-    fig, anim, count = rp._build_animation(frames(70, N=5))
+    fig, anim, count = rp.build_animation(frames(70, N=5))
     assert count == 60
     assert fig.axes[0].get_xlabel() == "x (m)" and fig.axes[0].get_ylabel() == "y (m)"
     anim._init_draw()  # (a private call: avoids the "deleted without rendering" warning)
