@@ -1,4 +1,4 @@
-"""Radio logs: CSV + JSON side file round trip, strict reading, atomic writing (SPEC §3.6)."""
+"""Radio logs: CSV + JSON side file round trip, strict reading, atomic writing, estimates."""
 
 from __future__ import annotations
 

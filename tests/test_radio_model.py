@@ -1,4 +1,5 @@
-"""The bimodal radio SNR model (SPEC §3.1–§3.4) and the filters running on it."""
+"""The bimodal radio SNR model (the paper's eq. 17, adaptive noise, linearisation) and the
+filters running on it."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from gmfloc.models import RadioSNR, check_model
 from gmfloc.models.radio import DEFAULTS
 
 # The fitted defaults (p1, p2, d_th, z_lo, z_hi) may be re-fitted; the by-hand checks pin
-# round values. π, d_min, R_min, R_max and q_var are the SPEC's own values.
+# round values. π, d_min, R_min, R_max and q_var are the model's defaults.
 PINNED = {"p1_los": -20.0, "p2_los": 60.0, "p1_nlos": -30.0, "p2_nlos": 55.0, "d_th": 12.0,
           "z_lo": 5.0, "z_hi": 45.0}
 MODEL = RadioSNR(**PINNED)

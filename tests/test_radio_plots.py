@@ -121,7 +121,7 @@ def test_density_grid_rejects_particles_and_bad_boxes():
                         (-1, -1, 1, 1))
 
 
-# --- SPEC §4.3 figures ------------------------------------------------------------------
+# --- figures across runs and the environment --------------------------------------------
 def environment_inputs():
     t = np.linspace(0.0, 1.0, 30)[:, None]
     tracks = {1: np.hstack([-15 + 25 * t, -15 + 27 * t]), 2: np.hstack([-15 + 30 * t, -12 + 0 * t])}
@@ -250,7 +250,7 @@ def test_plot_error_time_scatter(tmp_path):
         rp.plot_error_time_scatter({"los": {"gmf": np.ones((4, 3))}}, tmp_path / "x.png")
 
 
-# --- SPEC §4.1: beliefs -----------------------------------------------------------------
+# --- beliefs -----------------------------------------------------------------------------
 def snapshots():
     out = []
     for k, t in enumerate((10.0, 60.0)):

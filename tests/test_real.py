@@ -1,5 +1,5 @@
-"""Calibration from logs, the references and the leave-one-out evaluation on real data
-(issue 5): numbers on synthetic data with a known answer, then the real data sets."""
+"""Calibration from logs, the references and the leave-one-out evaluation on real data:
+numbers on synthetic data with a known answer, then the real data sets."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Fitting the bimodal log-linear SNR model to readings with a known source (SPEC §3.6).
+"""Fitting the bimodal log-linear SNR model to readings with a known source.
 
 Data: distances ``d_j = max(‖s − p_j‖, d_min)`` (m) between the source and the
 robot at each reading, the readings ``z_j`` (dB) and, when known (a
@@ -203,7 +203,8 @@ def source_offsets(
     return {str(i): float(v) for i, v in zip(ids, c - c.mean(), strict=True)}
 
 
-#: reading quantiles (%) that set ``z_lo`` / ``z_hi`` of the adaptive noise (SPEC §3.3)
+#: reading quantiles (%) that set ``z_lo`` / ``z_hi`` of the adaptive noise
+#: ``R_k`` of :class:`~gmfloc.models.RadioSNR` (linear in ``z`` between them)
 NOISE_QUANTILES = (10.0, 90.0)
 
 

@@ -1,4 +1,4 @@
-"""The report folder of a radio study: JSON, the tables, every figure of SPEC §4.
+"""The report folder of a radio study: JSON, the tables and every figure.
 
 :func:`write_report` writes into ``out``:
 

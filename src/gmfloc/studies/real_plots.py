@@ -1,4 +1,4 @@
-"""Figures of the evaluation on real public data sets (issue 5).
+"""Figures of the evaluation on real public data sets (:mod:`gmfloc.studies.real`).
 
 Input: the report of :func:`gmfloc.studies.real.evaluate_dataset` run with
 ``keep_tracks=True`` (its ``"tracks"`` entry holds, per robot id

@@ -1,4 +1,4 @@
-"""Building simulator: the ground truth for robotic radio-source localisation (SPEC §3.5).
+"""Building simulator: the ground truth for robotic radio-source localisation.
 
 Robots explore a building along A*-planned waypoint tours at ≈ 1 m/s and read the SNR
 (dB, 1 Hz) of a hidden 5 GHz radio. The physics is deliberately richer than the filters'
