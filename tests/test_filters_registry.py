@@ -23,6 +23,7 @@ from gmfloc.filters import (
     PGMDUOptions,
     UKFOptions,
     available_filters,
+    check_setup,
     filter_options,
     is_deterministic,
     make_filter,
@@ -31,13 +32,13 @@ from gmfloc.filters import (
     parse_option,
     parse_options,
     register,
+    resolve_options,
     validate_options,
 )
 from gmfloc.filters.base import Filter
-from gmfloc.filters.registry import Scheme
+from gmfloc.filters.options import Scheme
 from gmfloc.models import LinearGaussian
 from gmfloc.numerics.resampling import SCHEMES
-from gmfloc.studies.common import resolve_options, validate_setup
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -166,14 +167,6 @@ def test_register_needs_an_own_options_declaration():
     assert UKFOptions is not PGMDUOptions and EKFOptions().as_dict() == {}
 
 
-def test_old_imports_from_base_still_work():
-    from gmfloc.filters import base, registry
-
-    assert base.FILTERS is registry.FILTERS and base.make_filter is registry.make_filter
-    with pytest.raises(AttributeError):
-        _ = base.no_such_name
-
-
 # --- deterministic filters --------------------------------------------------------------
 def test_which_filters_are_deterministic():
     assert {n: is_deterministic(n) for n in available_filters()} == {
@@ -209,9 +202,9 @@ def test_stochastic_filters_still_need_n_and_rng(model):
 
 
 def test_validate_setup_builds_deterministic_filters_with_any_n(model):
-    assert validate_setup(["ekf", "ukf"], 1, None, {}, model) == {"ekf": {}, "ukf": {}}
+    assert check_setup(["ekf", "ukf"], 1, None, {}, model) == {"ekf": {}, "ukf": {}}
     with pytest.raises(GmflocError, match="particles: pf needs at least 2"):
-        validate_setup(["ekf", "pf"], 1, None, {}, model)
+        check_setup(["ekf", "pf"], 1, None, {}, model)
 
 
 # --- studies.common goes through the registry ----------------------------------------

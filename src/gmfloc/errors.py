@@ -32,6 +32,15 @@ def one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
 
 
+def check_positive_int(name: str, value: object, minimum: int = 1) -> int:
+    """``value`` as an int if it is an integer ``>= minimum`` (not a boolean), else a
+    :class:`GmflocError` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+        raise GmflocError(f"{name}: expected {what}, got {value!r}")
+    return int(value)
+
+
 def check_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
     """``value`` as a float array of exactly ``shape`` with finite entries, or a
     :class:`ShapeError` naming ``name`` and what was expected."""

@@ -114,7 +114,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     import numpy as np
 
     from gmfloc.models.offset import WithOffset
-    from gmfloc.studies.radio import (
+    from gmfloc.radio.localize import (
         localize_track,
         prior_for,
         summarize_localization,
@@ -411,6 +411,7 @@ def _bench_resume_config(
 def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
                 title: str) -> int:
     """``radio bench`` and ``demo``: run (or resume) a study of ``scenarios``."""
+    from gmfloc.radio.localize import validate_setup
     from gmfloc.radio.sim import load_scenario
     from gmfloc.studies.checkpoints import completed_runs
     from gmfloc.studies.montecarlo import default_workers
@@ -418,7 +419,6 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         format_table,
         run_radio_bench,
         scenario_checkpoint_dir,
-        validate_setup,
     )
     from gmfloc.studies.radio_report import write_report
 

@@ -11,29 +11,29 @@ name       filter                                      module
 ``ukf``    unscented Kalman filter                      :mod:`.ukf`
 =========  ==========================================  ==================
 
-Registry, option declarations and ``FILTER.KEY=VALUE`` parsing:
-:mod:`.registry`; the run loop (:func:`run_filter`, :func:`filter_step`): :mod:`.run`.
+Option declarations: :mod:`.options`; registry, validation and ``FILTER.KEY=VALUE``
+parsing: :mod:`.registry`; the run loop (:func:`run_filter`, :func:`filter_step`): :mod:`.run`.
 """
 
 from gmfloc.filters.base import Filter, Mixture, SingleGaussian
 from gmfloc.filters.ekf import EKF, EKFOptions
 from gmfloc.filters.gmf import GMF, GMFOptions
+from gmfloc.filters.options import FilterOptions, Range, option
 from gmfloc.filters.pf import PF, PFOptions
 from gmfloc.filters.pgm import PGMDS, PGMDU, PGMDSOptions, PGMDUOptions, PGMOptions
 from gmfloc.filters.registry import (
     FILTERS,
-    FilterOptions,
-    Range,
     available_filters,
+    check_setup,
     filter_options,
     is_deterministic,
     make_filter,
-    option,
     options_table,
     options_type,
     parse_option,
     parse_options,
     register,
+    resolve_options,
     validate_options,
 )
 from gmfloc.filters.run import FilterRun, StepResult, filter_step, run_filter
@@ -62,6 +62,7 @@ __all__ = [
     "StepResult",
     "UKFOptions",
     "available_filters",
+    "check_setup",
     "filter_options",
     "filter_step",
     "is_deterministic",
@@ -72,6 +73,7 @@ __all__ = [
     "parse_option",
     "parse_options",
     "register",
+    "resolve_options",
     "run_filter",
     "validate_options",
 ]

@@ -15,24 +15,22 @@ inspection, and ``filt.n_components`` the number of mixture components in use.
 
 A filter class registers itself under its name with
 :func:`gmfloc.filters.registry.register`; its options are the fields of its
-``Options`` declaration (a :class:`~gmfloc.filters.registry.FilterOptions`
+``Options`` declaration (a :class:`~gmfloc.filters.options.FilterOptions`
 dataclass), given as keywords and kept, checked, in ``filt.options``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError, check_array
+from gmfloc.filters.options import FilterOptions
 from gmfloc.models.protocol import Model
 from gmfloc.numerics.gaussian import mixture_moments, sqrt_psd
-
-if TYPE_CHECKING:
-    from gmfloc.filters.registry import FilterOptions
 
 __all__ = [
     "Filter",
@@ -40,18 +38,6 @@ __all__ = [
     "SingleGaussian",
     "uniform_log_w",
 ]
-
-#: names that moved to :mod:`gmfloc.filters.registry`, still found here for old imports
-_MOVED = ("FILTERS", "available_filters", "filter_options", "make_filter", "register")
-
-
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        from gmfloc.filters import registry
-
-        return getattr(registry, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
 
 @dataclass(frozen=True)
 class Mixture:

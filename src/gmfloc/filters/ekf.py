@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from numpy.typing import NDArray
 
 from gmfloc.filters.base import SingleGaussian
-from gmfloc.filters.registry import FilterOptions, register
+from gmfloc.filters.options import FilterOptions
+from gmfloc.filters.registry import register
 from gmfloc.numerics.gaussian import propagate_cov
 from gmfloc.numerics.kalman import ekf_update
 

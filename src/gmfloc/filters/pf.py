@@ -15,7 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.filters.base import Filter, Mixture, uniform_log_w
-from gmfloc.filters.registry import FilterOptions, Range, Scheme, option, register
+from gmfloc.filters.options import FilterOptions, Range, Scheme, option
+from gmfloc.filters.registry import register
 from gmfloc.numerics.gaussian import sample_gaussian
 from gmfloc.numerics.resampling import normalize_with_ess, resample_weights
 

@@ -54,7 +54,8 @@ from scipy.special import chdtri
 from sklearn.cluster import KMeans
 
 from gmfloc.filters.base import Filter, Mixture, uniform_log_w
-from gmfloc.filters.registry import FilterOptions, Range, Scheme, option, register
+from gmfloc.filters.options import FilterOptions, Range, Scheme, option
+from gmfloc.filters.registry import register
 from gmfloc.models.protocol import Model
 from gmfloc.numerics.dbscan import dbscan
 from gmfloc.numerics.gaussian import (

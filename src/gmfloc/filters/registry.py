@@ -1,12 +1,9 @@
-"""The filter registry: names, option declarations, validation and option parsing.
+"""The filter registry: names, validation and option parsing.
 
 Every filter declares its options once, as a frozen dataclass derived from
-:class:`FilterOptions` (``GMFOptions``, ``PFOptions``, …, next to the filter).
-A field's annotation is its type (``bool``, ``int``, ``float``, a
-``typing.Literal`` of the allowed strings, optionally ``| None``), its default
-the option's default, and :func:`option` adds a one-line description and, for
-numbers, the allowed :class:`Range`. The dataclass validates itself in
-``__post_init__``; everything else is derived from it:
+:class:`~gmfloc.filters.options.FilterOptions` (``GMFOptions``, ``PFOptions``, …,
+next to the filter; see :mod:`gmfloc.filters.options`). Everything else is derived
+from that declaration:
 
 - :func:`filter_options` — ``{option: default}`` of a filter;
 - :func:`validate_options` — the checked option object, or an :class:`OptionError`
@@ -14,6 +11,9 @@ numbers, the allowed :class:`Range`. The dataclass validates itself in
   filter classes do);
 - :func:`parse_option` / :func:`parse_options` — ``"FILTER.KEY=VALUE"`` strings
   (the CLI's ``--option``), the value typed by the declaration;
+- :func:`resolve_options` / :func:`check_setup` — an application's per-filter
+  presets updated by a user's overrides, checked (and, with :func:`check_setup`,
+  every filter built once on the model) before anything runs;
 - :func:`options_table` — the markdown table of every filter's options (the
   "Options" section of ``docs/filters.md``).
 
@@ -26,217 +26,37 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
-import types
-import typing
-from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
-from typing import Any, ClassVar, Literal, Self, TypeAlias, TypeVar
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 
-from gmfloc.errors import OptionError
+from gmfloc.errors import GmflocError, OptionError, check_positive_int
 from gmfloc.filters.base import Filter
+from gmfloc.filters.options import (
+    FilterOptions,
+    check_value,
+    describe_kinds,
+    field_kinds,
+    show_value,
+)
 from gmfloc.models.protocol import Model
 
 __all__ = [
     "FILTERS",
-    "FilterOptions",
-    "Range",
-    "Scheme",
     "available_filters",
+    "check_setup",
     "filter_options",
     "is_deterministic",
     "make_filter",
-    "option",
     "options_table",
     "options_type",
     "parse_option",
     "parse_options",
     "register",
+    "resolve_options",
     "validate_options",
 ]
-
-#: the resampling schemes of :mod:`gmfloc.numerics.resampling` as an option type (ruff's
-#: RUF009 does not see through the alias: the ``scheme`` fields carry a ``noqa``)
-Scheme: TypeAlias = Literal["systematic", "stratified", "residual", "multinomial"]
-
-
-# --- declarations ------------------------------------------------------------------
-@dataclass(frozen=True)
-class Range:
-    """The numbers a numeric option allows: ``lo`` / ``hi`` bounds (``None``: none),
-    open or closed, and optionally finite only. NaN is never allowed."""
-
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
-    finite: bool = False
-
-    def __contains__(self, v: float) -> bool:
-        if math.isnan(v) or (self.finite and not math.isfinite(v)):
-            return False
-        if self.lo is not None and not (v > self.lo if self.lo_open else v >= self.lo):
-            return False
-        return self.hi is None or bool(v < self.hi if self.hi_open else v <= self.hi)
-
-    def __str__(self) -> str:
-        if self.lo is not None and self.hi is not None:
-            text = (f"in {'(' if self.lo_open else '['}{self.lo:g}, "
-                    f"{self.hi:g}{')' if self.hi_open else ']'}")
-        elif self.lo is not None:
-            text = f"{'>' if self.lo_open else '>='} {self.lo:g}"
-        elif self.hi is not None:
-            text = f"{'<' if self.hi_open else '<='} {self.hi:g}"
-        else:
-            return "finite" if self.finite else ""
-        return text + (", finite" if self.finite else "")
-
-
-def option(
-    default: Any, doc: str, *, within: Range | None = None, allowed: str | None = None
-) -> Any:
-    """A field of a :class:`FilterOptions` declaration: its default, a one-line
-    description (``doc``) and, for a number, the :class:`Range` it must lie in.
-    ``allowed`` describes the values in words where :meth:`FilterOptions.check`
-    decides them (the table shows it instead of the type)."""
-    return dataclasses.field(default=default,
-                             metadata={"doc": doc, "within": within, "allowed": allowed})
-
-
-@dataclass(frozen=True)
-class FilterOptions:
-    """Base of the per-filter option declarations (a filter with no options uses it as is).
-
-    Subclasses are frozen dataclasses whose fields are the options (see the module
-    docstring); constructing one checks every value against its declaration and
-    stores it normalised (``int`` → ``float`` for a number, NumPy scalars → Python),
-    raising :class:`OptionError` naming ``FILTER.OPTION``. Override :meth:`check` for
-    constraints that span several options.
-    """
-
-    #: the registered filter name (set by :func:`register`)
-    filter_name: ClassVar[str] = ""
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            kinds = _kinds(type(self), f.name)
-            value = _check_value(self._label(f.name), getattr(self, f.name), kinds,
-                                 f.metadata.get("within"))
-            object.__setattr__(self, f.name, value)
-        try:
-            self.check()
-        except OptionError:
-            raise
-        except ValueError as exc:
-            raise OptionError(f"{self.filter_name or type(self).__name__}: {exc}") from None
-
-    def check(self) -> None:
-        """Constraints between options; raise ``ValueError`` naming them (none here)."""
-
-    @classmethod
-    def from_mapping(cls, options: Mapping[str, Any]) -> Self:
-        """The declaration built from ``{option: value}``; an unknown name is an
-        :class:`OptionError` that lists the valid ones."""
-        valid = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(options) - set(valid))
-        if unknown:
-            who = cls.filter_name or cls.__name__
-            have = f"valid: {valid}" if valid else f"{who} has no options"
-            raise OptionError(f"{who}: unknown option(s) {unknown}; {have}")
-        return cls(**dict(options))
-
-    def as_dict(self) -> dict[str, Any]:
-        """``{option: value}`` (the normalised values)."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-
-    @classmethod
-    def _label(cls, name: str) -> str:
-        return f"{cls.filter_name}.{name}" if cls.filter_name else name
-
-
-# --- the kinds of values an annotation allows ---------------------------------------
-# a field's annotation as a tuple of alternatives: None (the value None), bool, int,
-# float, or a tuple of allowed strings (a Literal)
-_Kind = type | tuple[str, ...] | None
-_KINDS: dict[tuple[type, str], tuple[_Kind, ...]] = {}
-
-
-def _kinds(cls: type, name: str) -> tuple[_Kind, ...]:
-    key = (cls, name)
-    if key not in _KINDS:
-        hint = typing.get_type_hints(cls)[name]
-        parts = typing.get_args(hint) if typing.get_origin(hint) in (
-            typing.Union, types.UnionType) else (hint,)
-        kinds: list[_Kind] = []
-        for p in parts:
-            if p is type(None):
-                kinds.append(None)
-            elif p in (bool, int, float):
-                kinds.append(p)
-            elif typing.get_origin(p) is Literal and all(
-                isinstance(a, str) for a in typing.get_args(p)
-            ):
-                kinds.append(tuple(typing.get_args(p)))
-            else:
-                raise TypeError(f"{cls.__name__}.{name}: unsupported option type {p!r}")
-        _KINDS[key] = tuple(kinds)
-    return _KINDS[key]
-
-
-def _describe(kinds: tuple[_Kind, ...], within: Range | None) -> str:
-    """What the kinds allow, in words (error messages and the options table)."""
-    words = []
-    rng = f" {within}" if within is not None and str(within) else ""
-    for k in kinds:
-        if isinstance(k, tuple):
-            words.extend(_show(v) for v in k)
-        elif k is bool:
-            words.extend(["True", "False"])
-        elif k is int:
-            words.append(f"an integer{rng}")
-        elif k is float:
-            words.append(f"a number{rng}")
-    if None in kinds:
-        words.append("None")
-    if len(words) == 1:
-        return words[0]
-    if all(isinstance(k, tuple) or k is bool or k is None for k in kinds):
-        return "one of " + ", ".join(words)
-    return ", ".join(words[:-1]) + " or " + words[-1]
-
-
-def _show(v: Any) -> str:
-    """A value as written in Python: strings in double quotes (as JSON has them)."""
-    return json.dumps(v) if isinstance(v, str) else repr(v)
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
-
-
-def _is_real(v: Any) -> bool:
-    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(
-        v, bool | np.bool_)
-
-
-def _check_value(label: str, value: Any, kinds: tuple[_Kind, ...], within: Range | None) -> Any:
-    """``value`` normalised if one of ``kinds`` (within ``within``) allows it, else an
-    :class:`OptionError` ``"LABEL: expected …, got …"``."""
-    for k in kinds:
-        if k is None and value is None:
-            return None
-        if isinstance(k, tuple) and isinstance(value, str) and value in k:
-            return str(value)
-        if k is bool and isinstance(value, bool | np.bool_):
-            return bool(value)
-        if (k is int and _is_int(value)) or (k is float and _is_real(value)):
-            v = k(value)
-            if within is None or float(v) in within:
-                return v
-    raise OptionError(f"{label}: expected {_describe(kinds, within)}, got {value!r}")
-
 
 # --- the registry ----------------------------------------------------------------------
 FILTERS: dict[str, type[Filter]] = {}
@@ -322,6 +142,73 @@ def make_filter(
     return _lookup(name)(model, n_particles=n_particles, rng=rng, **options)
 
 
+def resolve_options(
+    filters: Sequence[str],
+    overrides: Mapping[str, Mapping[str, Any]] | None,
+    defaults: Mapping[str, Mapping[str, Any]],
+) -> dict[str, dict[str, Any]]:
+    """The options each filter runs with: ``defaults`` (an application's presets)
+    updated by ``overrides``, the values returned as given.
+
+    Raises :class:`GmflocError` for an unknown filter, an override for a filter not in
+    ``filters``, or an option the filter does not have or a bad value
+    (:func:`validate_options`; the message starts with ``option:``).
+    """
+    filters = list(filters)
+    known = available_filters()
+    for name in filters:
+        if name not in known:
+            raise GmflocError(f"filters: unknown filter {name!r}; expected some of {known}")
+    overrides = dict(overrides or {})
+    for name in overrides:
+        if name not in filters:
+            raise GmflocError(
+                f"option: filter {name!r} is not among the filters run ({','.join(filters)})"
+            )
+    out: dict[str, dict[str, Any]] = {}
+    for name in filters:
+        opts = {**defaults.get(name, {}), **dict(overrides.get(name, {}))}
+        try:
+            validate_options(name, opts)
+        except OptionError as exc:
+            raise GmflocError(f"option: {exc}") from None
+        out[name] = opts
+    return out
+
+
+def check_setup(
+    filters: Sequence[str],
+    n_particles: int,
+    options: Mapping[str, Mapping[str, Any]] | None,
+    defaults: Mapping[str, Mapping[str, Any]],
+    model: Model,
+) -> dict[str, dict[str, Any]]:
+    """Check everything a run of ``filters`` needs without running it; return the
+    resolved options (:func:`resolve_options`).
+
+    Also refuses no or duplicate filter names and a particle count below what a
+    filter needs, and builds each filter once on ``model`` (no initialisation), so
+    that whatever fails at construction fails here, not in every run.
+    """
+    filters = list(filters)
+    if not filters:
+        raise GmflocError("filters: expected at least one filter name")
+    if len(set(filters)) != len(filters):
+        raise GmflocError(f"filters: duplicate names in {filters}")
+    n_particles = check_positive_int("particles", n_particles)
+    resolved = resolve_options(filters, options, defaults)
+    for name in filters:
+        if not is_deterministic(name) and n_particles < 2:
+            raise GmflocError(f"particles: {name} needs at least 2 particles, got {n_particles}")
+        try:
+            make_filter(name, model, n_particles=n_particles, rng=np.random.default_rng(0),
+                        **resolved[name])
+        except (TypeError, ValueError) as exc:
+            msg = " ".join(str(exc).split())
+            raise GmflocError(f"option: filter {name!r} rejects its options: {msg}") from None
+    return resolved
+
+
 # --- FILTER.KEY=VALUE --------------------------------------------------------------------
 def parse_option(spec: str, default_filter: str | None = None) -> tuple[str, str, Any]:
     """``"gmf.mi_bound=project"`` → ``("gmf", "mi_bound", "project")``.
@@ -351,7 +238,7 @@ def parse_option(spec: str, default_filter: str | None = None) -> tuple[str, str
         valid = sorted(fields)
         have = f"valid: {valid}" if valid else f"{name} has no options"
         raise OptionError(f"option {spec!r}: {name} has no option {key!r}; {have}")
-    kinds = _kinds(cls, key)
+    kinds = field_kinds(cls, key)
     try:
         value: Any = json.loads(text)
     except ValueError:
@@ -363,7 +250,7 @@ def parse_option(spec: str, default_filter: str | None = None) -> tuple[str, str
                 value = word.lower() == "true"
             elif None in kinds and word == "None":
                 value = None
-    _check_value(f"option {spec!r}: {name}.{key}", value, kinds, fields[key].metadata["within"])
+    check_value(f"option {spec!r}: {name}.{key}", value, kinds, fields[key].metadata["within"])
     return name, key, value
 
 
@@ -395,8 +282,8 @@ def options_table() -> str:
         if not fields:
             rows.append(f"| `{name}` | — | | | no options |")
         for f in fields:
-            allowed = f.metadata.get("allowed") or _describe(
-                _kinds(cls, f.name), f.metadata.get("within"))
-            rows.append(f"| `{name}` | `{f.name}` | `{_show(f.default)}` | {cell(allowed)} "
+            allowed = f.metadata.get("allowed") or describe_kinds(
+                field_kinds(cls, f.name), f.metadata.get("within"))
+            rows.append(f"| `{name}` | `{f.name}` | `{show_value(f.default)}` | {cell(allowed)} "
                         f"| {cell(f.metadata.get('doc', ''))} |")
     return "\n".join(rows) + "\n"

@@ -20,7 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.filters.base import SingleGaussian
-from gmfloc.filters.registry import FilterOptions, option, register
+from gmfloc.filters.options import FilterOptions, option
+from gmfloc.filters.registry import register
 from gmfloc.numerics.kalman import (
     check_ut_params,
     gain_update,

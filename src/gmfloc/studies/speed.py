@@ -176,7 +176,7 @@ def _sequence(model: str, n_steps: int, seed: int) -> _Sequence:
 
 def _options(model: str, name: str) -> dict[str, Any]:
     if model == "radio":
-        from gmfloc.studies.radio import DEFAULT_OPTIONS
+        from gmfloc.radio.localize import DEFAULT_OPTIONS
     else:
         from gmfloc.studies.tricyclist import DEFAULT_OPTIONS
     return dict(DEFAULT_OPTIONS.get(name, {}))

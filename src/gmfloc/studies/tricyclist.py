@@ -63,21 +63,15 @@ from numpy.typing import NDArray
 from scipy.special import chdtri
 
 import gmfloc
-from gmfloc.errors import GmflocError
-from gmfloc.filters.registry import make_filter
+from gmfloc.errors import GmflocError, check_positive_int
+from gmfloc.files import finite_or_none, floats
+from gmfloc.filters.registry import check_setup, make_filter
+from gmfloc.filters.registry import resolve_options as filters_resolve_options
 from gmfloc.filters.run import run_filter
 from gmfloc.models.protocol import wrap_angle
 from gmfloc.models.tricyclist import DT, N_STEPS, P0, Tricyclist
 from gmfloc.numerics import kernels
-from gmfloc.studies import common
-from gmfloc.studies.common import (
-    check_positive_int,
-    data_seed,
-    filter_seed,
-    finite_or_none,
-    floats,
-    markdown_table,
-)
+from gmfloc.studies.common import data_seed, filter_seed, markdown_table
 from gmfloc.studies.montecarlo import StudyResult, default_workers, run_study
 
 __all__ = [
@@ -131,8 +125,8 @@ def resolve_options(
     filters: Sequence[str], overrides: Mapping[str, Mapping[str, Any]] | None = None
 ) -> dict[str, dict[str, Any]]:
     """The options each filter runs with: :data:`DEFAULT_OPTIONS` updated by ``overrides``
-    (see :func:`gmfloc.studies.common.resolve_options`)."""
-    return common.resolve_options(filters, overrides, DEFAULT_OPTIONS)
+    (see :func:`gmfloc.filters.resolve_options`)."""
+    return filters_resolve_options(filters, overrides, DEFAULT_OPTIONS)
 
 
 def validate_setup(
@@ -141,7 +135,7 @@ def validate_setup(
     options: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Check everything a run needs without running it; return the resolved options."""
-    return common.validate_setup(filters, n_particles, options, DEFAULT_OPTIONS, Tricyclist())
+    return check_setup(filters, n_particles, options, DEFAULT_OPTIONS, Tricyclist())
 
 
 def nees(err: NDArray, covs: NDArray, rel_floor: float = 1e-12) -> NDArray:
