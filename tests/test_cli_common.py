@@ -59,19 +59,30 @@ def test_the_cli_modules_form_a_tree_and_share_only_public_names():
 
 
 def test_filter_options_from_cli():
+    """Parsed and typed by each filter's one option declaration (the registry)."""
     f = filter_options_from_cli
     assert f([]) == {}
-    assert f(["gmf.mi_bound=project", "pf.ess_threshold=0.5", "gmf.x=null", "gmf.y=[1, 2]"]) == {
-        "gmf": {"mi_bound": "project", "x": None, "y": [1, 2]}, "pf": {"ess_threshold": 0.5}}
-    assert f(["gmf.a=1", "gmf.a=2", " pf . b = true"]) == {"gmf": {"a": 2}, "pf": {"b": True}}
+    assert f(["gmf.mi_bound=project", "pf.ess_threshold=0.5", "gmf.bandwidth=null"]) == {
+        "gmf": {"mi_bound": "project", "bandwidth": None}, "pf": {"ess_threshold": 0.5}}
+    assert f(["gmf.ess_threshold=0.3", "gmf.ess_threshold=0.6", " pf . ess_threshold = 1"]) == {
+        "gmf": {"ess_threshold": 0.6}, "pf": {"ess_threshold": 1}}
+    assert f(["gmf.mean_noise=false"]) == {"gmf": {"mean_noise": False}}
     for bad in ("gmf", "gmf.=1", ".a=1", "a=1"):
-        with pytest.raises(UsageError, match=r"expected FILTER.KEY=VALUE, got '"):
+        with pytest.raises(UsageError, match=r"^--option: option '.*': expected FILTER.KEY=VALUE"):
             f([bad])
+    with pytest.raises(UsageError, match=r"gmf has no option 'x'; valid: \['bandwidth'"):
+        f(["gmf.x=1"])
+    with pytest.raises(UsageError, match=r"gmf.mi_bound: expected one of"):
+        f(["gmf.mi_bound=sideways"])
+    with pytest.raises(UsageError, match=r"unknown filter 'nope'"):
+        f(["nope.a=1"])
     # one filter: KEY=VALUE is for it, FILTER.KEY=VALUE must name it
     assert f([], default_filter="gmf") == {"gmf": {}}
     assert f(["mi_bound=project", "gmf.branches=split"], default_filter="gmf") == {
         "gmf": {"mi_bound": "project", "branches": "split"}}
-    with pytest.raises(UsageError, match=r"^--option: 'pf.a=1' is for filter 'pf', not 'gmf'$"):
-        f(["pf.a=1"], default_filter="gmf")
-    with pytest.raises(UsageError, match=r"^--option: expected FILTER.KEY=VALUE, got 'gmf.oops'$"):
+    with pytest.raises(
+        UsageError, match=r"^--option: 'pf.ess_threshold=1' is for filter 'pf', not 'gmf'$"
+    ):
+        f(["pf.ess_threshold=1"], default_filter="gmf")
+    with pytest.raises(UsageError, match=r"expected FILTER.KEY=VALUE or KEY=VALUE"):
         f(["oops"], default_filter="gmf")

@@ -138,27 +138,23 @@ def filter_options_from_cli(
     """The ``--option`` values: ``["gmf.mi_bound=project", "pf.ess_threshold=0.5"]`` →
     ``{"gmf": {"mi_bound": "project"}, "pf": {"ess_threshold": 0.5}}``.
 
-    Each item is ``FILTER.KEY=VALUE``; ``VALUE`` is parsed as JSON when it is valid JSON
-    (numbers, ``true``, ``false``, ``null``, …), else taken as a string; a later item
-    overrides an earlier one. With ``default_filter`` (a command that runs one filter),
-    an item may also be ``KEY=VALUE`` (for ``default_filter``), an item for another
-    filter is bad input, and the result is ``{default_filter: {...}}`` (possibly empty).
-    Raises :class:`UsageError`.
+    Each item is ``FILTER.KEY=VALUE``, parsed and checked against the filter's option
+    declaration by :func:`gmfloc.filters.parse_option` (``VALUE`` is JSON when it is
+    valid JSON, else the string); a later item overrides an earlier one. With
+    ``default_filter`` (a command that runs one filter), an item may also be
+    ``KEY=VALUE`` (for ``default_filter``), an item for another filter is bad input,
+    and the result is ``{default_filter: {...}}`` (possibly empty). Raises
+    :class:`UsageError`.
     """
+    from gmfloc.errors import OptionError
+    from gmfloc.filters import parse_option
+
     out: dict[str, dict[str, Any]] = {} if default_filter is None else {default_filter: {}}
     for item in items:
-        spec = item
-        if default_filter is not None and "." not in item.partition("=")[0]:
-            spec = f"{default_filter}.{item}"
-        lhs, eq, text = spec.partition("=")
-        name, dot, key = lhs.partition(".")
-        name, key = name.strip(), key.strip()
-        if not eq or not dot or not name or not key:
-            raise UsageError(f"--option: expected FILTER.KEY=VALUE, got {spec!r}")
         try:
-            value = json.loads(text)
-        except ValueError:
-            value = text
+            name, key, value = parse_option(item, default_filter)
+        except OptionError as exc:
+            raise UsageError(f"--option: {exc}") from None
         if default_filter is not None and name != default_filter:
             raise UsageError(
                 f"--option: {item!r} is for filter {name!r}, not {default_filter!r}"

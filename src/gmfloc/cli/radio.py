@@ -24,13 +24,9 @@ status 2, with nothing written.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import sys
 import time
-import zlib
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -111,15 +107,16 @@ def _simulate(args: argparse.Namespace, argv: list[str]) -> int:
 
 # --- localize --------------------------------------------------------------------
 def _localize(args: argparse.Namespace, argv: list[str]) -> int:
-    import numpy as np
 
     from gmfloc.models.offset import WithOffset
     from gmfloc.radio.localize import (
         localize_track,
         prior_for,
         summarize_localization,
+        track_rng,
         validate_setup,
     )
+    from gmfloc.radio.logs import write_estimates
 
     require_positive("particles", args.particles)
     out = Path(args.out)
@@ -145,7 +142,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     results = []
     for tr, prior in zip(tracks, priors, strict=True):
         # each robot's seed depends on its id only, not on which other robots are selected
-        rng = np.random.default_rng([args.seed, zlib.crc32(tr.robot.encode())])
+        rng = track_rng(args.seed, tr.robot)
         res = localize_track(tr, args.filter, args.particles, rng, prior, model,
                              opts[args.filter])
         per[tr.robot] = {"filter": args.filter, **summarize_localization(res)}
@@ -155,7 +152,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     summary = per[tracks[0].robot] if len(tracks) == 1 else {"robots": per}
     try:
         out.mkdir(parents=True, exist_ok=True)
-        _write_estimates(out / "estimates.csv", tracks, results)
+        write_estimates(out / "estimates.csv", zip(tracks, results, strict=True))
         write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     except OSError as exc:
         print_error(f"cannot write results to {str(out)!r}: {exc}")
@@ -170,31 +167,6 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
                   f"final error {fe}, {1e3 * s['iteration_time_s']:.3f} ms/iteration, "
                   f"final estimate ({s['final_estimate'][0]:.2f}, {s['final_estimate'][1]:.2f})")
     return 0
-
-
-def _write_estimates(path: Path, tracks: Sequence[Any], results: Sequence[dict[str, Any]]) -> None:
-    """Write ``estimates.csv`` atomically: one row per step of each track (a
-    :class:`gmfloc.radio.logs.RadioLog` track) with its result of
-    :func:`gmfloc.studies.radio.localize_track`."""
-    import numpy as np
-
-    buf = io.StringIO()
-    rows = csv.writer(buf, lineterminator="\n")
-    rows.writerow(["t", "robot", "x", "y", "snr", "est_x", "est_y", "cov_xx", "cov_xy", "cov_yy",
-                   "n_components", "iteration_time_s", "error_m"])
-    for tr, res in zip(tracks, results, strict=True):
-        err = res["error"]
-        for k in range(len(tr)):
-            c = res["cov"][k]
-            rows.writerow([
-                repr(float(tr.t[k])), tr.robot, repr(float(tr.xy[k, 0])), repr(float(tr.xy[k, 1])),
-                "" if not np.isfinite(tr.snr[k]) else f"{tr.snr[k]:g}",
-                f"{res['mean'][k, 0]:.6g}", f"{res['mean'][k, 1]:.6g}",
-                f"{c[0, 0]:.6g}", f"{c[0, 1]:.6g}", f"{c[1, 1]:.6g}",
-                str(int(res["n_components"][k])), f"{res['iter_s'][k]:.6g}",
-                "" if err is None else f"{err[k]:.6g}",
-            ])
-    write_text(path, buf.getvalue())
 
 
 # --- calibrate -------------------------------------------------------------------
@@ -313,14 +285,15 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
     """
     import numpy as np
 
+    from gmfloc.radio.localize import position_prior
     from gmfloc.radio.tracking import Tracker, TrackInputError
 
     require_positive("particles", args.particles)
     model, _ = load_model(args.model)
     options = filter_options_from_cli(args.option, default_filter=args.filter)[args.filter]
     mean = prior_mean(args.prior_mean)
-    prior = None if mean is None else (np.array(mean), args.prior_std**2 * np.eye(2))
     try:
+        prior = None if mean is None else position_prior(mean, args.prior_std)
         offset = {"estimate_offset": True, "offset_std": offset_std(args)} \
             if args.estimate_offset else {}
         tracker = Tracker(args.filter, args.particles, model=model,
@@ -533,8 +506,8 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     ev.add_argument("--sentinel", type=float, action="append", default=[], metavar="VALUE",
                     help="CSV log: a reading value that means 'no reading' (repeatable)")
     ev.add_argument("--data-root", default=None,
-                    help="folder of the data sets (default: $GMFLOC_REAL_DATA or "
-                         "../shared/data/real)")
+                    help="folder of the data sets (default: $GMFLOC_REAL_DATA, else the "
+                         "folder shared/data/real beside the repository)")
     ev.add_argument("--filters", default="gmf,pf,pgm-ds,pgm-du",
                     help="comma-separated filters (default: %(default)s)")
     ev.add_argument("--particles", type=int, default=3000, help="N (default: %(default)s)")
@@ -555,7 +528,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     ev.add_argument("--json", action="store_true", help="print the JSON report")
     ev.add_argument("--no-progress", action="store_true", help="no progress lines")
     ev.set_defaults(_radio=_evaluate)
-    b = sub.add_parser("bench", help="the paper's Tables III/IV on simulated scenarios")
+    b = sub.add_parser("bench", help="the paper's Tables V/VI on simulated scenarios")
     b.add_argument("--scenario", default="both", help="los, nlos, both, or a scenario file")
     add_study_arguments(b, runs=20, out=None)
     b.set_defaults(_radio=_bench)

@@ -130,6 +130,7 @@ def run_tricyclist(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.studies.checkpoints import completed_runs
     from gmfloc.studies.montecarlo import default_workers
     from gmfloc.studies.tricyclist import (
+        AllRunsFailed,
         describe_runs,
         format_table,
         run_tricyclist_study,
@@ -176,15 +177,16 @@ def run_tricyclist(args: argparse.Namespace, argv: list[str]) -> int:
             checkpoint_dir=ckpt,
             checkpoint_meta={"command": command},
         )
-    except GmflocError as exc:
+    except AllRunsFailed as exc:  # every run failed: the study holds why
         if not resume:
             discard(ckpt, made)
-        study = getattr(exc, "study", None)  # every run failed: the study holds why
-        if study is None:  # bad input found by the harness (e.g. the scheduler)
-            raise UsageError(str(exc)) from None
-        _report_failures(study.failures)
+        _report_failures(exc.study.failures)
         print_error(f"all {cfg['runs']} runs failed; nothing written")
         return 1
+    except GmflocError as exc:  # bad input found by the harness (e.g. the scheduler)
+        if not resume:
+            discard(ckpt, made)
+        raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
         return interrupted(ckpt, out, _ME, None if resume else made)
 

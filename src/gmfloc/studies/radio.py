@@ -1,4 +1,4 @@
-"""The paper's radio study: simulated runs, every filter on the same data (Tables III/IV).
+"""The paper's radio study: simulated runs, every filter on the same data (Tables V/VI).
 
 :func:`run_radio_bench`: one run simulates a scenario (:func:`gmfloc.radio.sim.simulate`,
 fresh shadowing, fading, routes and pose noise from the run's seed) and localises
@@ -417,7 +417,7 @@ def run_radio_bench(
 
 # --- presentation ------------------------------------------------------------------
 def format_table(report: Mapping[str, Any]) -> str:
-    """Tables III/IV: one markdown table per scenario (errors in m, times in ms)."""
+    """Tables V/VI: one markdown table per scenario (errors in m, times in ms)."""
     out = []
     for s, sc in report["scenarios"].items():
         rows = [["filter", "avg error (m)", "final error (m)", "iteration (ms)", "mixtures"]]

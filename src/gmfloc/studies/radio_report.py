@@ -3,7 +3,7 @@
 :func:`write_report` writes into ``out``:
 
 - ``results.json`` — the report of :func:`gmfloc.studies.radio.run_radio_bench`;
-- ``table.md`` — Tables III/IV with the command that produced them;
+- ``table.md`` — Tables V/VI with the command that produced them;
 - per scenario ``S``: ``S_environment.png`` (walls, tracks, sources, final
   estimates of run 0), ``S_error.png`` (mean position error vs time),
   ``S_beliefs.png`` (run 0, first robot: PF particles, PGM cluster ellipses,

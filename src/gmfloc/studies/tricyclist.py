@@ -80,6 +80,7 @@ __all__ = [
     "DEFAULT_OPTIONS",
     "FILTER_METRICS",
     "NEES_BOUND",
+    "AllRunsFailed",
     "build_report",
     "describe_runs",
     "filter_seed",
@@ -357,11 +358,11 @@ def run_tricyclist_study(
         checkpoint_meta=checkpoint_meta,
     )
     if study.n_ok == 0:
-        raise _AllRunsFailed(study)
+        raise AllRunsFailed(study)
     return build_report(study, filters, n_particles, resolved, workers)
 
 
-class _AllRunsFailed(GmflocError):
+class AllRunsFailed(GmflocError):
     """No run succeeded; ``study`` holds the failures."""
 
     def __init__(self, study: StudyResult) -> None:
