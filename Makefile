@@ -25,8 +25,10 @@ lint: $(VENV)/.installed
 test: lint
 	$(PY) -m pytest
 	# the NumPy reference path of the numba kernels (gmfloc.numerics.kernels), on the numerics tests
-	GMFLOC_KERNELS=numpy $(PY) -m pytest -q tests/test_gaussian.py tests/test_kalman_exact.py \
-		tests/test_filters_linear.py tests/test_filters_robustness.py tests/test_filters_behaviour.py
+	GMFLOC_KERNELS=numpy $(PY) -m pytest -q tests/numerics/test_gaussian.py \
+		tests/numerics/test_mi_bound.py tests/filters/test_kalman_exact.py \
+		tests/filters/test_linear_exact.py tests/filters/test_robustness.py \
+		tests/filters/test_behaviour.py
 
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -m slow

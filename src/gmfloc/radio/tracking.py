@@ -252,9 +252,7 @@ class Tracker:
         filt = make_filter(self.filter_name, self.model, n_particles=int(n_particles),
                            rng=np.random.default_rng(0), **self.options)
         filt.initialize(*self._with_offset(np.zeros(2), np.eye(2)))
-        filt.predict(1)
-        filt.update(1, 30.0, context=np.array([5.0, 0.0]))
-        filt.estimate()
+        filter_step(filt, 1, 30.0, np.array([5.0, 0.0]))
 
     def step(self, t: float, x: float, y: float, snr: float | None = None) -> TrackEstimate:
         """One input: the robot at ``(x, y)`` m at time ``t`` s, with SNR ``snr`` dB or ``None``.

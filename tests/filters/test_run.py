@@ -7,9 +7,9 @@ import itertools
 import numpy as np
 import pytest
 
-from conftest import MU0, P0
 from gmfloc.errors import GmflocError
 from gmfloc.filters import FilterRun, StepResult, filter_step, make_filter, run_filter
+from oracles import MU0, P0
 
 NAMES = ["gmf", "pf", "pgm-ds", "pgm-du", "ekf", "ukf"]
 CAPTURE = (1, 4, 9)

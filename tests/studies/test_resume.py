@@ -18,10 +18,10 @@ import pytest
 
 import gmfloc.studies.radio as radio
 import gmfloc.studies.tricyclist as tri
-from conftest import run_cli
 from gmfloc.errors import GmflocError
 from gmfloc.studies.checkpoints import MANIFEST, completed_runs, run_file
 from gmfloc.studies.montecarlo import run_study
+from support import run_cli
 
 # --- library level ---------------------------------------------------------------------
 CALLS: list[int] = []  # the runs executed in this process (serial back end)

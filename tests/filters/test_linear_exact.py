@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import gmfloc
-from conftest import F2, H2, MU0, P0, Q2, R2, kalman_reference, run_filter
+from oracles import F2, H2, MU0, P0, Q2, R2, estimates_over, kalman_reference
 
 N = 5000
 # eps is in state units: the prior cloud has σ ≈ 1.4, so 0.5 gives DBSCAN a real job
@@ -37,7 +37,7 @@ def test_sampling_filters_match_kalman(name, linear2d):
     model, zs, means, covs = linear2d
     filt = gmfloc.make_filter(name, model, n_particles=N, rng=np.random.default_rng(1),
                               **CASES[name])
-    est = run_filter(filt, zs, 50)
+    est = estimates_over(filt, zs, 50)
     assert_close_to_kalman(*est[-1], means[-1], covs[-1], N)
 
 
@@ -49,7 +49,7 @@ def test_pgm_ds_reference_form_counts_R_twice(linear2d):
     """
     model, zs, _means, covs = linear2d
     filt = gmfloc.make_filter("pgm-ds", model, n_particles=N, rng=np.random.default_rng(1), **PGM)
-    mean, cov = run_filter(filt, zs, 50)[-1]
+    mean, cov = estimates_over(filt, zs, 50)[-1]
     m2, c2 = kalman_reference(F2, Q2, H2, 2 * R2, MU0, P0, zs, 50)
     assert_close_to_kalman(mean, cov, m2[-1], c2[-1], N)
     rel_true = np.linalg.norm(cov - covs[-1]) / np.linalg.norm(covs[-1])
@@ -59,7 +59,7 @@ def test_pgm_ds_reference_form_counts_R_twice(linear2d):
 def test_gmf_is_consistent_over_time(linear2d):
     """Every step, not only the last: mean within 0.2 posterior σ, covariance within 25 %."""
     model, zs, means, covs = linear2d
-    est = run_filter(gmfloc.make_filter("gmf", model, n_particles=2000, rng=3), zs, 50)
+    est = estimates_over(gmfloc.make_filter("gmf", model, n_particles=2000, rng=3), zs, 50)
     for (m, c), km, kc in zip(est, means, covs, strict=True):
         assert np.all(np.abs(m - km) < 0.2 * np.sqrt(np.diag(kc)))
         assert np.linalg.norm(c - kc) / np.linalg.norm(kc) < 0.25

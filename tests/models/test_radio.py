@@ -11,10 +11,10 @@ from scipy.special import logsumexp
 from scipy.stats import norm
 
 import gmfloc
-from conftest import MU0, P0
 from gmfloc.errors import GmflocError, ShapeError
 from gmfloc.models import RadioSNR, check_model
 from gmfloc.models.radio import DEFAULTS
+from oracles import MU0, P0
 
 # The fitted defaults (p1, p2, d_th, z_lo, z_hi) may be re-fitted; the by-hand checks pin
 # round values. π, d_min, R_min, R_max and q_var are the model's defaults.

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import gmfloc
-from conftest import F2, H2, MU0, P0, Q2, R2, run_filter
 from gmfloc.models import LinearGaussian
 from gmfloc.numerics.mi_bound import scaled_sample_covariance
+from oracles import F2, H2, MU0, P0, Q2, R2, estimates_over
 
 ALL = ["ekf", "gmf", "pf", "pgm-ds", "pgm-du", "ukf"]
 STOCHASTIC = ["gmf", "pf", "pgm-ds", "pgm-du"]
@@ -47,12 +47,12 @@ def test_every_spec_option_exists_with_its_default():
 @pytest.mark.parametrize("name", ALL)
 def test_same_seed_bit_identical_different_seed_differs(name, linear2d):
     model, zs, _, _ = linear2d
-    a = run_filter(make(name, model, seed=5), zs, 12)
-    b = run_filter(make(name, model, seed=5), zs, 12)
+    a = estimates_over(make(name, model, seed=5), zs, 12)
+    b = estimates_over(make(name, model, seed=5), zs, 12)
     for (ma, ca), (mb, cb) in zip(a, b, strict=True):
         assert np.array_equal(ma, mb) and np.array_equal(ca, cb)
     if name in STOCHASTIC:
-        c = run_filter(make(name, model, seed=6), zs, 12)
+        c = estimates_over(make(name, model, seed=6), zs, 12)
         assert not np.array_equal(a[-1][0], c[-1][0])
 
 
@@ -61,7 +61,7 @@ def test_hopeless_measurement_keeps_weights_finite_and_normalised(name, linear2d
     """z = 1e6 with R = 0.5: every likelihood is ≈ exp(−10¹²), zero in linear space."""
     model, zs, _, _ = linear2d
     filt = make(name, model)
-    run_filter(filt, zs, 3)
+    estimates_over(filt, zs, 3)
     filt.predict(4)
     filt.update(4, np.array([1e6]))
     b = filt.belief
@@ -90,7 +90,7 @@ def test_missing_measurement_means_predict_only(name, linear2d):
 def test_belief_shapes_and_components(name, linear2d):
     model, zs, _, _ = linear2d
     filt = make(name, model, N=200)
-    run_filter(filt, zs, 4)
+    estimates_over(filt, zs, 4)
     b = filt.belief
     C = filt.n_components
     assert b.means.shape == (C, 2) and b.log_w.shape == (C,)
@@ -108,7 +108,7 @@ def test_belief_shapes_and_components(name, linear2d):
 def test_gmf_project_keeps_components_below_the_bound_after_predict(linear2d):
     model, zs, _, _ = linear2d
     filt = make("gmf", model, N=400, mi_bound="project", init_cov="prior")
-    run_filter(filt, zs, 3)
+    estimates_over(filt, zs, 3)
     filt.predict(4)
     b = filt.belief
     P_bound = scaled_sample_covariance(b.means, filt.h, b.weights)
@@ -160,7 +160,7 @@ def test_gaussian_sum_mode_is_exact_bayes_for_its_own_mixture_prior(linear2d):
 def test_gmf_ess_policy_resamples_less_often(linear2d):
     model, zs, _, _ = linear2d
     filt = make("gmf", model, N=300, resample="ess", ess_threshold=0.01)
-    run_filter(filt, zs, 5)
+    estimates_over(filt, zs, 5)
     assert np.ptp(filt.belief.log_w) > 0  # weights not reset: no resampling happened
 
 
@@ -203,7 +203,7 @@ def test_no_python_loop_over_particles(name, linear2d):
     totals = {}
     for N in (60, 600):
         spy = SpyModel()
-        run_filter(make(name, spy, N=N, eps=5.0) if name.startswith("pgm")
+        estimates_over(make(name, spy, N=N, eps=5.0) if name.startswith("pgm")
                    else make(name, spy, N=N), zs, 6)
         totals[N] = sum(spy.calls.values())
         if name in ("gmf", "pf"):

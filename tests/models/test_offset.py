@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import F2, H2, MU0, P0, Q2, R2, kalman_reference
 from gmfloc import make_filter
 from gmfloc.errors import GmflocError
 from gmfloc.models import LinearGaussian, RadioSNR, check_model
 from gmfloc.models.offset import WithOffset
 from gmfloc.radio.localize import DEFAULT_OPTIONS
+from oracles import F2, H2, MU0, P0, Q2, R2, kalman_reference
 
 ROBOT = np.array([3.0, -2.0])
 #: (position m, offset dB): PGM-DU, the paper's weakest filter, clusters (x, y, b)

@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from conftest import run_cli
 from gmfloc.filters import make_filter
 from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.kalman import ekf_update
 from gmfloc.studies import peers
 from gmfloc.studies.speed import floor_time, scaling_exponent, steps_for
+from support import run_cli
 
 PNG = b"\x89PNG\r\n\x1a\n"
 RESULT_KEYS = {"model", "filter", "N", "median_s", "iqr_s", "floor_s", "floor_ratio", "peak_mib"}

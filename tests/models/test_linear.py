@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import F2, H2, Q2, R2
 from gmfloc.models import LinearGaussian, Tricyclist, check_model, wrap_angle
 from gmfloc.models.tricyclist import X0
+from oracles import F2, H2, Q2, R2
 
 
 def test_shipped_models_pass_the_checker():

@@ -300,7 +300,7 @@ def test_missing_rosbags_names_the_extra(tmp_path, monkeypatch):
 
 
 def test_cli_localize_reads_a_bag_and_names_bad_topics(tmp_path):
-    from conftest import run_cli
+    from support import run_cli
 
     bag = write_bag(_bag_path(tmp_path, 2), ros=2)
     rc, out, err = run_cli(["radio", "localize", str(bag), "--pose-topic", "/odom",

@@ -12,7 +12,7 @@ from gmfloc.errors import GmflocError
 from gmfloc.models.radio import DEFAULTS
 from gmfloc.radio.calibrate import fit_log_distance, fit_radio_model, fit_threshold
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def two_lines(rng, n=4000, d_th=12.0, sigma=2.0):

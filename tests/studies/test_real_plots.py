@@ -1,6 +1,6 @@
 """Figures of the evaluation on real data sets: three PNGs written, input checked.
 
-Uses the Danis BLE data set (required, like tests/test_datasets.py) with two
+Uses the Danis BLE data set (required, like tests/radio/test_datasets.py) with two
 sources and two small filters, so that it stays fast.
 """
 

@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pytest
 
-from conftest import run_cli
 from gmfloc.errors import GmflocError
 from gmfloc.models import RadioSNR
 from gmfloc.radio.baselines import baseline_strongest, batch_ls
@@ -26,6 +25,7 @@ from gmfloc.studies.real import (
     format_table,
     track_prior,
 )
+from support import run_cli
 
 SOURCES = {"s1": [10.0, 5.0], "s2": [-8.0, 12.0], "s3": [3.0, -9.0]}
 SHIFT = {"s1": 0.0, "s2": -6.0, "s3": 4.0}  # each radio's own power (dB)

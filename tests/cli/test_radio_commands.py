@@ -11,11 +11,11 @@ import shutil
 import numpy as np
 import pytest
 
-from conftest import run_cli
 from gmfloc.cli.main import build_parser, main
 from gmfloc.radio.logs import COLUMNS, read_log
 from gmfloc.radio.sim import load_scenario
 from gmfloc.studies.radio import FILTER_METRICS
+from support import run_cli
 
 PNG = b"\x89PNG\r\n\x1a\n"
 FAST = ["--workers", "1", "--no-progress"]

@@ -12,8 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gmfloc
-from conftest import F2, H2, Q2, R2
 from gmfloc.models import LinearGaussian
+from oracles import F2, H2, Q2, R2
 
 ALL = ["ekf", "gmf", "pf", "pgm-ds", "pgm-du", "ukf"]
 MODEL = LinearGaussian(F2, Q2, H2, R2)

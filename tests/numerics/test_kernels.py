@@ -8,20 +8,16 @@ import pytest
 from gmfloc.numerics import kernels
 from gmfloc.numerics.gaussian import _cholesky_pivots_numpy, congruence, make_spd
 from gmfloc.numerics.kalman import _ekf_update_scalar_numpy
+from support import random_spd
 
 pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba not installed")
-
-
-def spd_stack(rng, N, n, scale=1.0):
-    A = rng.normal(size=(N, n, n))
-    return scale * (A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(n))
 
 
 @pytest.mark.parametrize("n,m", [(2, 2), (7, 7), (7, 5), (3, 1)])
 def test_congruence_stack_matches_matmul(n, m):
     rng = np.random.default_rng(n * 10 + m)
     A = rng.normal(size=(50, m, n))
-    P = spd_stack(rng, 50, n)
+    P = random_spd(rng, 50, n)
     ref = A @ P @ np.swapaxes(A, 1, 2)
     out = kernels.congruence_stack(A, P)
     assert np.allclose(out, ref, rtol=1e-12, atol=1e-12)
@@ -32,7 +28,7 @@ def test_congruence_stack_matches_matmul(n, m):
 @pytest.mark.parametrize("n", [1, 2, 5, 7])
 def test_cholesky_pivots_match_the_numpy_reference(n):
     rng = np.random.default_rng(n)
-    P = spd_stack(rng, 200, n)
+    P = random_spd(rng, 200, n)
     D = P - rng.uniform(0, 2, size=(200, 1, 1)) * np.eye(n)  # some definite, some not
     D[0, 0, 0] = np.nan
     D[1, 0, 0] = -1.0
@@ -48,7 +44,7 @@ def test_ekf_update_scalar_matches_the_numpy_reference():
     rng = np.random.default_rng(3)
     N, n = 300, 7
     x = rng.normal(size=(N, n))
-    P = make_spd(spd_stack(rng, N, n, 0.3))
+    P = make_spd(random_spd(rng, N, n, 0.3))
     H = rng.normal(size=(N, 1, n))
     nu = rng.normal(size=(N, 1))
     R = np.array([[0.05]])
@@ -64,7 +60,7 @@ def test_propagate_cov_matches_the_numpy_formula():
     N, n, q = 100, 7, 5
     F = np.eye(n) + rng.normal(size=(N, n, n)) * (rng.random((N, n, n)) < 0.2)  # sparse
     G = rng.normal(size=(N, n, q)) * (rng.random((N, n, q)) < 0.3)
-    P = spd_stack(rng, N, n)
+    P = random_spd(rng, N, n)
     Q = np.diag([0.05, 0.0, 0.006, 0.006, 0.0])
     ref = F @ P @ np.swapaxes(F, 1, 2) + G @ Q @ np.swapaxes(G, 1, 2)
     out = kernels.propagate_cov(F, P, G, Q)
@@ -76,7 +72,7 @@ def test_propagate_cov_matches_the_numpy_formula():
 @pytest.mark.parametrize("n", [1, 2, 3, 7])
 def test_mi_replace_shared_matches_the_numpy_reference(n):
     rng = np.random.default_rng(10 + n)
-    P = 0.3 * spd_stack(rng, 400, n)
+    P = 0.3 * random_spd(rng, 400, n)
     B = rng.normal(size=(n, n))
     Pb = B @ B.T + np.eye(n)
     P[0, 0, 0] = np.nan
@@ -98,7 +94,7 @@ def test_innovation_scalar_and_unrolled_ekf_match_the_numpy_reference(n):
     rng = np.random.default_rng(20 + n)
     N = 300
     x = rng.normal(size=(N, n))
-    P = make_spd(spd_stack(rng, N, n, 0.3))
+    P = make_spd(random_spd(rng, N, n, 0.3))
     H = rng.normal(size=(N, 1, n))
     nu = rng.normal(size=(N, 1))
     R = np.array([[0.05]])
@@ -113,7 +109,7 @@ def test_innovation_scalar_and_unrolled_ekf_match_the_numpy_reference(n):
 @pytest.mark.parametrize("n", [3, 5, 7])
 def test_cholesky_stack_matches_lapack_and_flags_the_bad(n):
     rng = np.random.default_rng(20 + n)
-    P = spd_stack(rng, 100, n)
+    P = random_spd(rng, 100, n)
     P[:, 0, 1] += 1e-9  # slightly asymmetric: the factor is that of (P + Pᵀ)/2
     L, ok = kernels.cholesky_stack(P)
     ref = np.linalg.cholesky(0.5 * (P + np.swapaxes(P, 1, 2)))
@@ -132,7 +128,7 @@ def test_gmf_cholesky_and_indexed_draws_equal_the_numpy_path():
     from gmfloc.numerics.gaussian import cholesky, sample_gaussian
 
     rng = np.random.default_rng(8)
-    P = spd_stack(rng, 60, 7)
+    P = random_spd(rng, 60, 7)
     L = cholesky(P)  # the kernel path
     assert np.allclose(L @ np.swapaxes(L, 1, 2), P, rtol=1e-10)
     near = P.copy()

@@ -25,7 +25,7 @@ from gmfloc.radio.sim import load_scenario, simulate
 from gmfloc.radio.tracking import Tracker, TrackEstimate, TrackInputError, parse_line
 
 N = 150  # particles: small, these tests check plumbing, not accuracy
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 OUT_KEYS = {"t", "k", "estimate", "cov", "n_components", "iteration_time_s", "measured"}
 SUMMARY_KEYS = {"filter", "inputs", "steps", "readings", "rejected", "iteration_time_s",
                 "mean_mixtures", "last", "lines", "end"}

@@ -13,7 +13,6 @@ import pytest
 from scipy.special import chdtri
 
 import gmfloc
-from conftest import F2, H2, MU0, P0, Q2, R2, run_filter
 from gmfloc.errors import GmflocError, OptionError
 from gmfloc.filters import (
     GMF,
@@ -39,8 +38,9 @@ from gmfloc.filters.base import Filter
 from gmfloc.filters.options import Scheme
 from gmfloc.models import LinearGaussian
 from gmfloc.numerics.resampling import SCHEMES
+from oracles import F2, H2, MU0, P0, Q2, R2, estimates_over
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
@@ -183,7 +183,7 @@ def test_deterministic_filters_accept_and_ignore_n_and_rng(name, linear2d):
     b = make_filter(name, model)
     c = make_filter(name, model, n_particles=7, rng=11)
     assert (a.N, b.N, c.N) == (1, 1, 1) and a.rng is None and c.rng is None
-    ra, rb, rc = (run_filter(f, zs, 10) for f in (a, b, c))
+    ra, rb, rc = (estimates_over(f, zs, 10) for f in (a, b, c))
     for (ma, ca), (mb, cb), (mc, cc) in zip(ra, rb, rc, strict=True):
         assert np.array_equal(ma, mb) and np.array_equal(ca, cb)
         assert np.array_equal(ma, mc) and np.array_equal(ca, cc)
