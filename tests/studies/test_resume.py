@@ -5,7 +5,6 @@ from __future__ import annotations
 import functools
 import json
 import os
-import pickle
 import re
 import signal
 import subprocess
@@ -82,8 +81,8 @@ def test_an_interrupted_study_resumes_to_the_uninterrupted_result(
                   checkpoint_dir=ck, fingerprint=FP)
     assert CALLS == [0, 1, 2]
     assert completed_runs(ck) == [0, 1, 2]
-    assert _files(ck) == {MANIFEST, ".lock", "run-000000.pkl", "run-000001.pkl",
-                          "run-000002.pkl"}  # no temporary file left
+    assert _files(ck) == {MANIFEST, ".lock", ".secret", "run-000000.json", "run-000001.json",
+                          "run-000002.json"}  # no temporary file left
     manifest = json.loads((ck / MANIFEST).read_text())
     assert (manifest["n_runs"], manifest["master_seed"], manifest["fingerprint"]) == (8, 11, FP)
 
@@ -100,11 +99,11 @@ def test_an_interrupted_study_resumes_to_the_uninterrupted_result(
         _same_study(study, run_study(_run, 8, 11, workers=2, progress=False))
     assert study.extra["resumed_runs"] == 3 and study.extra["discarded_run_files"] == []
     assert seen == study.failures == reference.failures
-    assert completed_runs(ck) == list(range(8))  # the failure (run 5) is checkpointed too
+    assert completed_runs(ck) == [0, 1, 2, 3, 4, 6, 7]  # the failure (run 5) is not written
 
-    CALLS.clear()  # a finished study: everything loads, nothing runs
+    CALLS.clear()  # a finished study: everything loads, only the failed run is retried
     again = run_study(_run, 8, 11, workers=1, progress=False, checkpoint_dir=ck, fingerprint=FP)
-    assert CALLS == [] and again.extra["resumed_runs"] == 8
+    assert CALLS == [5] and again.extra["resumed_runs"] == 7
     _same_study(again, reference)
 
 
@@ -148,17 +147,17 @@ def test_unusable_run_files_are_re_run(tmp_path, reference):
               fingerprint=FP)
     data = run_file(ck, 2).read_bytes()
     run_file(ck, 2).write_bytes(data[: len(data) // 2])  # truncated
-    run_file(ck, 3).write_bytes(b"garbage, not a pickle")
+    run_file(ck, 3).write_bytes(b"garbage, not JSON")
     run_file(ck, 4).write_bytes(run_file(other, 4).read_bytes())  # another study's run 4
     run_file(ck, 6).write_bytes(run_file(ck, 7).read_bytes())  # run 7's record under run 6
-    run_file(ck, 7).write_bytes(pickle.dumps({"hello": "world"}))
-    stale = ck / ".run-000001.pkl.4242.deadbeef.tmp"  # left by a crash mid-write
-    stale.write_bytes(b"half a pickle")
+    run_file(ck, 7).write_text('{"hello": "world"}')
+    stale = ck / ".run-000001.json.4242.deadbeef.tmp"  # left by a crash mid-write
+    stale.write_bytes(b"half a record")
     CALLS.clear()
     study = run_study(_run, 8, 11, workers=1, progress=False, checkpoint_dir=ck, fingerprint=FP)
-    assert CALLS == [2, 3, 4, 6, 7]
+    assert CALLS == [2, 3, 4, 5, 6, 7]  # and run 5, a failure: retried
     assert study.extra["discarded_run_files"] == [2, 3, 4, 6, 7]
-    assert study.extra["resumed_runs"] == 3
+    assert study.extra["resumed_runs"] == 2  # runs 0 and 1
     _same_study(study, reference)
     assert not stale.exists()
     assert not [p for p in ck.iterdir() if p.name.endswith(".tmp")]
@@ -175,6 +174,7 @@ def test_a_worker_that_dies_is_not_checkpointed(tmp_path, reference):
     study = run_study(_run, 4, 11, workers=2, progress=False, checkpoint_dir=ck,
                       fingerprint=FP)
     assert study.failures == [] and study.extra["resumed_runs"] == 4 - len(lost_runs)
+    assert study.extra["discarded_run_files"] == []
     for i in range(4):
         assert np.array_equal(study.results[i]["x"], reference.results[i]["x"])
 
@@ -196,7 +196,7 @@ def test_resume_on_dask(tmp_path, reference):
     assert study.failures == reference.failures
     for a, b in zip(study.results, reference.results, strict=True):
         assert (a is None and b is None) or np.array_equal(a["x"], b["x"])
-    assert completed_runs(ck) == list(range(8))
+    assert completed_runs(ck) == [0, 1, 2, 3, 4, 6, 7]
 
 
 def test_a_checkpoint_in_use_is_refused(tmp_path):
@@ -278,10 +278,12 @@ def test_a_study_killed_with_sigkill_resumes_to_the_uninterrupted_results(tmp_pa
     assert proc.returncode == -signal.SIGKILL
     done = completed_runs(ck)
     assert 2 <= len(done) < 10 and not (out / "results.json").exists()
-    for i in done:  # every run file there is complete (written by rename)
-        assert pickle.loads(run_file(ck, i).read_bytes())["run"] == i
-    leftovers = {p.name for p in ck.iterdir()} - {MANIFEST, ".lock"}
-    assert all(re.fullmatch(r"run-\d{6}\.pkl|\.run-\d{6}\.pkl\..*\.tmp", n) for n in leftovers)
+    for i in done:  # every run file there is complete (written by rename): two JSON lines
+        head, body = run_file(ck, i).read_bytes().split(b"\n")
+        assert json.loads(head)["format"] == "gmfloc-run/2" and json.loads(body)["run"] == i
+    leftovers = {p.name for p in ck.iterdir()} - {MANIFEST, ".lock", ".secret"}
+    assert all(re.fullmatch(r"run-\d{6}\.json|\.run-\d{6}\.json\..*\.tmp", n)
+               for n in leftovers)
 
     rc, _, err = _main(["tricyclist", "--resume", out, "--workers", "1", "--no-progress"])
     assert rc == 0, err

@@ -38,6 +38,14 @@ run index and seed; the other runs' results are kept. A worker that dies (a
 crashed process, a lost Dask worker) fails the runs it held, likewise.
 A progress bar (``tqdm``, on stderr) shows runs done / total with an ETA.
 
+Worker lifetime: pool workers exit as soon as the study process is gone, however it
+ended (``SIGKILL``, ``SIGTERM``, a crash): each watches it from a thread (a Linux
+``pidfd``, else polling) and also asks the kernel for ``SIGKILL`` when its own parent
+dies (``PR_SET_PDEATHSIG``); the ``forkserver`` process and the resource tracker
+then see their last client go and exit too, so nothing is left running.
+
+At most :data:`MAX_RUNS` runs per study.
+
 Crash-safe studies (``checkpoint_dir``)::
 
     study = run_study(my_run, 100, 42, checkpoint_dir="ck", fingerprint={"particles": 7000})
@@ -45,17 +53,28 @@ Crash-safe studies (``checkpoint_dir``)::
     study = run_study(my_run, 100, 42, checkpoint_dir="ck", fingerprint={"particles": 7000})
     study.extra["resumed_runs"]   # 57: loaded from ck/, not re-run
 
-The checkpoint directory's format, its locking and its checks are
-:mod:`gmfloc.studies.checkpoints`. Runs lost to the back end (a worker that died,
-a result that could not be sent back, a lost Dask worker) are failures of this
-call but are not written, so a resumed study retries them.
+The checkpoint directory's format (JSON, data only: no pickle), its lock, its checks
+and its guarantees are :mod:`gmfloc.studies.checkpoints`. In short: the directory is
+locked before anything else; every successful run is written as it arrives (atomic,
+fsynced, HMAC-signed with the study's secret and carrying its run index, seed and the
+study key); resuming loads the run files that pass every check and re-runs the others.
+Failed runs are not written, so a resumed study retries them (a failure may be
+transient: a ``MemoryError``, a worker killed for memory); neither are runs lost to
+the back end (a worker that died, a result that could not be sent back, a lost Dask
+worker). A run file that cannot be written (a full disk) stops the study with a
+:class:`~gmfloc.studies.checkpoints.CheckpointWriteError`; the runs written so far
+stay, for a later resume.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
+import select
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -70,6 +89,7 @@ from gmfloc.runtime import tune_allocator
 from gmfloc.studies.checkpoints import Checkpoint
 
 __all__ = [
+    "MAX_RUNS",
     "RunFn",
     "StudyResult",
     "default_workers",
@@ -80,6 +100,9 @@ __all__ = [
 
 #: ``run_fn(run_index, seed_seq) -> dict`` of per-run results (picklable)
 RunFn = Callable[[int, np.random.SeedSequence], dict]
+
+#: the most runs one study may have
+MAX_RUNS = 100_000
 
 _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -157,10 +180,55 @@ class StudyResult:
 
 
 # --- executed in the workers ------------------------------------------------------
-def _worker_init() -> None:
-    """Pool initialiser: one BLAS/OpenMP thread in this process and its children."""
+def _die_with_parent() -> None:
+    """Linux: ``SIGKILL`` this process when its parent (the forkserver) dies."""
+    if not sys.platform.startswith("linux"):
+        return
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+
+
+def _watch(study_pid: int) -> None:
+    """Exit this worker (from a daemon thread) once process ``study_pid`` is gone."""
+    try:
+        fd = os.pidfd_open(study_pid)
+    except ProcessLookupError:
+        os._exit(1)
+    except (AttributeError, OSError):  # no pidfd: poll
+        fd = None
+    ppid = os.getppid()
+
+    def wait_pidfd() -> None:
+        select.select([fd], [], [])
+        os._exit(1)
+
+    def poll() -> None:
+        while True:
+            time.sleep(0.5)
+            try:
+                os.kill(study_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except OSError:
+                pass
+            if os.getppid() != ppid:
+                os._exit(1)
+
+    target = poll if fd is None else wait_pidfd
+    threading.Thread(target=target, name="gmfloc-study-watch", daemon=True).start()
+
+
+def _worker_init(study_pid: int | None = None) -> None:
+    """Pool initialiser: one BLAS/OpenMP thread in this process and its children, and
+    exit when the study process ``study_pid`` is gone."""
     for var in _THREAD_ENV:
         os.environ[var] = "1"
+    if study_pid is not None:
+        _die_with_parent()
+        _watch(study_pid)
 
 
 def _call_run(run_fn: RunFn, run_index: int, entropy: int, spawn_key: tuple[int, ...]):
@@ -248,18 +316,20 @@ def run_study(
     process). ``scheduler``: a Dask scheduler address; overrides ``workers``.
     ``progress``: show a progress bar on stderr. ``run_indices``: execute only
     these runs (each still seeded as in the full study). ``on_failure`` is
-    called with each failure record as it happens (for a resumed study, first
-    with those loaded from the checkpoint).
+    called with each failure record as it happens (failures are not checkpointed:
+    a resumed study runs its failed runs again).
 
-    ``checkpoint_dir``: write every finished run there and resume from the runs
+    ``checkpoint_dir``: write every successful run there and resume from the runs
     already there (see the module docstring); ``fingerprint`` (JSON-able) must
     then describe everything besides ``n_runs`` and ``master_seed`` that the
     results depend on, as a resumed study must match it; ``checkpoint_meta``
     (JSON-able) is stored in the manifest as first written and not compared.
 
     Raises :class:`~gmfloc.errors.GmflocError` for bad arguments, an
-    unreachable scheduler or a checkpoint directory holding another study,
-    before any run starts. Results are ordered by run index whatever the
+    unreachable scheduler or a checkpoint directory holding another study (or in use:
+    :class:`~gmfloc.studies.checkpoints.CheckpointBusy`), before any run starts, and
+    :class:`~gmfloc.studies.checkpoints.CheckpointWriteError` when a run cannot be
+    written (the runs written so far are kept). Results are ordered by run index whatever the
     completion order.
     """
     if not callable(run_fn):
@@ -267,6 +337,8 @@ def run_study(
     if isinstance(n_runs, bool) or not isinstance(n_runs, int | np.integer) or n_runs < 1:
         raise GmflocError(f"n_runs: expected a positive integer, got {n_runs!r}")
     n_runs = int(n_runs)
+    if n_runs > MAX_RUNS:
+        raise GmflocError(f"n_runs: expected at most {MAX_RUNS} runs, got {n_runs}")
     master_seed = _check_master_seed(master_seed)
     if workers is None:
         workers = default_workers()
@@ -282,8 +354,10 @@ def run_study(
                            checkpoint_meta)
 
     def record(i: int, status: str, payload: Any, persist: bool = True) -> None:
-        if ckpt is not None and persist:
-            status, payload = ckpt.save(i, status, payload)
+        if status == "ok" and ckpt is not None and persist:
+            why = ckpt.save(i, seed_record(seeds[i]), payload)  # failures are not written
+            if why is not None:
+                status, payload = "error", why
         if status == "ok":
             results[i] = payload
             return
@@ -295,13 +369,13 @@ def run_study(
     extra: dict[str, Any] = {"resumed_runs": 0}
     t0 = time.perf_counter()
     try:
-        done: dict[int, tuple[str, Any]] = {}
+        done: dict[int, dict] = {}
         if ckpt is not None:
-            done, bad = ckpt.load(indices)
+            done, bad = ckpt.load({i: seed_record(seeds[i]) for i in indices})
             extra.update(checkpoint_dir=str(ckpt.dir), resumed_runs=len(done),
                          discarded_run_files=bad)
             for i in sorted(done):
-                record(i, *done[i], persist=False)
+                record(i, "ok", done[i], persist=False)
         pending = [i for i in indices if i not in done]
         if scheduler is not None:
             backend, used = "dask", 0
@@ -342,7 +416,8 @@ def run_study(
 def _run_pool(run_fn, indices, seeds, workers, record, progress, desc, total) -> None:
     ctx = _mp_context(run_fn)
     with ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_worker_init
+        max_workers=workers, mp_context=ctx, initializer=_worker_init,
+        initargs=(os.getpid(),),
     ) as pool:
         try:
             pending = {
