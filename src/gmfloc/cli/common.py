@@ -6,16 +6,22 @@ written, 2 bad input (one ``gmfloc: error: ...`` line on stderr, nothing written
 command raises :class:`UsageError` and :func:`gmfloc.cli.main.main` prints it), 130
 interrupted.
 
-Crash-safe studies: while a study runs, every finished run is written to
-``OUT/.runs/`` (:data:`CHECKPOINT_DIR`; atomically, see
-:mod:`gmfloc.studies.montecarlo`). After an interruption ``--resume OUT`` runs only
-the missing runs with the study's saved settings (:func:`resume_manifest`,
-:func:`saved_fields`, :func:`saved_command`); study options given with it that differ
-from the saved ones are bad input (:func:`explicit_options`, :func:`run_conflicts`,
-:func:`option_out_conflicts`, :func:`refuse_conflicts`). A new study refuses to start
-over an unfinished one (:func:`refuse_unfinished`), removes what it made when it writes
-nothing (:func:`new_dirs`, :func:`discard`), says how to resume on Ctrl-C
-(:func:`interrupted`) and ends with :func:`finish_study`.
+Crash-safe studies: while a study runs, every successful run is written to
+``OUT/.runs/`` (:data:`CHECKPOINT_DIR`; atomically, as data-only JSON, see
+:mod:`gmfloc.studies.checkpoints`). A study takes the lock of ``OUT/.runs`` before it
+reads or writes anything there (:func:`lock_study`) and holds it to its end: a second
+study on the same directory is bad input and touches nothing. After an interruption
+``--resume OUT`` runs only the missing (or failed) runs with the study's saved settings
+(:func:`resume_manifest`, which refuses run files of an older gmfloc, :func:`saved_fields`,
+:func:`check_study_size`, :func:`check_saved_setup`, :func:`saved_command`: a manifest
+of the wrong shape is bad input, with nothing written); study options given with it that
+differ from the saved ones are bad input (:func:`explicit_options`,
+:func:`run_conflicts`, :func:`option_out_conflicts`, :func:`refuse_conflicts`). A new
+study refuses to start over an unfinished one (:func:`refuse_unfinished`), removes what
+it made when it writes nothing (:func:`new_dirs`, :func:`discard`), says how to resume
+on Ctrl-C (:func:`interrupted`) or when a run cannot be written, e.g. on a full disk
+(:func:`write_failed`: the finished runs are kept, exit status 1), and ends with
+:func:`finish_study`.
 
 This module imports nothing heavy at import time (``gmfloc --help`` stays fast).
 """
@@ -23,6 +29,8 @@ This module imports nothing heavy at import time (``gmfloc --help`` stays fast).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import json
 import os
 import shlex
@@ -37,18 +45,22 @@ from gmfloc.errors import GmflocError
 
 __all__ = [
     "CHECKPOINT_DIR",
+    "MAX_PARTICLES",
     "PROG",
     "RESUME_COMMAND",
     "Parser",
     "Subcommand",
     "UsageError",
     "check_out_dir",
+    "check_saved_setup",
+    "check_study_size",
     "command_line",
     "discard",
     "explicit_options",
     "filter_options_from_cli",
     "finish_study",
     "interrupted",
+    "lock_study",
     "manifest_file",
     "new_dirs",
     "nonneg_int",
@@ -64,6 +76,7 @@ __all__ = [
     "saved_fields",
     "saved_kind",
     "split_names",
+    "write_failed",
     "write_text",
 ]
 
@@ -75,6 +88,9 @@ CHECKPOINT_DIR = ".runs"
 
 #: the command that resumes each kind of study
 RESUME_COMMAND = {"tricyclist": f"{PROG} tricyclist", "radio": f"{PROG} radio bench"}
+
+#: the most particles / components a study may have
+MAX_PARTICLES = 10_000_000
 
 #: options that may accompany --resume (they do not change the results)
 _RESUME_FREE = "--workers, --scheduler, --json and --no-progress"
@@ -125,6 +141,17 @@ def require_positive(name: str, value: int | None) -> None:
     """Bad input unless ``--NAME``'s ``value`` is ``None`` (not given) or at least 1."""
     if value is not None and value < 1:
         raise UsageError(f"--{name}: expected a positive integer, got {value}")
+
+
+def check_study_size(particles: int, runs: int, where: str = "") -> None:
+    """Bad input unless ``1 <= particles <= MAX_PARTICLES`` and ``1 <= runs <=``
+    :data:`gmfloc.studies.montecarlo.MAX_RUNS` (``where``: a prefix for the message)."""
+    from gmfloc.studies.montecarlo import MAX_RUNS
+
+    for name, value, most in (("particles", particles, MAX_PARTICLES), ("runs", runs, MAX_RUNS)):
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= most:
+            raise UsageError(f"{where}--{name}: expected an integer from 1 to {most}, "
+                             f"got {value!r}")
 
 
 def split_names(text: str) -> list[str]:
@@ -221,13 +248,41 @@ def refuse_unfinished(out: Path, command: str, kind: str) -> None:
         )
 
 
-def resume_manifest(text: str, kind: str) -> tuple[Path, dict[str, Any]]:
-    """``(directory, manifest)`` of the ``kind`` study ``--resume text`` continues."""
+def lock_study(held: contextlib.ExitStack, ckpt: Path, create: bool) -> None:
+    """Take ``ckpt``'s lock (:func:`gmfloc.studies.checkpoints.locked`; ``create``: make
+    the directory first) until ``held`` closes; bad input when another study holds it
+    (then nothing was touched)."""
+    from gmfloc.studies.checkpoints import locked
+
+    try:
+        held.enter_context(locked(ckpt, create=create))
+    except GmflocError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _pickled_runs(ckpt: Path) -> bool:
+    from gmfloc.studies.checkpoints import has_pickled_runs
+
+    subdirs = [d for d in ckpt.iterdir() if d.is_dir() and not d.is_symlink()]
+    return any(has_pickled_runs(d) for d in [ckpt, *subdirs])
+
+
+def resume_manifest(
+    text: str, kind: str, held: contextlib.ExitStack | None = None
+) -> tuple[Path, dict[str, Any]]:
+    """``(directory, manifest)`` of the ``kind`` study ``--resume text`` continues; with
+    ``held``, the study's lock is taken first (and kept until ``held`` closes)."""
     from gmfloc.studies.checkpoints import read_manifest
 
     out = Path(text)
     if not out.is_dir():
         raise UsageError(f"--resume: {text} has no study to resume (no such directory)")
+    ckpt = out / CHECKPOINT_DIR
+    if held is not None and ckpt.is_dir() and not ckpt.is_symlink():
+        lock_study(held, ckpt, create=False)
+    if ckpt.is_dir() and _pickled_runs(ckpt):
+        raise UsageError(f"--resume: checkpoint {ckpt} holds run files of an older gmfloc "
+                         f"(pickle); they are not read — delete {ckpt} and start again")
     path = manifest_file(out, kind)
     try:
         manifest = read_manifest(path)
@@ -257,6 +312,40 @@ def saved_fields(manifest: Any, path: Path, fields: dict[str, type]) -> dict[str
             raise UsageError(f"--resume: {path} is not a usable study manifest "
                              f"(bad or missing {name!r})")
     return {name: manifest[name] for name in fields}
+
+
+def _short_json(value: Any) -> str:
+    text = json.dumps(value, default=str)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _bad_manifest(path: Path, what: str) -> UsageError:
+    return UsageError(f"--resume: {path} is not a usable study manifest ({what})")
+
+
+def check_saved_setup(cfg: dict[str, Any], path: Path) -> None:
+    """Bad input unless a saved study's ``filters`` (names), ``particles``, ``runs``,
+    ``seed`` and ``options`` (``{filter: {key: value}}``) have the types and ranges a
+    study can have (a crafted manifest: one error line, nothing run or written)."""
+    filters = cfg["filters"]
+    if not (isinstance(filters, list) and 1 <= len(filters) <= 64 and all(
+            isinstance(f, str) and 0 < len(f) <= 64 for f in filters)):
+        raise _bad_manifest(path, "bad 'filters': expected a list of filter names")
+    options = cfg["options"]
+    if not (isinstance(options, dict) and all(
+            isinstance(v, dict) and all(isinstance(k, str) for k in v)
+            for v in options.values())):
+        raise _bad_manifest(path, "bad 'options': expected {filter: {option: value}}")
+    seed = cfg["seed"]
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**128:
+        raise _bad_manifest(path, "bad 'seed': expected a non-negative integer")
+    from gmfloc.studies.montecarlo import MAX_RUNS
+
+    for name, most in (("particles", MAX_PARTICLES), ("runs", MAX_RUNS)):
+        value = cfg[name]
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= most:
+            raise _bad_manifest(path, f"bad {name!r}: expected an integer from 1 to {most}, "
+                                      f"got {_short_json(value)}")
 
 
 def saved_command(manifest: dict[str, Any], argv: Sequence[str]) -> str:
@@ -365,14 +454,18 @@ def discard(ckpt: Path, made: Sequence[Path]) -> None:
             break
 
 
+def _finished_runs(ckpt: Path) -> int:
+    from gmfloc.studies.checkpoints import completed_runs
+
+    return len(completed_runs(ckpt)) + sum(
+        len(completed_runs(d)) for d in (ckpt.iterdir() if ckpt.is_dir() else ()) if d.is_dir()
+    )
+
+
 def interrupted(ckpt: Path, out: Path, command: str, made: Sequence[Path] | None) -> int:
     """Ctrl-C: say how to resume; return 130 (``made``: a new study's :func:`new_dirs`,
     discarded when not one run finished; ``None`` when resuming)."""
-    from gmfloc.studies.checkpoints import completed_runs
-
-    n = len(completed_runs(ckpt)) + sum(
-        len(completed_runs(d)) for d in (ckpt.iterdir() if ckpt.is_dir() else ()) if d.is_dir()
-    )
+    n = _finished_runs(ckpt)
     if saved_kind(out) is None or (n == 0 and made is not None):
         if made is not None:
             discard(ckpt, made)
@@ -381,6 +474,18 @@ def interrupted(ckpt: Path, out: Path, command: str, made: Sequence[Path] | None
         print_error(f"interrupted; {n} finished run{'' if n == 1 else 's'} kept in {ckpt}: "
                     f"continue with '{command} --resume {out}'")
     return 130
+
+
+def write_failed(exc: BaseException, ckpt: Path, out: Path, command: str) -> int:
+    """A run could not be written (``exc``, a
+    :class:`~gmfloc.studies.checkpoints.CheckpointWriteError`): keep every finished run,
+    say how to go on, return 1."""
+    n = _finished_runs(ckpt)
+    full = getattr(exc, "errno", None) in (errno.ENOSPC, errno.EDQUOT)
+    todo = "free space" if full else "fix that"
+    print_error(f"{exc}; {n} finished run{'' if n == 1 else 's'} kept in {ckpt}: {todo} and "
+                f"run '{command} --resume {out}'")
+    return 1
 
 
 def finish_study(

@@ -24,6 +24,7 @@ status 2, with nothing written.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -36,12 +37,15 @@ from gmfloc.cli.common import (
     Parser,
     UsageError,
     check_out_dir,
+    check_saved_setup,
+    check_study_size,
     command_line,
     discard,
     explicit_options,
     filter_options_from_cli,
     finish_study,
     interrupted,
+    lock_study,
     manifest_file,
     new_dirs,
     nonneg_int,
@@ -56,6 +60,7 @@ from gmfloc.cli.common import (
     saved_command,
     saved_fields,
     split_names,
+    write_failed,
     write_text,
 )
 from gmfloc.cli.radio_inputs import (
@@ -340,18 +345,26 @@ _SCENARIO_SETS = {"both": ["los", "nlos"]}
 
 
 def _bench_resume_config(
-    args: argparse.Namespace, argv: list[str], scenarios: list[str]
+    args: argparse.Namespace, argv: list[str], scenarios: list[str],
+    held: contextlib.ExitStack,
 ) -> tuple[Path, dict[str, Any], Any, str]:
-    """``(out, config, model, command)`` of the study ``--resume`` continues; explicitly
-    given study options must agree with it."""
+    """``(out, config, model, command)`` of the study ``--resume`` continues (its lock
+    taken into ``held``); explicitly given study options must agree with it, and a
+    manifest of the wrong shape is bad input."""
     from gmfloc.models.radio import RadioSNR
     from gmfloc.studies.radio import validate_setup
 
-    out, manifest = resume_manifest(args.resume, "radio")
+    out, manifest = resume_manifest(args.resume, "radio", held)
     path = manifest_file(out, "radio")
     cfg = saved_fields(manifest.get("config"), path, {
         "scenarios": list, "filters": list, "particles": int, "runs": int, "seed": int,
         "options": dict, "model_params": dict})
+    if not (1 <= len(cfg["scenarios"]) <= 64
+            and all(isinstance(x, str) and 0 < len(x) <= 4096 for x in cfg["scenarios"])
+            and all(isinstance(k, str) for k in cfg["model_params"])):
+        raise UsageError(f"--resume: {path} is not a usable study manifest "
+                         f"(bad 'scenarios' or 'model_params')")
+    check_saved_setup(cfg, path)
     given = explicit_options(args, argv)
     conflicts = []
     if "scenario" in given and scenarios != cfg["scenarios"]:
@@ -383,10 +396,18 @@ def _bench_resume_config(
 
 def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
                 title: str) -> int:
-    """``radio bench`` and ``demo``: run (or resume) a study of ``scenarios``."""
+    """``radio bench`` and ``demo``: run (or resume) a study of ``scenarios``, holding
+    the lock of ``OUT/.runs`` from its start to its end."""
+    require_positive("workers", args.workers)
+    with contextlib.ExitStack() as held:
+        return _bench_held(args, argv, scenarios, title, held)
+
+
+def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
+                title: str, held: contextlib.ExitStack) -> int:
     from gmfloc.radio.localize import validate_setup
     from gmfloc.radio.sim import load_scenario
-    from gmfloc.studies.checkpoints import completed_runs
+    from gmfloc.studies.checkpoints import CheckpointWriteError, completed_runs
     from gmfloc.studies.montecarlo import default_workers
     from gmfloc.studies.radio import (
         format_table,
@@ -395,17 +416,17 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
     )
     from gmfloc.studies.radio_report import write_report
 
-    require_positive("workers", args.workers)
     me = args._study_parser.prog  # "gmfloc radio bench" or "gmfloc demo"
     resume = args.resume is not None
     if resume:
-        out, cfg, model, command = _bench_resume_config(args, argv, scenarios)
+        out, cfg, model, command = _bench_resume_config(args, argv, scenarios, held)
         scenarios, filters = cfg["scenarios"], cfg["filters"]
         particles, runs, seed = cfg["particles"], cfg["runs"], cfg["seed"]
         options, model_params = cfg["options"], cfg["model_params"]
     else:
         require_positive("particles", args.particles)
         require_positive("runs", args.runs)
+        check_study_size(args.particles, args.runs)
         if args.out is None:
             raise UsageError("--out: the output directory is required (or --resume DIR)")
         filters = split_names(args.filters)
@@ -421,11 +442,12 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         options = validate_setup(filters, particles, options, model)
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
-    if not resume:
-        refuse_unfinished(out, me, "radio")
-    workers = args.workers if args.workers is not None else default_workers()
     ckpt = out / CHECKPOINT_DIR
     made = new_dirs(out)
+    if not resume:
+        lock_study(held, ckpt, create=True)  # before anything is read or written there
+        refuse_unfinished(out, me, "radio")
+    workers = args.workers if args.workers is not None else default_workers()
     if resume and not args.no_progress:
         done = sum(len(completed_runs(scenario_checkpoint_dir(ckpt, scenarios, j)))
                    for j in range(len(scenarios)))
@@ -438,6 +460,8 @@ def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
             model_params=model_params, progress=not args.no_progress,
             checkpoint_dir=ckpt, checkpoint_meta={"command": command},
         )
+    except CheckpointWriteError as exc:  # a full disk: the finished runs stay
+        return write_failed(exc, ckpt, out, me)
     except GmflocError as exc:
         if not resume:
             discard(ckpt, made)

@@ -12,12 +12,15 @@ Exit status 1 when every run failed or the results could not be written.
 
 ``--resume OUT`` continues an interrupted study with its saved settings (see
 :mod:`gmfloc.cli.common`); only ``--workers``, ``--scheduler``, ``--json`` and
-``--no-progress`` may be given with it.
+``--no-progress`` may be given with it. The study holds the lock of ``OUT/.runs``
+from its start to its end; a run that cannot be written (a full disk) stops it with
+exit status 1 and keeps the finished runs for ``--resume``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,12 +31,15 @@ from gmfloc.cli.common import (
     PROG,
     UsageError,
     check_out_dir,
+    check_saved_setup,
+    check_study_size,
     command_line,
     discard,
     explicit_options,
     filter_options_from_cli,
     finish_study,
     interrupted,
+    lock_study,
     manifest_file,
     new_dirs,
     nonneg_int,
@@ -47,6 +53,7 @@ from gmfloc.cli.common import (
     saved_command,
     saved_fields,
     split_names,
+    write_failed,
 )
 from gmfloc.errors import GmflocError
 
@@ -92,11 +99,14 @@ def add_tricyclist_arguments(p: argparse.ArgumentParser) -> None:
     p.set_defaults(_study_parser=p)
 
 
-def _resume_config(args: argparse.Namespace, argv: list[str]) -> tuple[Path, dict[str, Any], str]:
-    """``(out, config, command)`` of the study ``--resume`` continues."""
+def _resume_config(
+    args: argparse.Namespace, argv: list[str], held: contextlib.ExitStack
+) -> tuple[Path, dict[str, Any], str]:
+    """``(out, config, command)`` of the study ``--resume`` continues (its lock taken
+    into ``held``); a manifest of the wrong shape is bad input."""
     from gmfloc.studies.tricyclist import validate_setup
 
-    out, manifest = resume_manifest(args.resume, "tricyclist")
+    out, manifest = resume_manifest(args.resume, "tricyclist", held)
     path = manifest_file(out, "tricyclist")
     top = saved_fields(manifest, path, {"n_runs": int, "master_seed": int, "fingerprint": dict})
     fp = saved_fields(top["fingerprint"], path,
@@ -105,6 +115,7 @@ def _resume_config(args: argparse.Namespace, argv: list[str]) -> tuple[Path, dic
         raise UsageError(f"--resume: {path} holds a {fp['benchmark']} study, not a tricyclist one")
     cfg = {"filters": fp["filters"], "particles": fp["particles"], "runs": top["n_runs"],
            "seed": top["master_seed"], "options": fp["options"]}
+    check_saved_setup(cfg, path)
     given = explicit_options(args, argv)
     conflicts = run_conflicts(args, given, cfg)
     conflicts += option_out_conflicts(
@@ -127,7 +138,13 @@ def _report_failures(failures: Sequence[dict[str, Any]]) -> None:
 
 def run_tricyclist(args: argparse.Namespace, argv: list[str]) -> int:
     """Run the study ``args`` asks for (or resume one); return the exit status."""
-    from gmfloc.studies.checkpoints import completed_runs
+    require_positive("workers", args.workers)
+    with contextlib.ExitStack() as held:  # the study's lock, from its start to its end
+        return _run(args, argv, held)
+
+
+def _run(args: argparse.Namespace, argv: list[str], held: contextlib.ExitStack) -> int:
+    from gmfloc.studies.checkpoints import CheckpointWriteError, completed_runs
     from gmfloc.studies.montecarlo import default_workers
     from gmfloc.studies.tricyclist import (
         AllRunsFailed,
@@ -138,13 +155,13 @@ def run_tricyclist(args: argparse.Namespace, argv: list[str]) -> int:
     )
     from gmfloc.studies.tricyclist_report import write_report
 
-    require_positive("workers", args.workers)
     resume = args.resume is not None
     if resume:
-        out, cfg, command = _resume_config(args, argv)
+        out, cfg, command = _resume_config(args, argv, held)
     else:
         require_positive("particles", args.particles)
         require_positive("runs", args.runs)
+        check_study_size(args.particles, args.runs)
         cfg = {"filters": split_names(args.filters), "particles": args.particles,
                "runs": args.runs, "seed": args.seed,
                "options": filter_options_from_cli(args.option)}
@@ -155,11 +172,12 @@ def run_tricyclist(args: argparse.Namespace, argv: list[str]) -> int:
         options = validate_setup(cfg["filters"], cfg["particles"], cfg["options"])
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
-    if not resume:
-        refuse_unfinished(out, _ME, "tricyclist")
-    workers = args.workers if args.workers is not None else default_workers()
     ckpt = out / CHECKPOINT_DIR
     made = new_dirs(out)  # a new study removes what it made if it writes nothing
+    if not resume:
+        lock_study(held, ckpt, create=True)  # before anything is read or written there
+        refuse_unfinished(out, _ME, "tricyclist")
+    workers = args.workers if args.workers is not None else default_workers()
     if resume and not args.no_progress:
         print(f"{PROG}: resuming {out}: {len(completed_runs(ckpt))} of {cfg['runs']} runs "
               f"done", file=sys.stderr)
@@ -177,6 +195,8 @@ def run_tricyclist(args: argparse.Namespace, argv: list[str]) -> int:
             checkpoint_dir=ckpt,
             checkpoint_meta={"command": command},
         )
+    except CheckpointWriteError as exc:  # a full disk: the finished runs stay
+        return write_failed(exc, ckpt, out, _ME)
     except AllRunsFailed as exc:  # every run failed: the study holds why
         if not resume:
             discard(ckpt, made)

@@ -29,7 +29,10 @@ Crash-safe: ``run_radio_bench(..., checkpoint_dir="ck")`` writes the study's
 configuration to ``ck/bench.json`` (:data:`BENCH_MANIFEST`, :func:`bench_config`)
 and each scenario's runs to ``ck/<scenario>/`` (:func:`scenario_checkpoint_dir`)
 as they finish; called again with the same arguments it loads those runs
-instead of re-running them (:mod:`gmfloc.studies.montecarlo`).
+instead of re-running them (:mod:`gmfloc.studies.montecarlo`). The bench manifest is
+claimed under the lock of ``ck/`` (:func:`gmfloc.studies.checkpoints.locked`; the
+``gmfloc`` commands hold it for the whole study), each scenario's runs under the lock of
+its own directory; run files of an older gmfloc (pickles) are refused before any run.
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ from gmfloc.filters import Mixture
 from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import cholesky, sample_gaussian
 from gmfloc.radio.localize import localize_track, validate_setup
-from gmfloc.studies.checkpoints import claim_manifest
+from gmfloc.studies.checkpoints import claim_manifest, has_pickled_runs, locked
 from gmfloc.studies.common import data_seed, filter_seed, markdown_table
 from gmfloc.studies.montecarlo import default_workers, run_study
 
@@ -334,11 +337,19 @@ def run_radio_bench(
     if checkpoint_dir is not None:
         config = bench_config(scenarios, filters, n_particles, n_runs, seed, resolved,
                               model_params)
-        claim_manifest(
-            Path(checkpoint_dir) / BENCH_MANIFEST,
-            {"format": _BENCH_FORMAT, "config": config, "meta": checkpoint_meta},
-            ("format", "config"),
-        )
+        with locked(checkpoint_dir):  # each scenario's run_study then locks its own
+            for j in range(len(scenarios)):
+                sub = scenario_checkpoint_dir(checkpoint_dir, scenarios, j)
+                if has_pickled_runs(sub):
+                    raise GmflocError(
+                        f"checkpoint {checkpoint_dir} holds run files of an older gmfloc "
+                        f"(pickle); they are not read — delete {checkpoint_dir} and start "
+                        f"again")
+            claim_manifest(
+                Path(checkpoint_dir) / BENCH_MANIFEST,
+                {"format": _BENCH_FORMAT, "config": config, "meta": checkpoint_meta},
+                ("format", "config"),
+            )
     report: dict[str, Any] = {"scenarios": {}, "failed_runs": []}
     captures: dict[str, Any] = {}
     t_start = time.perf_counter()
