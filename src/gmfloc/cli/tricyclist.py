@@ -104,6 +104,7 @@ def _resume_config(
 ) -> tuple[Path, dict[str, Any], str]:
     """``(out, config, command)`` of the study ``--resume`` continues (its lock taken
     into ``held``); a manifest of the wrong shape is bad input."""
+    from gmfloc.studies.checkpoints import MANIFEST_FORMAT
     from gmfloc.studies.tricyclist import validate_setup
 
     out, manifest = resume_manifest(args.resume, "tricyclist", held)
@@ -113,6 +114,10 @@ def _resume_config(
                       {"benchmark": str, "filters": list, "particles": int, "options": dict})
     if fp["benchmark"] != "tricyclist":
         raise UsageError(f"--resume: {path} holds a {fp['benchmark']} study, not a tricyclist one")
+    if manifest.get("format") != MANIFEST_FORMAT:
+        raise UsageError(f"--resume: {path} is not a checkpoint of this gmfloc (format "
+                         f"{str(manifest.get('format'))[:40]!r}, not {MANIFEST_FORMAT!r}); "
+                         f"delete {path.parent} and start again")
     cfg = {"filters": fp["filters"], "particles": fp["particles"], "runs": top["n_runs"],
            "seed": top["master_seed"], "options": fp["options"]}
     check_saved_setup(cfg, path)

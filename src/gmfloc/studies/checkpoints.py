@@ -81,6 +81,7 @@ from gmfloc.studies.records import decode, encode
 
 __all__ = [
     "MANIFEST",
+    "MANIFEST_FORMAT",
     "MAX_MANIFEST_BYTES",
     "MAX_RECORD_BYTES",
     "RECORD_FORMAT",
@@ -105,7 +106,8 @@ MAX_RECORD_BYTES = 256 << 20
 #: the largest manifest that is read (16 MiB)
 MAX_MANIFEST_BYTES = 16 << 20
 
-_FORMAT = "gmfloc-study-checkpoint/2"
+#: the manifest's ``format``
+MANIFEST_FORMAT = "gmfloc-study-checkpoint/2"
 _COMPARED = ("format", "n_runs", "master_seed", "fingerprint")
 _LOCK = ".lock"
 _SECRET = ".secret"
@@ -127,6 +129,10 @@ class CheckpointWriteError(GmflocError):
 
 class _TooLarge(GmflocError):
     """A file over the size limit (a bad run file: re-run, not an error)."""
+
+
+class _NotRegular(GmflocError):
+    """A path that is not a regular file (refused: the study stops before any run)."""
 
 
 def run_file(checkpoint_dir: str | os.PathLike, run_index: int) -> Path:
@@ -178,7 +184,7 @@ def read_regular(path: str | os.PathLike, limit: int) -> bytes | None:
     except OSError as exc:
         raise GmflocError(f"checkpoint: cannot read {str(path)!r}: {exc}") from None
     if not stat.S_ISREG(st.st_mode):
-        raise GmflocError(f"checkpoint: {str(path)!r} is {_kind(st.st_mode)}, not a "
+        raise _NotRegular(f"checkpoint: {str(path)!r} is {_kind(st.st_mode)}, not a "
                           f"regular file; it is not read (remove it)")
     flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
     try:
@@ -190,7 +196,7 @@ def read_regular(path: str | os.PathLike, limit: int) -> bytes | None:
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):  # swapped since the lstat
-            raise GmflocError(f"checkpoint: {str(path)!r} is {_kind(st.st_mode)}, not a "
+            raise _NotRegular(f"checkpoint: {str(path)!r} is {_kind(st.st_mode)}, not a "
                               f"regular file; it is not read (remove it)")
         if st.st_size > limit:
             raise _TooLarge(f"checkpoint: {str(path)!r} is larger than {limit} bytes")
@@ -444,7 +450,7 @@ class Checkpoint:
                     f"they are not read — delete {directory} and start again"
                 )
             manifest = {
-                "format": _FORMAT,
+                "format": MANIFEST_FORMAT,
                 "n_runs": n_runs,
                 "master_seed": master_seed,
                 "fingerprint": _canonical(fingerprint, "fingerprint"),
@@ -479,7 +485,7 @@ class Checkpoint:
 
     def _read(self, i: int, seed: Mapping[str, Any]) -> dict:
         """Run ``i``'s result from its file; ``ValueError`` when unusable, ``None`` when
-        there is no file; :class:`GmflocError` when the path is not a regular file."""
+        there is no file; ``_NotRegular`` when the path is not a regular file."""
         path = run_file(self.dir, i)
         try:
             data = read_regular(path, MAX_RECORD_BYTES)
@@ -508,12 +514,15 @@ class Checkpoint:
         self, seeds: Mapping[int, Mapping[str, Any]]
     ) -> tuple[dict[int, dict], list[int]]:
         """``({run: result}, [runs whose file was unusable])`` for the runs ``seeds``
-        names (run index → its :func:`~gmfloc.studies.montecarlo.seed_record`)."""
+        names (run index → its :func:`~gmfloc.studies.montecarlo.seed_record`). A run
+        path that is not a regular file is a :class:`GmflocError` (before any run)."""
         done: dict[int, dict] = {}
         bad: list[int] = []
         for i in sorted(seeds):
             try:
                 result = self._read(i, seeds[i])
+            except _NotRegular:
+                raise
             except (ValueError, TypeError, KeyError, RecursionError, OverflowError):
                 bad.append(i)  # truncated, relabelled, forged, another study's: re-run it
                 continue
@@ -528,7 +537,7 @@ class Checkpoint:
         try:
             rec = {"study": self.key, "run": int(i), "seed": dict(seed),
                    "result": encode(result)}
-            body = json.dumps(rec, sort_keys=True, separators=(",", ":"),
+            body = json.dumps(rec, separators=(",", ":"),  # key order kept
                               allow_nan=False).encode("ascii")
         except (TypeError, ValueError, RecursionError) as exc:
             return f"result cannot be saved: {one_line(exc)}"

@@ -27,8 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from gmfloc.filters import Mixture
-
 __all__ = ["decode", "encode"]
 
 
@@ -37,7 +35,14 @@ _DTYPES = frozenset(
     for t in ("?", "i1", "i2", "i4", "i8", "u1", "u2", "u4", "u8",
               "f2", "f4", "f8", "c8", "c16")
 )
-_DATACLASSES: dict[str, type] = {"Mixture": Mixture}
+
+
+def _dataclasses() -> dict[str, type]:
+    """The dataclasses a result may hold (imported when first needed)."""
+    from gmfloc.filters import Mixture
+
+    return {"Mixture": Mixture}
+
 _TAGS = ("__ndarray__", "__float__", "__tuple__", "__dict__", "__dataclass__")
 _NONFINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 
@@ -80,7 +85,7 @@ def encode(obj: Any) -> Any:
     if isinstance(obj, tuple):
         return {"__tuple__": [encode(v) for v in obj]}
     name = type(obj).__name__
-    if _DATACLASSES.get(name) is type(obj):
+    if dataclasses.is_dataclass(obj) and _dataclasses().get(name) is type(obj):
         fields = {f.name: encode(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
         return {"__dataclass__": name, "fields": fields}
     raise TypeError(f"a {name} cannot be saved")
@@ -139,7 +144,7 @@ def decode(obj: Any) -> Any:
         _expect(isinstance(value, list) and all(
             isinstance(kv, list) and len(kv) == 2 for kv in value), "bad __dict__")
         return {decode(k): decode(v) for k, v in value}
-    cls = _DATACLASSES.get(value) if isinstance(value, str) else None
+    cls = _dataclasses().get(value) if isinstance(value, str) else None
     fields = obj.get("fields")
     _expect(cls is not None and isinstance(fields, dict), "unknown dataclass")
     _expect(set(fields) == {f.name for f in dataclasses.fields(cls)}, "bad dataclass fields")
