@@ -203,7 +203,7 @@ def test_a_path_that_is_not_a_regular_file_is_refused_without_blocking(tmp_path,
     else:
         target.mkdir()
     CALLS.clear()
-    with pytest.raises(GmflocError, match="not a regular file|older gmfloc|in the way"):
+    with pytest.raises(GmflocError, match=r"not a regular file|older gmfloc|in the way"):
         _study(ck)
     assert CALLS == []
     assert (target.is_fifo() or target.is_symlink() or target.is_dir())  # left alone
@@ -291,7 +291,7 @@ def test_a_full_disk_keeps_the_finished_runs(tmp_path, monkeypatch):
         return real(path, data, durable)
 
     monkeypatch.setattr(checkpoints, "atomic_bytes", full_after_three)
-    with pytest.raises(CheckpointWriteError, match="cannot write run 3.*No space left") as info:
+    with pytest.raises(CheckpointWriteError, match=r"cannot write run 3.*No space left") as info:
         _study(ck)
     assert info.value.run == 3 and info.value.errno == errno.ENOSPC
     assert completed_runs(ck) == [0, 1, 2]
