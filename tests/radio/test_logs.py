@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import math
 import tempfile
@@ -78,7 +79,10 @@ def test_csv_text_header_and_empty_snr(tmp_path):
     assert lines[2] == "0,r1,2.52,2.11,"  # NaN snr: an empty field
     assert lines[5].endswith(",")
     assert all(line.count(",") == 4 for line in lines)
-    assert json.loads((tmp_path / "run.json").read_text()) == json.loads(json.dumps(META))
+    side = json.loads((tmp_path / "run.json").read_text())
+    digest = side.pop("csv_sha256")  # the pair's hash (D3)
+    assert digest == hashlib.sha256((tmp_path / "run.csv").read_bytes()).hexdigest()
+    assert side == json.loads(json.dumps(META))
 
 
 def test_numpy_meta_is_written_as_json(tmp_path):
@@ -270,8 +274,12 @@ def test_boolean_source_coordinates_are_rejected(tmp_path):
 
 
 def test_line_number_counts_physical_lines(tmp_path):
-    p = write_text(tmp_path, H + '0,r1,"1\n",2,3\n1,r2,abc,2,3\n')  # bad x on line 4
+    p = write_text(tmp_path, H + '0,r1,"1",2,3\n\n1,r2,abc,2,3\n')  # bad x on line 4
     with pytest.raises(LogFormatError, match=":4: x is not a number"):
+        read_log(p)
+    # a field spanning lines 2-3: no number contains a line break (the strict grammar)
+    p = write_text(tmp_path, H + '0,r1,"1\n",2,3\n1,r2,abc,2,3\n')
+    with pytest.raises(LogFormatError, match=r":3: x is not a number: '1\\n'"):
         read_log(p)
     p = write_text(tmp_path, H + '0,"r\n1",1,2,3\n')  # a robot id spanning lines 2-3
     with pytest.raises(LogFormatError, match=r":3: robot id .* control characters"):
@@ -403,10 +411,11 @@ def test_write_into_missing_directory_fails_and_leaves_nothing(tmp_path):
 
 def test_failed_write_cleans_its_temporary_file(tmp_path):
     (tmp_path / "run.json").mkdir()  # the side file cannot be replaced
-    with pytest.raises(OSError):
+    with pytest.raises(OSError, match="directory"):
         write_log(tmp_path / "run.csv", sample_log())
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["run.csv", "run.json"] and (tmp_path / "run.json").is_dir()
+    # refused before anything is written: no CSV without its side file
+    assert names == ["run.json"] and (tmp_path / "run.json").is_dir()
     assert not any(p.name.endswith(".tmp") for p in tmp_path.rglob("*"))
 
 

@@ -94,8 +94,14 @@ def _simulate(args: argparse.Namespace, argv: list[str]) -> int:
     meta["prior"] = {"mean": sc.prior_mean().tolist(), "cov": sc.prior_cov().tolist()}
     meta["command"] = command_line(argv)
     log = RadioLog(t=log.t, robot=log.robot, xy=log.xy, snr=log.snr, meta=meta)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    csv_path, json_path = write_log(out, log)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        # the pair is written in full before either file is replaced: a full disk, or an
+        # --out that is not a regular file, leaves whatever was there as it was
+        csv_path, json_path = write_log(out, log)
+    except (OSError, GmflocError) as exc:  # UnsafeTargetError is both
+        raise UsageError(f"cannot write the log {str(out)!r} and its side file: "
+                         f"{exc}") from None
     ok = np.isfinite(log.snr)
     print(
         f"{sc.name}: {len(log)} rows, robots {','.join(log.robots())}, "

@@ -19,6 +19,13 @@ simulator), whether each reading was in line of sight.
 - :func:`calibrate_log` — all of it on a log with known sources (the readings'
   distances by :func:`source_distances`): the model file of
   ``gmfloc radio calibrate``.
+
+Memory is linear in the number of readings ``J`` with a small constant (about
+150 bytes a reading at the peak, whatever the number of ``d_th`` candidates):
+the least squares use the weighted sums of the normal equations (``x`` centred)
+rather than a ``(J, 2)`` design matrix, and the threshold scan sorts the
+readings by distance once and takes every candidate's likelihood from one
+cumulative sum, never a ``(candidates, J)`` array.
 """
 
 from __future__ import annotations
@@ -61,17 +68,32 @@ def fit_log_distance(
     """Weighted least squares ``z ≈ p1 log10 d + p2``; returns ``(p1, p2, σ)`` (dB/decade,
     dB, dB), ``σ`` the weighted residual standard deviation."""
     x, z = _data(d, z, d_min)
-    w = np.ones_like(z) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
-    if w.shape != z.shape or w.sum() <= 0:
+    return _wls(x, z, None if weights is None else np.asarray(weights, dtype=float).reshape(-1))
+
+
+def _wls(x: NDArray, z: NDArray, w: NDArray | None) -> tuple[float, float, float]:
+    """:func:`fit_log_distance` on ``x = log10 d``: the normal equations of the centred
+    line, a few length-``J`` temporaries at a time."""
+    if w is None:
+        w = np.ones_like(z)
+    if w.shape != z.shape or not w.sum() > 0:
         raise GmflocError("weights: expected non-negative weights, one per reading, not all 0")
-    if np.count_nonzero(w > 0) < 3 or np.ptp(x[w > 0]) <= 0:
+    pos = w > 0
+    if np.count_nonzero(pos) < 3 or np.ptp(x[pos]) <= 0:
         raise GmflocError("fit_log_distance: need ≥ 3 readings at different distances")
-    sw = np.sqrt(w)
-    A = np.column_stack([x, np.ones_like(x)]) * sw[:, None]
-    (p1, p2), *_ = np.linalg.lstsq(A, z * sw, rcond=None)
+    del pos
+    sw = float(np.sum(w))
+    mx, mz = float(np.dot(w, x)) / sw, float(np.dot(w, z)) / sw
+    xc = x - mx
+    wxc = w * xc
+    sxx = float(np.dot(wxc, xc))
+    p1 = float(np.dot(wxc, z - mz)) / sxx
+    del xc, wxc
+    p2 = mz - p1 * mx
     r = z - (p1 * x + p2)
-    sigma = math.sqrt(float(np.sum(w * r * r) / np.sum(w)))
-    return float(p1), float(p2), sigma
+    r *= r
+    sigma = math.sqrt(float(np.dot(w, r)) / sw)
+    return p1, p2, sigma
 
 
 def _branch_loglik(x: NDArray, z: NDArray, p: tuple[float, float], sigma: float) -> NDArray:
@@ -93,13 +115,24 @@ def fit_threshold(
     """``d_th`` (m) maximising the bimodal log-likelihood (module docstring) over ``candidates``
     (default: 1 … 60 m in 0.5 m steps)."""
     x, z = _data(d, z, d_min)
-    dd = 10.0**x
     cand = np.arange(1.0, 60.01, 0.5) if candidates is None else np.asarray(candidates, float)
+    return _threshold(x, z, los_line, nlos_line, sigma, pi_near, pi_far, cand.reshape(-1))
+
+
+def _threshold(x, z, los_line, nlos_line, sigma, pi_near, pi_far, cand) -> float:
+    """:func:`fit_threshold` on ``x = log10 d``: ``ll(c) = Σ_j far_j + Σ_{d_j <= c}
+    (near_j − far_j)``, the second sum a cumulative sum over the readings sorted by
+    distance — ``O(J)`` memory for any number of candidates."""
     l_los = _branch_loglik(x, z, los_line, sigma)
     l_nlos = _branch_loglik(x, z, nlos_line, sigma)
-    near = dd[None, :] <= cand[:, None]  # (C, J)
-    pi = np.where(near, pi_near, pi_far)
-    ll = np.logaddexp(np.log(pi) + l_los[None], np.log1p(-pi) + l_nlos[None]).sum(axis=1)
+    near = np.logaddexp(math.log(pi_near) + l_los, math.log1p(-pi_near) + l_nlos)
+    far = np.logaddexp(math.log(pi_far) + l_los, math.log1p(-pi_far) + l_nlos)
+    del l_los, l_nlos
+    order = np.argsort(x, kind="stable")
+    gain = np.concatenate([[0.0], np.cumsum((near - far)[order])])  # gain[k]: k nearest
+    dd_sorted = 10.0 ** x[order]
+    del order, near
+    ll = float(np.sum(far)) + gain[np.searchsorted(dd_sorted, cand, side="right")]
     return float(cand[int(np.argmax(ll))])
 
 
@@ -127,17 +160,17 @@ def fit_radio_model(
     else:  # EM on the two-line mixture regression, started from a split at the median
         g = (x <= np.median(x)).astype(float)
         method = "EM on the two-branch mixture regression"
-    dd = 10.0**x
-    fits = [fit_log_distance(dd, zz, g + 1e-12, d_min), fit_log_distance(dd, zz, 1 - g + 1e-12,
-                                                                          d_min)]
+    fits = [_wls(x, zz, g + 1e-12), _wls(x, zz, 1 - g + 1e-12)]
     if los is None:
         for _ in range(em_iterations):
             pi = np.clip(g.mean(), 1e-3, 1 - 1e-3)
             la = np.log(pi) + _branch_loglik(x, zz, fits[0][:2], max(fits[0][2], 0.5))
             lb = np.log1p(-pi) + _branch_loglik(x, zz, fits[1][:2], max(fits[1][2], 0.5))
-            g_new = np.exp(la - np.logaddexp(la, lb))
-            fits = [fit_log_distance(dd, zz, g_new + 1e-12, d_min),
-                    fit_log_distance(dd, zz, 1 - g_new + 1e-12, d_min)]
+            lb = np.logaddexp(la, lb)
+            la -= lb
+            del lb
+            g_new = np.exp(la, out=la)
+            fits = [_wls(x, zz, g_new + 1e-12), _wls(x, zz, 1 - g_new + 1e-12)]
             if np.max(np.abs(g_new - g)) < 1e-6:
                 g = g_new
                 break
@@ -146,8 +179,10 @@ def fit_radio_model(
             fits, g = fits[::-1], 1 - g
     (p1l, p2l, sl), (p1n, p2n, sn) = fits
     sigma = math.sqrt((sl**2 * g.sum() + sn**2 * (1 - g).sum()) / len(g))
-    d_th = fit_threshold(dd, zz, (p1l, p2l), (p1n, p2n), sigma,
-                         candidates=d_th_candidates, d_min=d_min)
+    cand = (np.arange(1.0, 60.01, 0.5) if d_th_candidates is None
+            else np.asarray(d_th_candidates, float).reshape(-1))
+    d_th = _threshold(x, zz, (p1l, p2l), (p1n, p2n), sigma, DEFAULTS["pi_los_near"],
+                      DEFAULTS["pi_los_far"], cand)
     return {
         "params": {"p1_los": p1l, "p2_los": p2l, "p1_nlos": p1n, "p2_nlos": p2n, "d_th": d_th},
         "sigma_los": sl,
@@ -167,14 +202,19 @@ def source_distances(
     source."""
     ds, zs, ids = [], [], []
     assignment = log.meta.get("assignment") or {}
+    has_reading = np.isfinite(log.snr)
     for robot in log.robots() if robots is None else robots:
-        track = log.track(robot)
-        if track.source_xy is None:
+        src = log.source_of(robot)
+        sel = log.robot == robot
+        if not sel.any():
+            log.track(robot)  # raises: no rows for this robot
+        if src is None:
             continue
-        ok = np.isfinite(track.snr)
-        ds.append(np.linalg.norm(track.xy[ok] - track.source_xy[None, :2], axis=1))
-        zs.append(track.snr[ok])
-        ids.append(np.full(int(ok.sum()), str(assignment.get(robot, robot))))
+        idx = np.flatnonzero(sel & has_reading)  # the robot's rows with a reading
+        del sel
+        ds.append(np.hypot(log.xy[idx, 0] - src[0], log.xy[idx, 1] - src[1]))
+        zs.append(log.snr[idx])
+        ids.append(np.full(idx.size, str(assignment.get(robot, robot))))
     if not ds:
         raise GmflocError(
             "calibration needs the true source positions: give a truth file "

@@ -16,25 +16,43 @@ attempt — and an optional JSON *side file* next to it (``run.csv`` →
 Rows of one robot must not go back in time. A missing side file, or one without
 ``sources``, means the truth is unknown (errors are then not computed).
 
-:func:`read_log` is strict: a malformed row (wrong column count, a non-numeric
-field, a NaN or infinite pose, a robot's time going backwards) is a
-:class:`LogFormatError` naming the file, the line and the problem — never a
-partly read log. :func:`write_log` writes both files atomically.
+:func:`read_log` is strict (the rules are stated in :mod:`gmfloc.radio.log_format`):
+a malformed row (wrong column count, a field that is not an ASCII decimal number,
+a NaN, infinite or absurd (``> 1e7`` m) pose, a bad robot id, a robot's time going
+backwards), a last line without its line break (a truncated file: a log ends with
+a newline), or a malformed side file is a :class:`LogFormatError` naming the file,
+the line and the problem — never a partly read log. A UTF-8 byte-order mark is
+accepted. Logs are read in chunks into NumPy columns, so memory is about 40 bytes
+a row (10⁷ rows in well under 1 GB).
+
+:func:`write_log` writes the pair so that a reader never takes one file's new
+version with the other's old one: both are written in full to temporary files
+first (a full disk leaves the old pair as it was), the side file carries the
+SHA-256 of its CSV (``csv_sha256``), the side file is renamed into place before
+the CSV, and :func:`read_log` refuses a side file whose hash does not match its
+CSV, naming both (a side file without ``csv_sha256`` — written by hand — is
+accepted; the key is not part of the returned ``meta``).
 
 The *estimates CSV* of ``gmfloc radio localize`` (:func:`write_estimates`,
 :func:`read_estimates`) is the log's rows with a filter's output appended
 (:data:`ESTIMATE_COLUMNS`): the estimate, its covariance, the mixture size, the
-iteration time and, when the truth is known, the error (m).
+iteration time and, when the truth is known, the error (m). It is meant for
+spreadsheets, so its one text column, the robot id, is escaped against formula
+injection (:func:`spreadsheet_text`: a leading ``= + - @ '``, tab or CR gets a
+``'`` in front; :func:`read_estimates` removes it). The log itself is a machine
+format: instead of escaping, its robot ids are validated (no leading ``= + - @``),
+so it round-trips exactly.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io as _io
 import json
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,11 +61,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.files import atomic_write
+from gmfloc.files import atomic_path, atomic_write, check_target
+from gmfloc.radio.log_format import (
+    COLUMNS,
+    MAX_ABS_POSITION_M,
+    LogFormatError,
+    check_meta,
+    check_robot_id,
+    loads_json,
+    parse_number,
+    parse_rows,
+)
 
 __all__ = [
     "COLUMNS",
     "ESTIMATE_COLUMNS",
+    "MAX_ABS_POSITION_M",
     "SNR_RANGE",
     "LogFormatError",
     "RadioLog",
@@ -57,16 +86,13 @@ __all__ = [
     "read_log",
     "read_meta",
     "side_file",
+    "spreadsheet_text",
     "write_estimates",
     "write_log",
 ]
 
-#: the CSV header, in this order
-COLUMNS = ("t", "robot", "x", "y", "snr")
-
-
-class LogFormatError(GmflocError):
-    """A log or side file that cannot be read; the message names the file and line."""
+#: the side-file key holding the SHA-256 (hex) of its CSV
+HASH_KEY = "csv_sha256"
 
 
 @dataclass(frozen=True)
@@ -157,22 +183,65 @@ def _fmt(v: float) -> str:
     return "" if not math.isfinite(v) else repr(float(v)) if v != int(v) else str(int(v))
 
 
-def write_log(path: str | os.PathLike, log: RadioLog) -> tuple[Path, Path]:
-    """Write ``log`` as CSV at ``path`` and its ``meta`` as the side file; both atomic."""
-    path = Path(path)
+#: rows formatted at a time by :func:`write_log`
+_WRITE_CHUNK = 1 << 15
+
+
+def _csv_chunks(log: RadioLog) -> Iterator[bytes]:
     buf = _io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(COLUMNS)
-    for t, r, (x, y), s in zip(log.t, log.robot, log.xy, log.snr, strict=True):
-        w.writerow((_fmt(t), r, repr(float(x)), repr(float(y)), _fmt(s)))
-    data = buf.getvalue().encode()
+    for a in range(0, len(log), _WRITE_CHUNK):
+        sl = slice(a, a + _WRITE_CHUNK)
+        for t, r, x, y, s in zip(log.t[sl].tolist(), log.robot[sl].tolist(),
+                                 log.xy[sl, 0].tolist(), log.xy[sl, 1].tolist(),
+                                 log.snr[sl].tolist(), strict=True):
+            w.writerow((_fmt(t), r, repr(x), repr(y), _fmt(s)))
+        yield buf.getvalue().encode("utf-8")
+        buf.seek(0)
+        buf.truncate()
+    if buf.tell():
+        yield buf.getvalue().encode("utf-8")
+
+
+def write_log(path: str | os.PathLike, log: RadioLog) -> tuple[Path, Path]:
+    """Write ``log`` as CSV at ``path`` and its ``meta`` (plus ``csv_sha256``, the CSV's
+    hash) as the side file, as a pair (module docstring): both files are written in
+    full before either replaces anything, the side file first.
+
+    Raises :class:`GmflocError` before writing anything for a ``meta`` that is not
+    JSON, a robot id the format refuses, or a path that is not a regular file
+    (:class:`gmfloc.files.UnsafeTargetError`); ``OSError`` (a full disk) leaves the
+    old files as they were.
+    """
+    path = Path(path)
+    meta_path = side_file(path)
+    for r in np.unique(log.robot).tolist():
+        try:
+            check_robot_id(r)
+        except ValueError as exc:
+            raise GmflocError(f"{path}: cannot write the log: {exc}") from None
+    meta = {k: v for k, v in log.meta.items() if k != HASH_KEY}
     try:
-        meta = (json.dumps(log.meta, indent=1, default=_json_default) + "\n").encode()
+        json.dumps(meta, default=_json_default)
     except (TypeError, ValueError) as exc:
         raise GmflocError(f"meta: cannot be written as JSON: {exc}") from None
-    atomic_write(path, lambda fh: fh.write(data))
-    atomic_write(side_file(path), lambda fh: fh.write(meta))
-    return path, side_file(path)
+    check_target(path)  # both refused before either is written
+    check_target(meta_path)
+    with atomic_path(path) as tmp_csv:
+        digest = hashlib.sha256()
+        with open(tmp_csv, "xb") as fh:
+            for data in _csv_chunks(log):
+                digest.update(data)
+                fh.write(data)
+        text = json.dumps({**meta, HASH_KEY: digest.hexdigest()}, indent=1,
+                          default=_json_default) + "\n"
+        with atomic_path(meta_path) as tmp_json:
+            with open(tmp_json, "xb") as fh:
+                fh.write(text.encode("utf-8"))
+            check_target(path)  # the CSV could still be refused: refuse before renaming
+        # the side file is in place; a failure from here leaves a pair read_log refuses
+    return path, meta_path
 
 
 def _json_default(o: Any) -> Any:
@@ -184,18 +253,10 @@ def _json_default(o: Any) -> Any:
 
 
 def _number(text: str, name: str, where: str, allow_empty: bool = False) -> float:
-    text = text.strip()
-    if text == "" and allow_empty:
-        return math.nan
     try:
-        v = float(text)
-    except ValueError:
-        raise LogFormatError(f"{where}: {name} is not a number: {text!r}") from None
-    if not math.isfinite(v):
-        if allow_empty and math.isnan(v):
-            return math.nan
-        raise LogFormatError(f"{where}: {name} must be finite, got {text!r}")
-    return v
+        return parse_number(text, name, allow_empty)
+    except ValueError as exc:
+        raise LogFormatError(f"{where}: {exc}") from None
 
 
 #: plausible readings (dB or dBm): a reading outside is dropped (counted), never used
@@ -222,6 +283,35 @@ def drop_invalid_readings(
     return snr, dropped
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(1 << 20):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _unterminated_tail(path: Path) -> bool:
+    """Whether the file's last line has text but no line break (a truncated file)."""
+    with open(path, "rb") as fh:
+        size = fh.seek(0, os.SEEK_END)
+        fh.seek(max(0, size - 65536))
+        tail = fh.read()
+    if not tail or tail.endswith((b"\n", b"\r")):
+        return False
+    return bool(tail[max(tail.rfind(b"\n"), tail.rfind(b"\r")) + 1:].strip())
+
+
+def _line_after_row(path: Path, k: int) -> int:
+    """The physical line on which data row ``k`` (0-based, blank rows counted) ends."""
+    with open(path, encoding="utf-8-sig", newline="") as fh:
+        reader = csv.reader(fh)
+        for i, _ in enumerate(reader):
+            if i == k + 1:  # row 0 is the header
+                break
+        return reader.line_num
+
+
 def read_log(
     path: str | os.PathLike,
     truth: str | os.PathLike | None = None,
@@ -231,19 +321,55 @@ def read_log(
 
     Raises :class:`LogFormatError` (``"FILE:LINE: problem"``) for a missing or
     unreadable file, a wrong header, a row with the wrong number of columns, a
-    non-numeric or non-finite ``t``, ``x``, ``y``, a non-numeric ``snr``, an
-    empty robot id, or a robot whose time goes backwards. Invalid readings —
-    the ``sentinels`` values, and readings outside :data:`SNR_RANGE` — become "no
-    reading" and are counted in ``meta["dropped"]`` (:func:`drop_invalid_readings`).
+    ``t``, ``x``, ``y`` that is not a finite ASCII decimal number (``|x|, |y| <=
+    1e7`` m), an ``snr`` that is not one or empty, a bad robot id, a robot whose
+    time goes backwards, a last line without its line break (the file looks
+    truncated), a bad side file (:func:`read_meta`), or a side file whose
+    ``csv_sha256`` is not the CSV's hash (only the side file found beside the log is
+    checked, not a ``truth`` file). Invalid readings — the ``sentinels`` values,
+    and readings outside :data:`SNR_RANGE` — become "no reading" and are counted
+    in ``meta["dropped"]`` (:func:`drop_invalid_readings`).
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
+        fh = open(path, encoding="utf-8-sig", newline="")  # closed by the with below
+    except OSError as exc:
         raise LogFormatError(f"{path}: cannot read the log: {exc}") from None
-    reader = csv.reader(_io.StringIO(text))
+    with fh:
+        try:
+            cols = _read_rows(path, fh)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise LogFormatError(f"{path}: cannot read the log: {exc}") from None
+    if cols.t.shape[0] == 0:
+        raise LogFormatError(f"{path}: no data rows after the header")
+    if _unterminated_tail(path):
+        raise LogFormatError(
+            f"{path}:{cols.last_line}: the last line does not end with a line break: the file "
+            "looks truncated (a log ends with a newline; add one if the line is complete)"
+        )
+    meta_path = Path(truth) if truth is not None else side_file(path)
+    meta: dict[str, Any] = {}
+    if truth is not None or meta_path.exists():
+        meta = read_meta(meta_path)
+    digest = meta.pop(HASH_KEY, None)
+    if digest is not None and truth is None and digest != _sha256(path):
+        raise LogFormatError(
+            f"{meta_path} does not belong to {path}: it was written with another version of "
+            f"the log ({HASH_KEY} differs; an interrupted write?) — write the pair again, or "
+            f"remove '{HASH_KEY}' from {meta_path.name} if it does describe this log"
+        )
+    snr_arr, dropped = drop_invalid_readings(cols.snr, sentinels)
+    if dropped:
+        meta = {**meta, "dropped": dropped}
+    robot = np.array(cols.ids, dtype=str)[cols.code]
+    return RadioLog(t=cols.t, robot=robot, xy=cols.xy, snr=snr_arr, meta=meta)
+
+
+def _read_rows(path: Path, fh: Any):
+    first = fh.readline()
+    header_reader = csv.reader([first] if first else [])
     try:
-        header = [c.strip() for c in next(reader)]
+        header = [c.strip() for c in next(header_reader)]
     except StopIteration:
         raise LogFormatError(
             f"{path}: empty file (expected the header {','.join(COLUMNS)})"
@@ -254,92 +380,50 @@ def read_log(
         raise LogFormatError(
             f"{path}:1: expected the header {','.join(COLUMNS)}, got {','.join(header)}"
         )
-    t, robot, xy, snr = [], [], [], []
-    last_t: dict[str, float] = {}
-    while True:
-        try:
-            row = next(reader)
-        except StopIteration:
-            break
-        except csv.Error as exc:
-            raise LogFormatError(f"{path}:{reader.line_num}: malformed CSV: {exc}") from None
-        lineno = reader.line_num
-        if not row or (len(row) == 1 and not row[0].strip()):
-            continue  # blank line
-        where = f"{path}:{lineno}"
-        if len(row) != len(COLUMNS):
-            raise LogFormatError(
-                f"{where}: expected {len(COLUMNS)} columns ({','.join(COLUMNS)}), got {len(row)}"
-            )
-        ti = _number(row[0], "t", where)
-        r = row[1].strip()
-        if not r:
-            raise LogFormatError(f"{where}: empty robot id")
-        if not r.isprintable():
-            raise LogFormatError(f"{where}: robot id {r!r} contains control characters")
-        x = _number(row[2], "x", where)
-        y = _number(row[3], "y", where)
-        s = _number(row[4], "snr", where, allow_empty=True)
-        if r in last_t and ti < last_t[r]:
-            raise LogFormatError(
-                f"{where}: time goes backwards for robot {r!r} ({ti} after {last_t[r]})"
-            )
-        last_t[r] = ti
-        t.append(ti)
-        robot.append(r)
-        xy.append((x, y))
-        snr.append(s)
-    if not t:
-        raise LogFormatError(f"{path}: no data rows after the header")
-    meta_path = Path(truth) if truth is not None else side_file(path)
-    meta: dict[str, Any] = {}
-    if truth is not None or meta_path.exists():
-        meta = read_meta(meta_path)
-    snr_arr, dropped = drop_invalid_readings(np.array(snr, dtype=float), sentinels)
-    if dropped:
-        meta = {**meta, "dropped": dropped}
-    return RadioLog(
-        t=np.array(t), robot=np.array(robot), xy=np.array(xy), snr=snr_arr, meta=meta
-    )
+    return parse_rows(fh, str(path), lambda k: _line_after_row(path, k), first_line=2)
 
 
 def read_meta(path: str | os.PathLike) -> dict[str, Any]:
-    """Read and check a side file (JSON object; ``sources`` ids → ``[x, y]`` or
-    ``[x, y, z]`` finite numbers, ``assignment`` robot ids → source ids); a
-    :class:`LogFormatError` naming the file otherwise."""
+    """Read and check a side file (a JSON object, a UTF-8 byte-order mark accepted):
+    ``sources`` ids → ``[x, y]`` or ``[x, y, z]`` finite numbers within ±1e7 m,
+    ``assignment`` robot ids → source ids, ``prior`` ``{"mean": [x, y], "cov": [[a, b],
+    [b, c]]}`` (symmetric positive definite), ``dropped`` reasons → counts,
+    ``csv_sha256`` 64 hex digits; no integer longer than 100 digits. A
+    :class:`LogFormatError` naming the file and the problem otherwise."""
     path = Path(path)
     try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
+        raw = path.read_bytes()
     except OSError as exc:
         raise LogFormatError(f"{path}: cannot read the truth file: {exc}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+    try:
+        meta = loads_json(raw.decode("utf-8-sig"))
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
         raise LogFormatError(f"{path}: not valid JSON: {exc}") from None
-    if not isinstance(meta, dict):
-        raise LogFormatError(f"{path}: expected a JSON object at the top level")
-    sources = meta.get("sources")
-    if sources is not None:
-        if not isinstance(sources, dict):
-            raise LogFormatError(f"{path}: 'sources' must map source ids to [x, y]")
-        for sid, xy in sources.items():
-            ok = isinstance(xy, list) and len(xy) in (2, 3)
-            ok = ok and all(
-                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                for v in xy
-            )
-            if not ok:
-                raise LogFormatError(f"{path}: source {sid!r}: expected [x, y] numbers, got {xy!r}")
-    assignment = meta.get("assignment")
-    if assignment is not None and not (
-        isinstance(assignment, dict)
-        and all(isinstance(v, str) for v in assignment.values())
-    ):
-        raise LogFormatError(f"{path}: 'assignment' must map robot ids to source ids (strings)")
+    problem = check_meta(meta)
+    if problem:
+        raise LogFormatError(f"{path}: {problem}")
     return meta
 
 
 #: the estimates CSV's header, in this order
 ESTIMATE_COLUMNS = ("t", "robot", "x", "y", "snr", "est_x", "est_y", "cov_xx", "cov_xy",
                     "cov_yy", "n_components", "iteration_time_s", "error_m")
+
+
+#: first characters that make a spreadsheet read a cell as a formula (and ``'``, the escape)
+_SPREADSHEET_ACTIVE = ("=", "+", "-", "@", "\t", "\r", "'")
+
+
+def spreadsheet_text(text: str) -> str:
+    """A text cell of a CSV meant for spreadsheets, safe from formula injection:
+    ``text`` with a ``'`` in front when it begins with ``= + - @``, a tab, a carriage
+    return or ``'`` itself (so that the escape can be undone exactly); else as is. Only
+    for text cells: numbers (``-3.5``) are written as numbers."""
+    return "'" + text if text.startswith(_SPREADSHEET_ACTIVE) else text
+
+
+def _unescape(text: str) -> str:
+    return text[1:] if text.startswith("'") and text[1:].startswith(_SPREADSHEET_ACTIVE) else text
 
 
 def write_estimates(
@@ -351,7 +435,8 @@ def write_estimates(
     ``"error"`` (K,) or ``None``), one row per step of ``track``.
 
     The log's columns unrounded (``repr``; the SNR ``%g``, empty for no reading), the
-    filter's columns ``%.6g``, the error empty when the truth is unknown. Returns ``path``.
+    filter's columns ``%.6g``, the error empty when the truth is unknown; the robot id,
+    the one text column, through :func:`spreadsheet_text`. Returns ``path``.
     """
     path = Path(path)
     buf = _io.StringIO()
@@ -359,10 +444,11 @@ def write_estimates(
     rows.writerow(ESTIMATE_COLUMNS)
     for tr, res in results:
         err = res["error"]
+        robot = spreadsheet_text(tr.robot)
         for k in range(len(tr)):
             c = res["cov"][k]
             rows.writerow([
-                repr(float(tr.t[k])), tr.robot, repr(float(tr.xy[k, 0])), repr(float(tr.xy[k, 1])),
+                repr(float(tr.t[k])), robot, repr(float(tr.xy[k, 0])), repr(float(tr.xy[k, 1])),
                 "" if not np.isfinite(tr.snr[k]) else f"{tr.snr[k]:g}",
                 f"{res['mean'][k, 0]:.6g}", f"{res['mean'][k, 1]:.6g}",
                 f"{c[0, 0]:.6g}", f"{c[0, 1]:.6g}", f"{c[1, 1]:.6g}",
@@ -377,8 +463,9 @@ def write_estimates(
 def read_estimates(path: str | os.PathLike) -> dict[str, dict[str, NDArray | None]]:
     """Read an estimates CSV: per robot (in file order) ``{"t" (K,), "xy" (K, 2), "snr"
     (K,) NaN for no reading, "mean" (K, 2), "cov" (K, 2, 2), "n_components" (K,),
-    "iteration_time_s" (K,), "error_m" (K,) or None}``; :class:`LogFormatError` for a
-    file of another header or a malformed row."""
+    "iteration_time_s" (K,), "error_m" (K,) or None}`` (robot ids unescaped, see
+    :func:`spreadsheet_text`); :class:`LogFormatError` for a file of another header or
+    a malformed row."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -396,7 +483,7 @@ def read_estimates(path: str | os.PathLike) -> dict[str, dict[str, NDArray | Non
         where = f"{path}: line {lineno}"
         vals = [_number(v, name, where, allow_empty=name not in ("t", "x", "y", "n_components"))
                 for name, v in zip(ESTIMATE_COLUMNS, row, strict=True) if name != "robot"]
-        cols.setdefault(row[1], []).append(vals)
+        cols.setdefault(_unescape(row[1]), []).append(vals)
     out: dict[str, dict[str, NDArray | None]] = {}
     for robot, vals in cols.items():
         a = np.array(vals, dtype=float)
