@@ -13,8 +13,8 @@ process and prints its wall time and memory:
 - ``read``: :func:`gmfloc.radio.logs.read_log`;
 - ``calibrate``: ``read_log`` then :func:`gmfloc.radio.calibrate.calibrate_log`.
 
-Memory is the child's peak resident set (``ru_maxrss``, which includes the
-interpreter and NumPy, printed too) and, for ``calibrate``, the
+Memory is the child's peak resident set (``VmHWM``, else ``ru_maxrss``; it
+includes the interpreter, NumPy and gmfloc's imports, printed too) and, for ``calibrate``, the
 ``tracemalloc`` peak of the calibration itself (above the log already in
 memory); ``--trace-read`` adds the ``tracemalloc`` peak of reading (which
 slows it). Each phase runs in a fresh process, so the numbers do not depend
@@ -63,6 +63,15 @@ def make_log(path: Path, rows: int, seed: int = 0) -> float:
 
 
 def _rss_mb() -> float:
+    """Peak resident set of this process so far (MB): ``VmHWM`` where there is one (it
+    starts afresh at ``exec``, unlike ``ru_maxrss``, which keeps the parent's peak)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1e3  # kB
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3  # KiB on Linux
 
 
@@ -97,9 +106,13 @@ def main() -> int:
     ap.add_argument("--keep", metavar="DIR", help="write the log into DIR and keep it")
     ap.add_argument("--trace-read", action="store_true",
                     help="also the tracemalloc peak of reading (much slower)")
-    ap.add_argument("--phase", choices=["read", "calibrate"], help=argparse.SUPPRESS)
+    ap.add_argument("--phase", choices=["write", "read", "calibrate"], help=argparse.SUPPRESS)
+    ap.add_argument("--rows-of-log", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--log", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.phase == "write":
+        print(json.dumps({"write_s": make_log(Path(args.log), args.rows_of_log)}))
+        return 0
     if args.phase:
         print(json.dumps(phase(args.phase, args.log, args.trace_read)))
         return 0
@@ -108,7 +121,11 @@ def main() -> int:
         d = Path(args.keep or tmp)
         d.mkdir(parents=True, exist_ok=True)
         path = d / f"scale_{rows}.csv"
-        w = make_log(path, rows)
+        # in a child too: this process stays small (its peak is not the children's)
+        res = subprocess.run([sys.executable, __file__, "--phase", "write", "--log", str(path),
+                              "--rows-of-log", str(rows)], capture_output=True, text=True,
+                             check=True)
+        w = json.loads(res.stdout)["write_s"]
         print(f"{rows} rows: written {path} ({path.stat().st_size / 1e6:.0f} MB) in {w:.1f} s")
         for name in ("read", "calibrate"):
             cmd = [sys.executable, __file__, "--phase", name, "--log", str(path)]

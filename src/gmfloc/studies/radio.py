@@ -67,6 +67,7 @@ __all__ = [
     "ring_statistics",
     "run_radio_bench",
     "scenario_checkpoint_dir",
+    "scenario_file_names",
 ]
 
 #: the paper's four filters (the CLI default)
@@ -292,6 +293,22 @@ def scenario_checkpoint_dir(
     if names.count(name) > 1:
         name = f"{name}-{index}"
     return Path(checkpoint_dir) / name
+
+
+def scenario_file_names(scenarios: Sequence[str]) -> list[str]:
+    """The name each scenario's output files start with (``S_error.png``…): a built-in
+    name as is (``los``), a scenario file's stem made safe (``/data/scen/los.json`` →
+    ``los``: letters, digits, ``_ . -``, other runs of characters ``_``, no leading
+    dot), a name taken twice with ``-INDEX`` appended. Never a path: the files stay in
+    the output folder whatever the scenario's path."""
+
+    def safe(s: str) -> str:
+        p = Path(str(s))
+        stem = p.stem if p.suffix.lower() in (".json", ".yaml", ".yml") else p.name
+        return re.sub(r"[^A-Za-z0-9_.-]+", "_", stem).lstrip(".") or "scenario"
+
+    names = [safe(s) for s in scenarios]
+    return [f"{n}-{i}" if names.count(n) > 1 else n for i, n in enumerate(names)]
 
 
 def run_radio_bench(

@@ -4,7 +4,10 @@
 
 - ``results.json`` — the report of :func:`gmfloc.studies.radio.run_radio_bench`;
 - ``table.md`` — Tables V/VI with the command that produced them;
-- per scenario ``S``: ``S_environment.png`` (walls, tracks, sources, final
+- per scenario ``S`` (the scenario's name made safe,
+  :func:`gmfloc.studies.radio.scenario_file_names`: ``los`` for ``los`` and for
+  ``/data/los.json``; never a path, so every file is inside ``out``):
+  ``S_environment.png`` (walls, tracks, sources, final
   estimates of run 0), ``S_error.png`` (mean position error vs time),
   ``S_beliefs.png`` (run 0, first robot: PF particles, PGM cluster ellipses,
   GMF density at a few times — the ring), ``S_gmf_belief.gif``;
@@ -24,6 +27,7 @@ import numpy as np
 
 from gmfloc.files import atomic_write
 from gmfloc.radio import plots as rp
+from gmfloc.studies.radio import scenario_file_names
 
 __all__ = ["write_report"]
 
@@ -57,8 +61,11 @@ def write_report(
     violin_err: dict[str, list[float]] = {}
     violin_time: dict[str, list[float]] = {}
     points: dict[str, dict[str, np.ndarray]] = {}
+    file_names = dict(zip(report["scenarios"], scenario_file_names(list(report["scenarios"])),
+                          strict=True))
     for s, sc in report["scenarios"].items():
         fp = load_scenario(s).floorplan
+        name_s = file_names[s]
         detail = sc["detail"]
         pts = {}
         for name, d in detail.items():
@@ -72,15 +79,15 @@ def write_report(
         points[s] = pts
         rp.plot_error_vs_time(
             {name: np.asarray(d["error_mean_k"], dtype=float)[None] for name, d in detail.items()},
-            out / f"{s}_error.png",
+            out / f"{name_s}_error.png",
             title=f"{s}: mean position error over time ({sc['n_runs_ok']} runs)",
         )
         cap = captures.get(s)
         if not cap:
             continue
         rp.plot_environment(
-            fp.walls, cap["tracks"], cap["sources"], cap["estimates"], out / f"{s}_environment.png",
-            area=fp.area, start_box=fp.start_box,
+            fp.walls, cap["tracks"], cap["sources"], cap["estimates"],
+            out / f"{name_s}_environment.png", area=fp.area, start_box=fp.start_box,
             title=f"{s}: environment, robot tracks, sources and final estimates (run 0)",
         )
         robot = next(iter(cap["beliefs"]), None)
@@ -93,7 +100,7 @@ def write_report(
             for k, beliefs in sorted(cap["beliefs"][robot].items())
         ]
         rp.plot_belief_snapshots(
-            snaps, out / f"{s}_beliefs.png", walls=fp.walls,
+            snaps, out / f"{name_s}_beliefs.png", walls=fp.walls,
             title=f"{s}: beliefs of robot {robot}'s filters (run 0)",
         )
         frames = cap["frames"].get(robot)
@@ -102,7 +109,7 @@ def write_report(
                 [{"time": float(k - 1), "robot_xy": track[k - 1], "track": track[:k],
                   "source": cap["sources"][robot], "belief": b}
                  for k, b in sorted(frames.items())],
-                out / f"{s}_gmf_belief.gif", walls=fp.walls,
+                out / f"{name_s}_gmf_belief.gif", walls=fp.walls,
                 title=f"{s}: GMF belief of robot {robot} (run 0)",
             )
     rp.plot_violins(
