@@ -98,6 +98,8 @@ def test_a_filter_keeps_its_checked_options(model):
     ("gmf", {"bandwidth": 0.0}, "gmf.bandwidth"),
     ("gmf", {"bandwidth": -1.0}, "gmf.bandwidth"),
     ("gmf", {"bandwidth": "wide"}, "gmf.bandwidth"),
+    ("gmf", {"bandwidth": 1e200}, "gmf.bandwidth"),
+    ("gmf", {"bandwidth": 10.5}, "gmf.bandwidth"),
     ("pf", {"ess_threshold": 1.5}, "pf.ess_threshold"),
     ("pf", {"ess_threshold": True}, "pf.ess_threshold"),
     ("pgm-ds", {"eps": 0.0}, "pgm-ds.eps"),
@@ -129,7 +131,7 @@ def test_the_message_says_what_is_allowed():
     with pytest.raises(OptionError) as info:
         PFOptions(ess_threshold=2)
     assert str(info.value) == "pf.ess_threshold: expected a number in (0, 1], got 2"
-    with pytest.raises(OptionError, match=r"a number > 0 or None, got 0"):
+    with pytest.raises(OptionError, match=r"a number in \(0, 10\] or None, got 0"):
         GMFOptions(bandwidth=0)
 
 

@@ -63,3 +63,88 @@ def test_filters_stay_finite_spd_and_normalised(name, sc, seed):
         assert np.all(np.isfinite(b.log_w)) and np.isclose(b.weights.sum(), 1.0)
         if b.covs is not None:
             assert np.all(np.isfinite(b.covs))
+
+
+# --- bad input through the API: a clear GmflocError, never NaN or a deep traceback -------
+def test_an_unhashable_filter_name_is_a_clear_error():
+    from gmfloc.errors import OptionError
+
+    for name in (["gmf"], {"gmf": 1}, None, 3):
+        with pytest.raises(OptionError, match="unknown filter"):
+            gmfloc.make_filter(name, MODEL, n_particles=10, rng=0)
+
+
+def test_a_huge_bandwidth_is_refused():
+    from gmfloc.errors import OptionError
+
+    for bw in (1e200, 11.0, float("inf")):
+        with pytest.raises(OptionError, match=r"gmf\.bandwidth"):
+            gmfloc.make_filter("gmf", MODEL, n_particles=10, rng=0, bandwidth=bw)
+    gmfloc.make_filter("gmf", MODEL, n_particles=10, rng=0, bandwidth=10.0)  # the bound
+
+
+@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize(("mean", "cov"), [
+    ([1e300, 0.0], np.eye(2)),
+    ([0.0, 0.0], 1e200 * np.eye(2)),
+    ([0.0, 0.0], [[1.0, 2.0], [2.0, 1.0]]),
+    ([0.0, 0.0], np.zeros((2, 2))),
+    ([0.0, 0.0], [[1.0, 0.5], [0.0, 1.0]]),
+])
+def test_absurd_priors_are_refused_at_initialisation(name, mean, cov):
+    from gmfloc.errors import GmflocError
+
+    filt = gmfloc.make_filter(name, MODEL, n_particles=20, rng=0)
+    with pytest.raises(GmflocError):
+        filt.initialize(mean, cov)
+
+
+class _NaNMeasurement(LinearGaussian):
+    """A model whose measurement function returns NaN."""
+
+    def h(self, x, k, context=None):
+        return np.full((x.shape[0], 1), np.nan)
+
+    def log_likelihood(self, z, x, k, context=None):
+        return np.full(x.shape[0], np.nan)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_a_model_returning_nan_raises_rather_than_estimating_nan(name):
+    from gmfloc.errors import GmflocError
+
+    filt = gmfloc.make_filter(name, _NaNMeasurement(F2, Q2, H2, R2), n_particles=50, rng=0)
+    filt.initialize(np.zeros(2), np.eye(2))
+    filt.predict(1)
+    with pytest.raises(GmflocError):
+        filt.update(1, np.array([1.0]))
+        filt.estimate()
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf"])
+def test_kalman_filters_keep_their_state_when_an_update_gives_nan(name):
+    from gmfloc.errors import GmflocError
+
+    filt = gmfloc.make_filter(name, _NaNMeasurement(F2, Q2, H2, R2))
+    filt.initialize(np.zeros(2), np.eye(2))
+    filt.predict(1)
+    before = filt.estimate()
+    with pytest.raises(GmflocError, match="not finite"):
+        filt.update(1, np.array([1.0]))
+    after = filt.estimate()
+    np.testing.assert_array_equal(before[0], after[0])
+    np.testing.assert_array_equal(before[1], after[1])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_pf_covariance_stays_spd_after_readings_of_plus_minus_1e7(seed):
+    from gmfloc.models.radio import RadioSNR
+
+    for model, context in ((MODEL, None), (RadioSNR(), np.array([5.0, 0.0]))):
+        filt = gmfloc.make_filter("pf", model, n_particles=500, rng=seed)
+        filt.initialize(np.zeros(2), 900.0 * np.eye(2))
+        for k in range(1, 21):
+            filt.step(k, np.array([1e7 * (-1) ** k]), context)
+            _, cov = filt.estimate()
+            np.linalg.cholesky(cov)  # SPD
+            assert np.linalg.eigvalsh(cov)[0] > 0

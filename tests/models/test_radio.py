@@ -274,6 +274,20 @@ def test_dim3_rejects_a_2d_context():
         ({"pi_los_far": -0.1}, "pi_los_far"),
         ({"dim": 4}, "dim"),
         ({"dim": 1}, "dim"),
+        ({"dim": [2]}, "dim"),
+        # absurd but finite values (a model file of gmfloc radio localize --model)
+        ({"R_max": 1e300}, "R_max"),
+        ({"R_min": 1e-300, "R_max": 1e-300}, "R_min"),
+        ({"p1_los": 1e300}, "p1_los"),
+        ({"p1_nlos": -1e300}, "p1_nlos"),
+        ({"p2_los": 1e300}, "p2_los"),
+        ({"p2_nlos": 1e4}, "p2_nlos"),
+        ({"d_min": 1e-300}, "d_min"),
+        ({"d_th": 1e300}, "d_th"),
+        ({"q_var": 1e300}, "q_var"),
+        ({"q_var": 1e-300}, "q_var"),
+        ({"z_lo": -1e300}, "z_lo"),
+        ({"z_hi": 1e300}, "z_hi"),
     ],
 )
 def test_bad_parameters_name_the_parameter(kwargs, name):

@@ -17,6 +17,11 @@ A filter class registers itself under its name with
 :func:`gmfloc.filters.registry.register`; its options are the fields of its
 ``Options`` declaration (a :class:`~gmfloc.filters.options.FilterOptions`
 dataclass), given as keywords and kept, checked, in ``filt.options``.
+
+Input checks: the prior must be finite, symmetric positive definite and no entry
+beyond ``1e100`` (:data:`MAX_ABS_ENTRY`: their squares stay finite); an
+:meth:`Filter.estimate` that is not finite (a model returning NaN or inf) raises
+:class:`~gmfloc.errors.GmflocError` rather than returning NaN.
 """
 
 from __future__ import annotations
@@ -33,11 +38,17 @@ from gmfloc.models.protocol import Model
 from gmfloc.numerics.gaussian import mixture_moments, sqrt_psd
 
 __all__ = [
+    "MAX_ABS_ENTRY",
     "Filter",
     "Mixture",
     "SingleGaussian",
+    "check_finite_estimate",
     "uniform_log_w",
 ]
+
+#: the largest magnitude of a prior mean or covariance entry a filter accepts
+MAX_ABS_ENTRY = 1e100
+
 
 @dataclass(frozen=True)
 class Mixture:
@@ -68,6 +79,14 @@ class Mixture:
         """Mean and covariance of the mixture
         (:func:`~gmfloc.numerics.gaussian.mixture_moments`)."""
         return mixture_moments(self.log_w, self.means, self.covs)
+
+
+def check_finite_estimate(name: str, k: int | None, mean: NDArray, cov: NDArray) -> None:
+    """A :class:`GmflocError` naming filter ``name`` and step ``k`` unless ``mean`` and
+    ``cov`` are finite."""
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
+        raise GmflocError(f"{name}: the estimate at step {k} is not finite (NaN or inf): "
+                          "the model's measurement or dynamics gave NaN or inf")
 
 
 def uniform_log_w(N: int) -> NDArray:
@@ -137,6 +156,10 @@ class Filter:
             raise ShapeError(f"cov: expected shape ({n}, {n}), got {cov.shape}")
         if not np.all(np.isfinite(cov)):
             raise NotPositiveDefiniteError("cov: contains NaN or inf")
+        for name, a in (("mean", mean), ("cov", cov)):
+            if np.max(np.abs(a), initial=0.0) > MAX_ABS_ENTRY:
+                raise GmflocError(f"{name}: an entry beyond {MAX_ABS_ENTRY:g} (got "
+                                  f"{np.max(np.abs(a)):g}): too large to filter with")
         if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(cov).max())):
             raise NotPositiveDefiniteError("cov: expected a symmetric matrix")
         cov = 0.5 * (cov + cov.T)
@@ -180,9 +203,12 @@ class Filter:
         self.update(k, z, context)
 
     def estimate(self) -> tuple[NDArray, NDArray]:
-        """Posterior mean ``(n,)`` and covariance ``(n, n)``."""
+        """Posterior mean ``(n,)`` and covariance ``(n, n)``; a :class:`GmflocError` when
+        they are not finite (the model gave NaN or inf)."""
         self._require_ready()
-        return self.belief.moments()
+        mean, cov = self.belief.moments()
+        check_finite_estimate(self.name, self.k, mean, cov)
+        return mean, cov
 
     @property
     def belief(self) -> Mixture:

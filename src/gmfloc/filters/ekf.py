@@ -4,7 +4,8 @@ One Gaussian ``N(x, P)``. Predict: ``x ← f(x, 0)``,
 ``P ← F P Fᵀ + Γ Q Γᵀ`` (the paper's eq. 7 for one component). Update: the
 linearised step of eq. (9), (10), (12), (13) in Joseph form
 (:func:`gmfloc.numerics.kalman.ekf_update`). On a linear-Gaussian model this is the
-exact Kalman filter.
+exact Kalman filter. An update that would make the state NaN or inf (a model
+returning NaN) raises :class:`~gmfloc.errors.GmflocError`, the state unchanged.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 
 from numpy.typing import NDArray
 
-from gmfloc.filters.base import SingleGaussian
+from gmfloc.filters.base import SingleGaussian, check_finite_estimate
 from gmfloc.filters.options import FilterOptions
 from gmfloc.filters.registry import register
 from gmfloc.numerics.gaussian import propagate_cov
@@ -43,6 +44,8 @@ class EKF(SingleGaussian):
     def _update(self, k: int, z: NDArray, context: object) -> None:
         model, x = self.model, self._x
         nu = model.residual(z, model.h(x, k, context))
-        self._x, self._P, _ = ekf_update(
+        x_new, P_new, _ = ekf_update(
             x, self._P, nu, model.H(x, k, context), model.R(k, z, context)
         )
+        check_finite_estimate(self.name, k, x_new, P_new)  # state unchanged when not
+        self._x, self._P = x_new, P_new

@@ -87,7 +87,7 @@ class GMFOptions(FilterOptions):
     ess_threshold: float = option(
         0.5, "τ of resample=\"ess\"", within=Range(0.0, 1.0, lo_open=True))
     bandwidth: float | None = option(
-        None, "the bandwidth h; None: N^(−1/5)", within=Range(0.0, lo_open=True))
+        None, "the bandwidth h; None: N^(−1/5)", within=Range(0.0, 10.0, lo_open=True))
     branches: Literal["dominant", "split"] = option(
         "dominant", "split: one child component per likelihood branch (LOS/NLOS) at "
         "each update")

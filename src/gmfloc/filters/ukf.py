@@ -6,7 +6,8 @@ One Gaussian ``N(x, P)``. Predict: sigma points of the *augmented* state
 speed noise) is treated exactly as the model states it. Update: sigma points
 of ``N(x, P)`` through ``h``, ``P_zz = Σ Wc δz δzᵀ + R``,
 ``K = P_xz P_zz⁻¹`` (:mod:`gmfloc.numerics.kalman`). On a linear-Gaussian model this is
-the exact Kalman filter.
+the exact Kalman filter. An update that would make the state NaN or inf (a model
+returning NaN) raises :class:`~gmfloc.errors.GmflocError`, the state unchanged.
 
 Options (:class:`UKFOptions`): the scaled-UT parameters; the defaults
 ``α = 1, β = 2, κ = 0`` give positive, well-conditioned weights (``W0m = 0``).
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.filters.base import SingleGaussian
+from gmfloc.filters.base import SingleGaussian, check_finite_estimate
 from gmfloc.filters.options import FilterOptions, option
 from gmfloc.filters.registry import register
 from gmfloc.numerics.kalman import (
@@ -81,4 +82,6 @@ class UKF(SingleGaussian):
             X, Z, Wm, Wc, model.R(k, z, context), model.residual
         )
         nu = model.residual(z, zhat)
-        self._x, self._P = gain_update(self._x, self._P, nu, Pxz, Pzz)
+        x_new, P_new = gain_update(self._x, self._P, nu, Pxz, Pzz)
+        check_finite_estimate(self.name, k, x_new, P_new)  # state unchanged when not
+        self._x, self._P = x_new, P_new

@@ -18,11 +18,16 @@ amount), i.e. of ``p2``; a different slope is not modelled (calibrate it).
 
 :meth:`WithOffset.prior` extends a base prior ``N(m, P)`` with
 ``b ~ N(b0, offset_std²)``, independent of ``x``.
+
+Ranges (anything else is a :class:`~gmfloc.errors.GmflocError` naming it):
+``0 < q_offset <= 1e6`` dB², ``|b0| <= 1000`` dB and
+``0.001 <= offset_std <= 1000`` dB (:data:`OFFSET_STD_RANGE`) — the bounds of the
+readings themselves.
 """
 
 from __future__ import annotations
 
-import math
+import numbers
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,12 +36,21 @@ from gmfloc.errors import GmflocError
 from gmfloc.models.protocol import Branch, Model
 from gmfloc.numerics.gaussian import log_gaussian
 
-__all__ = ["DEFAULT_OFFSET_Q", "DEFAULT_OFFSET_STD", "WithOffset"]
+__all__ = ["DEFAULT_OFFSET_Q", "DEFAULT_OFFSET_STD", "OFFSET_STD_RANGE", "WithOffset"]
 
 #: default random-walk variance of the offset per step (dB²): slowly varying
 DEFAULT_OFFSET_Q = 0.01
 #: default prior standard deviation of the offset (dB)
 DEFAULT_OFFSET_STD = 10.0
+#: the allowed prior standard deviations of the offset (dB)
+OFFSET_STD_RANGE = (1e-3, 1e3)
+#: the largest offset random-walk variance (dB²) and prior mean (dB)
+_MAX_OFFSET_Q = 1e6
+_MAX_OFFSET_DB = 1e3
+
+
+def _real(v: object) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
 
 
 def _block(A: NDArray, N: int | None, corner: float) -> NDArray:
@@ -69,10 +83,9 @@ class WithOffset(Model):
             raise GmflocError("base: already has an offset state")
         if base.m != 1:
             raise GmflocError(f"base: expected one measurement channel, got m = {base.m}")
-        if isinstance(q_offset, bool) or not (
-            isinstance(q_offset, (int, float)) and math.isfinite(q_offset) and q_offset > 0
-        ):
-            raise GmflocError(f"q_offset: expected a positive number (dB²), got {q_offset!r}")
+        if not (_real(q_offset) and 0 < q_offset <= _MAX_OFFSET_Q):
+            raise GmflocError(f"q_offset: expected a positive number (dB²) <= "
+                              f"{_MAX_OFFSET_Q:g}, got {q_offset!r}")
         self.base = base
         self.q_offset = float(q_offset)
         self.n = base.n + 1
@@ -88,10 +101,12 @@ class WithOffset(Model):
     ) -> tuple[NDArray, NDArray]:
         """The base prior ``(mean (n,), cov (n, n))`` extended with ``b ~ N(offset,
         offset_std²)``: ``(n + 1,)``, ``(n + 1, n + 1)``."""
-        if not (math.isfinite(offset) and math.isfinite(offset_std) and offset_std > 0):
+        lo, hi = OFFSET_STD_RANGE
+        if not (_real(offset) and _real(offset_std) and abs(offset) <= _MAX_OFFSET_DB
+                and lo <= offset_std <= hi):
             raise GmflocError(
-                f"offset prior: expected a finite mean and a positive std (dB), got "
-                f"{offset!r}, {offset_std!r}"
+                f"offset prior: expected a mean with |mean| <= {_MAX_OFFSET_DB:g} dB and a std "
+                f"in [{lo:g}, {hi:g}] dB, got {offset!r}, {offset_std!r}"
             )
         mean = np.asarray(mean, dtype=float).reshape(-1)
         cov = np.asarray(cov, dtype=float)

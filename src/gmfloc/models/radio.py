@@ -35,6 +35,14 @@ inside ``d_min``, where ``d`` is clamped); the Kalman-type updates (GMF, EKF,
 UKF, PGM) use them. :meth:`RadioSNR.branches` lists both branches for filters
 that use them (GMF's ``weight_cov="S"`` and ``branches="split"``).
 
+**Parameter ranges** (:data:`BOUNDS`; anything outside is a :class:`GmflocError`
+naming the parameter, so that a model file with absurd values is refused before
+a filter runs): ``|p1_*| <= 1000`` dB/decade, ``|p2_*| <= 1000`` dB, ``|z_lo|,
+|z_hi| <= 1000`` dB (the readings' own bound), ``0.001 <= d_min < d_th <= 1e7`` m,
+``0.001 <= R_min <= R_max <= 1e6`` dB², ``1e-12 <= q_var <= 1e10`` m², the LOS
+priors in ``(0, 1)``. They are far wider than any radio or robot world and keep
+every quantity the filters compute (``H ∝ p1 / d``, ``R``, ``ẑ``) representable.
+
 The paper does not publish ``p1``, ``p2`` or ``d_th``. The defaults were fitted
 once to data of the built-in simulator (``gmfloc.radio.sim``, both scenarios, 40
 runs each) by least squares on log-distance per branch and a likelihood scan for
@@ -60,7 +68,7 @@ from gmfloc.models.protocol import (
 )
 from gmfloc.numerics.gaussian import LOG_2PI
 
-__all__ = ["DEFAULTS", "RadioSNR"]
+__all__ = ["BOUNDS", "DEFAULTS", "RadioSNR"]
 
 _LN10 = math.log(10.0)
 
@@ -80,6 +88,22 @@ DEFAULTS: dict[str, float] = {
     "z_lo": 5.0,
     "z_hi": 45.0,
     "q_var": 0.5,
+}
+
+#: the closed range ``(lo, hi)`` each parameter must lie in (module docstring); the LOS
+#: priors are checked separately, in the open interval ``(0, 1)``
+BOUNDS: dict[str, tuple[float, float]] = {
+    "p1_los": (-1e3, 1e3),
+    "p2_los": (-1e3, 1e3),
+    "p1_nlos": (-1e3, 1e3),
+    "p2_nlos": (-1e3, 1e3),
+    "d_th": (1e-3, 1e7),
+    "d_min": (1e-3, 1e7),
+    "R_min": (1e-3, 1e6),
+    "R_max": (1e-3, 1e6),
+    "z_lo": (-1e3, 1e3),
+    "z_hi": (-1e3, 1e3),
+    "q_var": (1e-12, 1e10),
 }
 
 
@@ -107,9 +131,12 @@ class RadioSNR(Model):
             if isinstance(v, bool) or not (isinstance(v, numbers.Real) and math.isfinite(v)):
                 raise GmflocError(f"{name}: expected a finite number, got {v!r}")
         p = {k: float(v) for k, v in p.items()}
-        for name in ("d_th", "d_min", "R_min", "R_max", "q_var"):
-            if p[name] <= 0:
-                raise GmflocError(f"{name}: expected a positive number, got {p[name]}")
+        for name, (lo, hi) in BOUNDS.items():
+            if not lo <= p[name] <= hi:
+                what = "a positive number" if lo > 0 else "a number"
+                raise GmflocError(
+                    f"{name}: expected {what} in [{lo:g}, {hi:g}], got {p[name]:g}"
+                )
         for name in ("pi_los_near", "pi_los_far"):
             if not 0.0 < p[name] < 1.0:
                 raise GmflocError(f"{name}: expected a probability in (0, 1), got {p[name]}")

@@ -18,6 +18,16 @@ utilizing any prior information". :func:`prior_for` takes a log's side-file
 ``prior`` (``{"mean", "cov"}``: the simulator writes the allowed exploration
 area's centre and half-extents as 1σ) when there is one, else that rule.
 
+**Sensible ranges.** A prior is refused (:class:`GmflocError` naming the problem,
+before any filter runs) unless it is physically sensible: ``prior_std`` in
+``[0.001, 1e7]`` m (:data:`PRIOR_STD_RANGE_M`), every ``|mean|`` entry of the
+position at most ``1e7`` m (:data:`MAX_ABS_POSITION_M`), the covariance finite,
+symmetric and positive definite with every eigenvalue of the position block in
+``[1e-6, 1e14]`` m² (the std range squared) — :func:`check_prior`. A track is refused
+by :func:`localize_track` when a position is beyond ``1e7`` m or a reading beyond
+``1000`` dB (:data:`MAX_ABS_SNR_DB`): values no robot or radio produces, that the
+filters cannot compute with.
+
 **Seeds.** :func:`track_rng` is the generator of one named thing (a robot, a
 robot's filter …) under a user's integer seed: the same whatever else is run.
 
@@ -48,9 +58,14 @@ from gmfloc.radio.logs import RadioLog, Track
 
 __all__ = [
     "DEFAULT_OPTIONS",
+    "MAX_ABS_POSITION_M",
+    "MAX_ABS_SNR_DB",
     "PAPER_GMF",
     "PRIOR_STD_M",
+    "PRIOR_STD_RANGE_M",
+    "check_prior",
     "check_prior_std",
+    "check_track",
     "localize_track",
     "position_prior",
     "prior_for",
@@ -75,6 +90,13 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
 
 #: prior standard deviation (m) around the first robot position when a log has no prior
 PRIOR_STD_M = 30.0
+#: the allowed prior standard deviations (m): a millimetre to ten thousand kilometres
+PRIOR_STD_RANGE_M = (1e-3, 1e7)
+#: largest accepted ``|x|``, ``|y|`` (m) of a position or a prior mean and ``|snr|`` (dB) of
+#: a reading: beyond any robot's world and any radio, and small enough that a value the
+#: filters cannot represent never reaches them
+MAX_ABS_POSITION_M = 1e7
+MAX_ABS_SNR_DB = 1e3
 
 
 # --- set-up ------------------------------------------------------------------------
@@ -91,24 +113,88 @@ def validate_setup(
 
 
 def check_prior_std(prior_std: object) -> float:
-    """``prior_std`` as a float if it is a positive finite real number (not a boolean),
-    else a :class:`GmflocError`."""
+    """``prior_std`` as a float if it is a real number (not a boolean) in
+    :data:`PRIOR_STD_RANGE_M`, else a :class:`GmflocError`."""
+    lo, hi = PRIOR_STD_RANGE_M
     if isinstance(prior_std, bool) or not isinstance(prior_std, numbers.Real) or not (
-        math.isfinite(prior_std) and prior_std > 0
+        math.isfinite(prior_std) and lo <= prior_std <= hi
     ):
-        raise GmflocError(f"prior_std: expected a positive number of metres, got {prior_std!r}")
+        raise GmflocError(f"prior_std: expected a number of metres in [{lo:g}, {hi:g}], "
+                          f"got {prior_std!r}")
     return float(prior_std)
+
+
+def _check_mean(name: str, mean: NDArray) -> None:
+    if not np.all(np.isfinite(mean)) or np.max(np.abs(mean), initial=0.0) > MAX_ABS_POSITION_M:
+        raise GmflocError(f"{name}: expected finite coordinates with |x|, |y| <= "
+                          f"{MAX_ABS_POSITION_M:g} m, got {floats(mean)}")
+
+
+def check_prior(mean: ArrayLike, cov: ArrayLike, n: int = 2) -> tuple[NDArray, NDArray]:
+    """``(mean (n,), cov (n, n))`` as float arrays if they are a sensible prior (module
+    docstring: the first two entries are the position), else a :class:`GmflocError`
+    naming the problem."""
+    try:
+        m = np.array(mean, dtype=float)
+        P = np.array(cov, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise GmflocError(f"prior: expected numbers, got mean {mean!r}, cov {cov!r}") from None
+    if m.shape != (n,) or P.shape != (n, n):
+        raise GmflocError(f"prior: expected a mean ({n},) and a covariance ({n}, {n}), got "
+                          f"shapes {m.shape} and {P.shape}")
+    _check_mean("prior mean", m[:2])
+    if not np.all(np.isfinite(P)):
+        raise GmflocError("prior covariance: contains NaN or inf")
+    scale = max(1.0, float(np.max(np.abs(P))))
+    if not np.allclose(P, P.T, rtol=1e-9, atol=1e-12 * scale):
+        raise GmflocError(f"prior covariance: expected a symmetric matrix, got {P.tolist()}")
+    P = 0.5 * (P + P.T)
+    lam = np.linalg.eigvalsh(P)
+    lo, hi = (v**2 for v in PRIOR_STD_RANGE_M)
+    if lam[0] <= 0:
+        raise GmflocError(f"prior covariance: expected a positive definite matrix, got "
+                          f"{P.tolist()} (smallest eigenvalue {lam[0]:.3g})")
+    pos = np.linalg.eigvalsh(P[:2, :2])
+    if pos[0] < lo or pos[-1] > hi:
+        raise GmflocError(f"prior covariance: the position's variances must lie in "
+                          f"[{lo:g}, {hi:g}] m² (eigenvalues {pos[0]:.3g}, {pos[-1]:.3g})")
+    return m, P
+
+
+def check_track(track: Track) -> None:
+    """A :class:`GmflocError` if ``track`` has no rows, no reading, or a position or
+    reading beyond :data:`MAX_ABS_POSITION_M` / :data:`MAX_ABS_SNR_DB`."""
+    if len(track) == 0:
+        raise GmflocError(f"robot {track.robot!r}: the track has no rows")
+    if track.n_readings == 0:
+        raise GmflocError(f"robot {track.robot!r}: no readings at all (every snr is empty)")
+    far = ~(np.abs(track.xy) <= MAX_ABS_POSITION_M).all(axis=1)
+    if far.any():
+        i = int(np.argmax(far))
+        raise GmflocError(f"robot {track.robot!r}: position {floats(track.xy[i])} at t = "
+                          f"{track.t[i]:g} s is out of range (|x|, |y| <= "
+                          f"{MAX_ABS_POSITION_M:g} m)")
+    loud = np.abs(np.where(np.isfinite(track.snr), track.snr, 0.0)) > MAX_ABS_SNR_DB
+    if loud.any():
+        i = int(np.argmax(loud))
+        raise GmflocError(f"robot {track.robot!r}: reading {track.snr[i]:g} dB at t = "
+                          f"{track.t[i]:g} s is out of range (|snr| <= {MAX_ABS_SNR_DB:g} dB)")
 
 
 def position_prior(
     first_xy: ArrayLike, prior_std: float = PRIOR_STD_M
 ) -> tuple[NDArray, NDArray]:
     """``N(p_1, prior_std² I)``: mean ``(2,)`` the robot's first position ``first_xy``,
-    covariance ``(2, 2)``; :class:`GmflocError` for a bad ``prior_std``."""
+    covariance ``(2, 2)``; :class:`GmflocError` for a bad ``prior_std`` or a position
+    beyond :data:`MAX_ABS_POSITION_M`."""
     std = check_prior_std(prior_std)
-    mean = np.array(first_xy, dtype=float)
+    try:
+        mean = np.array(first_xy, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise GmflocError(f"first_xy: expected (x, y), got {first_xy!r}") from None
     if mean.shape != (2,):
         raise GmflocError(f"first_xy: expected (x, y), got shape {mean.shape}")
+    _check_mean("prior mean", mean)
     return mean, std**2 * np.eye(2)
 
 
@@ -119,13 +205,13 @@ def prior_for(
     ``prior`` when it has one, else :func:`position_prior` of the track's first row."""
     prior = log.meta.get("prior")
     if isinstance(prior, Mapping) and "mean" in prior and "cov" in prior:
-        mean = np.asarray(prior["mean"], dtype=float)
-        cov = np.asarray(prior["cov"], dtype=float)
-        if mean.shape != (2,) or cov.shape != (2, 2) or not (
-            np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
-        ):
-            raise GmflocError("prior: expected {'mean': [x, y], 'cov': [[.., ..], [.., ..]]}")
-        return mean, cov
+        try:
+            return check_prior(prior["mean"], prior["cov"])
+        except GmflocError as exc:
+            raise GmflocError(f"the log's side-file prior: {exc}") from None
+    check_prior_std(prior_std)
+    if len(track) == 0:
+        raise GmflocError(f"robot {track.robot!r}: the track has no rows")
     return position_prior(track.xy[0], prior_std)
 
 
@@ -151,7 +237,9 @@ def localize_track(
     """Run one filter over one robot's track (see the module docstring).
 
     ``model`` may be a :class:`~gmfloc.models.offset.WithOffset` radio model (the
-    prior then has 3 entries: position and SNR offset).
+    prior then has 3 entries: position and SNR offset). The track and the prior are
+    checked first (:func:`check_track`, :func:`check_prior`): bad ones raise
+    :class:`GmflocError` before the filter runs.
 
     Returns ``{"mean" (K, 2), "cov" (K, 2, 2), "error" (K,) or None,
     "n_components" (K,), "iter_s" (K,), "measured" (K,) bool, "beliefs"
@@ -161,10 +249,11 @@ def localize_track(
     model = model or RadioSNR()
     filt = make_filter(filter_name, model, n_particles=int(n_particles), rng=rng,
                        **dict(options or {}))
-    if len(track) == 0:
-        raise GmflocError(f"robot {track.robot!r}: the track has no rows")
-    if track.n_readings == 0:
-        raise GmflocError(f"robot {track.robot!r}: no readings at all (every snr is empty)")
+    check_track(track)
+    try:
+        prior = check_prior(*prior, n=model.n)
+    except (TypeError, ValueError) as exc:
+        raise GmflocError(f"robot {track.robot!r}: {exc}") from None
     measured = np.isfinite(track.snr)
     steps = ((track.snr[i] if measured[i] else None, track.xy[i]) for i in range(len(track)))
     run = run_filter(filt, steps, prior=prior, capture=capture_steps)

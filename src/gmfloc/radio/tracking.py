@@ -31,7 +31,11 @@ step as ``N(p_1, prior_std² I)`` around the robot's first position
 finite real numbers (not booleans), ``snr`` ``None`` / NaN (no reading) or a
 finite real number, and ``t`` must not be before the previous accepted ``t``;
 ``|x|, |y| <= 1e7`` m and ``|snr| <= 1000`` dB keep absurd values (which the
-filters cannot represent) out.
+filters cannot represent) out. ``|t| <= 1e10`` s (:data:`MAX_ABS_TIME_S`, three
+centuries: Unix times fit) and a step forward of at most ``max_gap_s`` (default one
+day, :data:`DEFAULT_MAX_GAP_S`; ``None``: no limit) keep one absurd time from making
+every later input "go backwards". The echo of a refused value in a message is cut to
+200 characters (:data:`MAX_ECHO`).
 A refused input raises :class:`TrackInputError` (a
 :class:`~gmfloc.errors.GmflocError`, so a ``ValueError``) naming the problem;
 the filter, the step index and the last time are left as they were, only the
@@ -57,15 +61,21 @@ from gmfloc.filters import filter_step, is_deterministic, make_filter
 from gmfloc.models.offset import DEFAULT_OFFSET_STD, WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.localize import (
+    MAX_ABS_POSITION_M,
+    MAX_ABS_SNR_DB,
     PRIOR_STD_M,
+    check_prior,
     check_prior_std,
     position_prior,
     validate_setup,
 )
 
 __all__ = [
+    "DEFAULT_MAX_GAP_S",
     "MAX_ABS_POSITION_M",
     "MAX_ABS_SNR_DB",
+    "MAX_ABS_TIME_S",
+    "MAX_ECHO",
     "TrackEstimate",
     "TrackInputError",
     "Tracker",
@@ -114,29 +124,37 @@ class TrackEstimate:
         return out
 
 
-#: largest accepted ``|x|``, ``|y|`` (m) and ``|snr|`` (dB): beyond any robot's world and any
-#: radio, and small enough that a value the filters cannot represent never reaches them
-MAX_ABS_POSITION_M = 1e7
-MAX_ABS_SNR_DB = 1e3
+#: largest accepted ``|t|`` (s): three centuries (Unix times in seconds fit)
+MAX_ABS_TIME_S = 1e10
+#: the default largest step forward in time between accepted inputs (s): one day
+DEFAULT_MAX_GAP_S = 86_400.0
+#: the longest echo of a refused value in a message (characters)
+MAX_ECHO = 200
+
+
+def _show(value: object) -> str:
+    """``repr(value)``, cut to :data:`MAX_ECHO` characters."""
+    text = repr(value)
+    return text if len(text) <= MAX_ECHO else f"{text[:MAX_ECHO]}… ({len(text)} characters)"
 
 
 def _as_float(name: str, value: object, expected: str = "a number") -> float:
     """``value`` (a real number, not a boolean) as a float, or a :class:`TrackInputError`."""
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise TrackInputError(f"{name}: expected {expected}, got {value!r}")
+        raise TrackInputError(f"{name}: expected {expected}, got {_show(value)}")
     try:
         return float(value)
     except (OverflowError, ValueError):
-        raise TrackInputError(f"{name}: {value!r} is out of range") from None
+        raise TrackInputError(f"{name}: {_show(value)} is out of range") from None
 
 
 def _real(name: str, value: object, bound: float = math.inf) -> float:
     """``value`` as a finite float with ``|value| <= bound``, or a :class:`TrackInputError`."""
     v = _as_float(name, value)
     if not math.isfinite(v):
-        raise TrackInputError(f"{name}: expected a finite number, got {value!r}")
+        raise TrackInputError(f"{name}: expected a finite number, got {_show(value)}")
     if abs(v) > bound:
-        raise TrackInputError(f"{name}: {value!r} is out of range (|{name}| <= {bound:g})")
+        raise TrackInputError(f"{name}: {_show(value)} is out of range (|{name}| <= {bound:g})")
     return v
 
 
@@ -148,9 +166,10 @@ def _reading(value: object) -> float | None:
     if math.isnan(v):
         return None
     if not math.isfinite(v):
-        raise TrackInputError(f"snr: expected a finite number or null, got {value!r}")
+        raise TrackInputError(f"snr: expected a finite number or null, got {_show(value)}")
     if abs(v) > MAX_ABS_SNR_DB:
-        raise TrackInputError(f"snr: {value!r} dB is out of range (|snr| <= {MAX_ABS_SNR_DB:g})")
+        raise TrackInputError(
+            f"snr: {_show(value)} dB is out of range (|snr| <= {MAX_ABS_SNR_DB:g})")
     return v
 
 
@@ -188,7 +207,9 @@ class Tracker:
     (:data:`~gmfloc.radio.localize.DEFAULT_OPTIONS`). ``estimate_offset`` adds the
     source's SNR offset to the state (:class:`~gmfloc.models.offset.WithOffset`, prior
     ``N(0, offset_std²)`` dB; a 2-entry ``prior`` is extended with it); the estimate
-    stays the position and ``offset_db`` reports the offset. Bad settings raise
+    stays the position and ``offset_db`` reports the offset. ``max_gap_s`` is the
+    largest accepted step forward in time (s; ``None``: no limit). Bad settings (a
+    prior that is not sensible: :func:`~gmfloc.radio.localize.check_prior`) raise
     :class:`~gmfloc.errors.GmflocError` here, before any input. ``warm_up`` runs one
     throwaway step on a separate copy of the filter first (it never touches ``rng``),
     so that the first real iteration time is not that of loading compiled kernels.
@@ -205,9 +226,17 @@ class Tracker:
         warm_up: bool = True,
         estimate_offset: bool = False,
         offset_std: float = DEFAULT_OFFSET_STD,
+        max_gap_s: float | None = DEFAULT_MAX_GAP_S,
         **options: Any,
     ) -> None:
         self.model = model if model is not None else RadioSNR()
+        if max_gap_s is not None and (
+            isinstance(max_gap_s, bool) or not isinstance(max_gap_s, numbers.Real)
+            or not 0 < max_gap_s <= MAX_ABS_TIME_S
+        ):
+            raise GmflocError(f"max_gap_s: expected a number of seconds in (0, "
+                              f"{MAX_ABS_TIME_S:g}] or None, got {max_gap_s!r}")
+        self.max_gap_s = None if max_gap_s is None else float(max_gap_s)
         dim = getattr(self.model, "n", None)
         if dim != 2:
             raise GmflocError(f"model: expected a 2-D model (positions x, y), got n={dim!r}")
@@ -219,6 +248,12 @@ class Tracker:
         resolved = validate_setup([filter], n_particles, {filter: options}, self.model)
         self.options: dict[str, Any] = resolved[filter]
         self.prior_std = check_prior_std(prior_std)
+        if prior is not None:
+            try:
+                mean, cov = prior
+            except (TypeError, ValueError):
+                raise GmflocError("prior: expected (mean (2,), cov (2, 2))") from None
+            prior = check_prior(mean, cov)
         if not is_deterministic(filter) and rng is None:
             rng = np.random.default_rng()
         self.filter = make_filter(filter, self.model, n_particles=int(n_particles), rng=rng,
@@ -226,11 +261,7 @@ class Tracker:
         if warm_up:
             self._warm_up(n_particles)
         if prior is not None:
-            try:
-                mean, cov = prior
-            except (TypeError, ValueError):
-                raise GmflocError("prior: expected (mean (2,), cov (2, 2))") from None
-            self.filter.initialize(*self._with_offset(mean, cov))
+            self.filter.initialize(*self._with_offset(*prior))
         self._initialized = prior is not None
         self.k = 0
         self.last_t: float | None = None
@@ -263,12 +294,18 @@ class Tracker:
         unusable.
         """
         try:
-            tv = _real("t", t)
+            tv = _real("t", t, MAX_ABS_TIME_S)
             xv, yv = _real("x", x, MAX_ABS_POSITION_M), _real("y", y, MAX_ABS_POSITION_M)
             z = _reading(snr)
             if self.last_t is not None and tv < self.last_t:
                 raise TrackInputError(
                     f"t: time going backwards ({tv!r} is before the last accepted {self.last_t!r})"
+                )
+            gap = self.max_gap_s
+            if self.last_t is not None and gap is not None and tv - self.last_t > gap:
+                raise TrackInputError(
+                    f"t: a jump of {tv - self.last_t:g} s forward from the last accepted "
+                    f"{self.last_t!r} (at most {gap:g} s: max_gap_s, --max-gap)"
                 )
         except TrackInputError:
             self.rejected += 1
