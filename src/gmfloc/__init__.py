@@ -14,10 +14,27 @@ batched model protocol (:mod:`gmfloc.models`)::
     filt.predict(1)
     filt.update(1, np.array([0.3, -0.2]))
     mean, cov = filt.estimate()
+
+Importing ``gmfloc`` itself is instant: the names below are loaded on first use
+(PEP 562), so that the ``gmfloc`` command reaches its Ctrl-C handling
+(:mod:`gmfloc.cli.main`) before the heavy imports (NumPy, SciPy, scikit-learn,
+numba) start.
 """
 
-from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError
-from gmfloc.filters import Filter, Mixture, available_filters, filter_options, make_filter
+import importlib
+from typing import Any
+
+#: the public names and the modules that define them (imported on first use)
+_LAZY = {
+    "GmflocError": "gmfloc.errors",
+    "NotPositiveDefiniteError": "gmfloc.errors",
+    "ShapeError": "gmfloc.errors",
+    "Filter": "gmfloc.filters",
+    "Mixture": "gmfloc.filters",
+    "available_filters": "gmfloc.filters",
+    "filter_options": "gmfloc.filters",
+    "make_filter": "gmfloc.filters",
+}
 
 __version__ = "0.1.0"
 
@@ -32,3 +49,16 @@ __all__ = [
     "filter_options",
     "make_filter",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gmfloc' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})

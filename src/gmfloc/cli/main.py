@@ -12,6 +12,15 @@ Exit status: 0 success (at least one run succeeded), 1 every run failed or the
 results could not be written, 2 bad input (one ``gmfloc: error: ...`` line on
 stderr, nothing written), 130 interrupted.
 
+:func:`main` is the last line of defence: a :class:`~gmfloc.errors.GmflocError`
+(bad input the library found) that a command did not turn into a usage error is
+one ``gmfloc: error: ...`` line and exit 2; so is an ``OSError`` that reaches it
+(stdout closed or full — ``gmfloc radio track > /dev/full`` — or any other output
+failure), after which stdout is pointed at ``/dev/null`` so that Python's own
+flush at exit adds no second message; Ctrl-C (``SIGINT``) anywhere, start-up
+included (``import gmfloc`` loads nothing heavy; this module's imports are guarded),
+is ``gmfloc: error: interrupted`` and exit 130, without a traceback.
+
 Crash-safe studies: while a study runs, every finished run is written to
 ``OUT/.runs/`` (atomically: temporary file, fsync, rename; see
 :mod:`gmfloc.studies.montecarlo`). After an interruption (Ctrl-C, ``kill -9``, a crash,
@@ -31,14 +40,20 @@ A subcommand is a pair of functions — ``add_arguments(parser)`` and
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 
-from gmfloc.cli.bench import add_bench_arguments, run_bench
-from gmfloc.cli.common import PROG, Parser, Subcommand, UsageError, print_error
-from gmfloc.cli.radio import add_demo_arguments, add_radio_arguments, run_demo, run_radio
-from gmfloc.cli.tricyclist import add_tricyclist_arguments, run_tricyclist
-from gmfloc.runtime import tune_allocator
+try:  # Ctrl-C while the command line loads (NumPy …): a clean exit 130, no traceback
+    from gmfloc.cli.bench import add_bench_arguments, run_bench
+    from gmfloc.cli.common import PROG, Parser, Subcommand, UsageError, print_error
+    from gmfloc.cli.radio import add_demo_arguments, add_radio_arguments, run_demo, run_radio
+    from gmfloc.cli.tricyclist import add_tricyclist_arguments, run_tricyclist
+    from gmfloc.errors import GmflocError
+    from gmfloc.runtime import tune_allocator
+except KeyboardInterrupt:  # pragma: no cover - a matter of timing (tested by a subprocess)
+    sys.stderr.write("gmfloc: error: interrupted\n")
+    raise SystemExit(130) from None
 
 __all__ = ["SUBCOMMANDS", "build_parser", "main"]
 
@@ -84,9 +99,34 @@ def build_parser() -> Parser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+def _silence_stdout() -> None:
+    """Point stdout's file descriptor at ``/dev/null`` (when it has one): what is still
+    buffered, flushed at exit, then goes nowhere instead of failing a second time."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (e.g. captured)
+        return
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, fd)
+        os.close(null)
+    except OSError:  # pragma: no cover - /dev/null missing
+        pass
+
+
+def _output_error(exc: OSError) -> int:
+    """An output failure that reached :func:`main`: one error line, exit status 2."""
+    _silence_stdout()
+    what = exc.strerror or str(exc) or type(exc).__name__
+    where = f"{exc.filename!r}: " if exc.filename else "cannot write the output (stdout): "
+    try:
+        print_error(f"{where}{what}")
+    except OSError:  # pragma: no cover - stderr gone too
+        pass
+    return 2
+
+
+def _run(argv: list[str]) -> int:
     tune_allocator()
     parser = build_parser()
     try:
@@ -99,12 +139,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return args._run(args, argv)
-    except UsageError as exc:
+    except (UsageError, GmflocError) as exc:
         print_error(str(exc))
         return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        try:
+            return _run(argv)
+        finally:
+            sys.stdout.flush()  # a full or closed stdout fails here, not at exit
     except KeyboardInterrupt:
         print_error("interrupted")
         return 130
+    except OSError as exc:
+        return _output_error(exc)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -66,6 +66,7 @@ from gmfloc.cli.radio_inputs import (
     offset_std,
     prior_mean,
     read_radio_log,
+    robot_list,
 )
 from gmfloc.errors import GmflocError
 
@@ -110,6 +111,8 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
 
     from gmfloc.models.offset import WithOffset
     from gmfloc.radio.localize import (
+        check_prior_std,
+        check_track,
         localize_track,
         prior_for,
         summarize_localization,
@@ -123,14 +126,16 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     check_out_dir(out)
     model, _ = load_model(args.model)
     options = filter_options_from_cli(args.option, default_filter=args.filter)
+    robots = robot_list(args.robot)
     try:
         opts = validate_setup([args.filter], args.particles, options, model)
+        check_prior_std(args.prior_std)
         log = read_radio_log(args)
-        robots = log.robots() if not args.robot else list(dict.fromkeys(split_names(args.robot)))
-        tracks = [log.track(r) for r in robots]
+        tracks = [log.track(r) for r in (robots or log.robots())]
         for tr in tracks:
             if tr.n_readings == 0:
                 raise GmflocError(f"{args.log}: robot {tr.robot!r} has no readings at all")
+            check_track(tr)
         priors = [prior_for(log, tr, args.prior_std) for tr in tracks]
         if args.estimate_offset:  # state (x, y, b): the source's SNR offset b (dB)
             model = WithOffset(model)
@@ -143,8 +148,11 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     for tr, prior in zip(tracks, priors, strict=True):
         # each robot's seed depends on its id only, not on which other robots are selected
         rng = track_rng(args.seed, tr.robot)
-        res = localize_track(tr, args.filter, args.particles, rng, prior, model,
-                             opts[args.filter])
+        try:
+            res = localize_track(tr, args.filter, args.particles, rng, prior, model,
+                                 opts[args.filter])
+        except GmflocError as exc:  # nothing is written: bad input after all
+            raise UsageError(f"{args.log}: robot {tr.robot!r}: {exc}") from None
         per[tr.robot] = {"filter": args.filter, **summarize_localization(res)}
         if res["offset"] is not None:
             per[tr.robot]["final_offset_db"] = float(res["offset"][-1])
@@ -172,14 +180,22 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
 # --- calibrate -------------------------------------------------------------------
 def _calibrate(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.radio.calibrate import calibrate_log
+    from gmfloc.radio.localize import check_track
 
     out = Path(args.out)
     check_out_dir(out.parent if str(out.parent) else Path("."))
+    robots = robot_list(args.robot)
     try:
         log = read_radio_log(args)
-        robots = None if not args.robot else list(dict.fromkeys(split_names(args.robot)))
         for r in robots or []:
-            log.track(r)  # an unknown robot is an error, not an empty fit
+            if log.track(r).n_readings == 0:  # an unknown robot is an error, not an empty fit
+                raise GmflocError(f"robot {r!r} has no readings at all")
+        used = robots or log.robots()
+        if sum(log.track(r).n_readings for r in used) == 0:
+            raise GmflocError("no readings at all (every snr is empty): nothing to calibrate on")
+        for r in used:
+            if log.track(r).n_readings:  # positions and readings in range
+                check_track(log.track(r))
         doc = calibrate_log(log, robots, per_source_offset=args.per_source_offset)
     except GmflocError as exc:
         raise UsageError(f"{args.log}: {exc}") from None
@@ -278,44 +294,58 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
 def _track(args: argparse.Namespace, argv: list[str]) -> int:
     """Online tracking: JSON lines in (stdin), one JSON line out per accepted input.
 
-    A refused line (malformed, non-finite, time going backwards) is one
-    ``gmfloc: line N: <problem>`` line on stderr and is skipped. EOF or SIGINT
-    ends it with a ``{"summary": {...}}`` line and exit 0; a filter that fails
-    on an accepted input ends it with an error line, the summary and exit 1.
+    A refused line (malformed, non-finite, out of range, time going backwards or
+    jumping forward by more than ``--max-gap``, longer than 1 MiB) is one
+    ``gmfloc: line N: <problem>`` line on stderr (cut to 300 characters) and is
+    skipped. EOF or SIGINT ends it with a ``{"summary": {...}}`` line and exit 0; a
+    filter that fails on an accepted input ends it with an error line, the summary
+    and exit 1. Bad settings (``--prior-std``, ``--prior-mean``, ``--model``, …) are
+    refused before any input is read. A stdout that cannot be written (closed, full)
+    ends it with one error line and exit 2 (:func:`gmfloc.cli.main.main`).
     """
     import numpy as np
 
     from gmfloc.radio.localize import position_prior
-    from gmfloc.radio.tracking import Tracker, TrackInputError
+    from gmfloc.radio.tracking import MAX_LINE_BYTES, Tracker, TrackInputError, read_line
 
     require_positive("particles", args.particles)
     model, _ = load_model(args.model)
     options = filter_options_from_cli(args.option, default_filter=args.filter)[args.filter]
     mean = prior_mean(args.prior_mean)
+    max_gap = None if args.max_gap == float("inf") else args.max_gap
     try:
         prior = None if mean is None else position_prior(mean, args.prior_std)
         offset = {"estimate_offset": True, "offset_std": offset_std(args)} \
             if args.estimate_offset else {}
         tracker = Tracker(args.filter, args.particles, model=model,
                           rng=np.random.default_rng(args.seed), prior=prior,
-                          prior_std=args.prior_std, **offset, **options)
+                          prior_std=args.prior_std, max_gap_s=max_gap, **offset, **options)
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     binary = getattr(sys.stdin, "buffer", None)  # bytes: a line that is not UTF-8 is just bad
     read = binary.readline if binary is not None else sys.stdin.readline
     out = sys.stdout
+
+    def refused(lineno: int, exc: Exception) -> None:
+        text = " ".join(str(exc).split())
+        text = text if len(text) <= 300 else text[:300] + "…"
+        print(f"{PROG}: line {lineno}: {text}", file=sys.stderr, flush=True)
+
     lineno, end, status = 0, "eof", 0
     try:
         while True:
-            raw = read()
-            if not raw:
+            line, size = read_line(read)
+            if not size:
                 break
             lineno += 1
-            line = raw.decode("utf-8", errors="replace") if isinstance(raw, bytes) else raw
+            if line is None:
+                refused(lineno, tracker.refuse(f"longer than {MAX_LINE_BYTES} bytes ({size} "
+                                               "bytes): skipped"))
+                continue
             try:
                 est = tracker.feed(line)
             except TrackInputError as exc:
-                print(f"{PROG}: line {lineno}: {exc}", file=sys.stderr, flush=True)
+                refused(lineno, exc)
                 continue
             except (ValueError, ArithmeticError) as exc:  # the filter itself failed
                 print_error(f"line {lineno}: the {args.filter} filter failed: {exc}")
@@ -326,9 +356,6 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
                 out.flush()
     except KeyboardInterrupt:
         end = "interrupted"
-    except BrokenPipeError:
-        print_error("stdout closed; stopped")
-        return 1
     summary = {**tracker.summary(), "lines": lineno, "end": end}
     out.write(json.dumps({"summary": summary}, allow_nan=False) + "\n")
     out.flush()
@@ -543,6 +570,9 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
                     help="prior std (m): around --prior-mean, else the first position")
     tr.add_argument("--prior-mean", default=None, metavar="X,Y",
                     help="prior mean (m) (default: the first robot position)")
+    tr.add_argument("--max-gap", type=float, default=86_400.0, metavar="SECONDS",
+                    help="refuse an input more than this far ahead of the last accepted "
+                         "one (inf: no limit; default: one day)")
     add_offset_arguments(tr)
     tr.set_defaults(_radio=_track)
 

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gmfloc.cli.common import UsageError, nonneg_int
+from gmfloc.cli.common import UsageError, nonneg_int, split_names
 from gmfloc.errors import GmflocError
 
 __all__ = [
@@ -25,6 +25,7 @@ __all__ = [
     "offset_std",
     "prior_mean",
     "read_radio_log",
+    "robot_list",
 ]
 
 
@@ -88,12 +89,7 @@ def load_model(path: str | None) -> tuple[Any, dict[str, Any]]:
 
     if path is None:
         return RadioSNR(), {}
-    try:
-        params = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise UsageError(f"--model: cannot read {path!r}: {exc}") from None
-    except ValueError as exc:
-        raise UsageError(f"--model: {path!r} is not valid JSON: {exc}") from None
+    params = _read_json(path)
     if isinstance(params, dict) and isinstance(params.get("model"), dict):
         params = params["model"]
     if not isinstance(params, dict):
@@ -105,6 +101,20 @@ def load_model(path: str | None) -> tuple[Any, dict[str, Any]]:
     if model.n != 2:
         raise UsageError(f"--model: {path!r}: dim must be 2 (logs are 2-D), got {model.n}")
     return model, params
+
+
+def _read_json(path: str) -> Any:
+    """The JSON document of the ``--model`` file ``path``, or a :class:`UsageError`
+    (unreadable, not UTF-8, not JSON, nested too deeply to parse)."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise UsageError(f"--model: cannot read {path!r}: {exc}") from None
+    except ValueError as exc:  # UnicodeDecodeError included
+        raise UsageError(f"--model: {path!r} is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise UsageError(f"--model: {path!r} is not a usable model file (nested too "
+                         "deeply)") from None
 
 
 def _is_bag(path: str) -> bool:
@@ -140,24 +150,32 @@ def read_radio_log(args: argparse.Namespace):
 
 def offset_std(args: argparse.Namespace) -> float:
     """``--offset-std``, else the model file's ``calibration.offset_std_db``, else 10 dB."""
-    from gmfloc.models.offset import DEFAULT_OFFSET_STD
+    from gmfloc.models.offset import DEFAULT_OFFSET_STD, OFFSET_STD_RANGE
 
+    lo, hi = OFFSET_STD_RANGE
     if args.offset_std is not None:
-        if not (math.isfinite(args.offset_std) and args.offset_std > 0):
-            raise UsageError(f"--offset-std: expected a positive number of dB, got "
-                             f"{args.offset_std}")
+        if not (math.isfinite(args.offset_std) and lo <= args.offset_std <= hi):
+            raise UsageError(f"--offset-std: expected a number of dB in [{lo:g}, {hi:g}], "
+                             f"got {args.offset_std}")
         return float(args.offset_std)
     if args.model is not None:
-        doc = json.loads(Path(args.model).read_text(encoding="utf-8"))  # read by load_model
+        doc = _read_json(args.model)  # read by load_model already
         cal = doc.get("calibration") if isinstance(doc, dict) else None
         std = cal.get("offset_std_db") if isinstance(cal, dict) else None
-        if isinstance(std, int | float) and math.isfinite(std) and std > 0:
+        if isinstance(std, int | float) and not isinstance(std, bool) and math.isfinite(std) \
+                and std > 0:
+            if std > hi:
+                raise UsageError(f"--model: {args.model!r}: calibration.offset_std_db: "
+                                 f"expected a number of dB in [{lo:g}, {hi:g}], got {std:g}")
             return max(float(std), 3.0)
     return DEFAULT_OFFSET_STD
 
 
 def prior_mean(text: str | None) -> list[float] | None:
-    """``--prior-mean X,Y`` as ``[x, y]`` (``None`` when not given)."""
+    """``--prior-mean X,Y`` as ``[x, y]`` (``None`` when not given); ``|X|, |Y| <= 1e7``
+    m (:data:`gmfloc.radio.localize.MAX_ABS_POSITION_M`)."""
+    from gmfloc.radio.localize import MAX_ABS_POSITION_M
+
     if text is None:
         return None
     parts = text.split(",")
@@ -167,5 +185,18 @@ def prior_mean(text: str | None) -> list[float] | None:
         xy = []
     if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
         raise UsageError(f"--prior-mean: expected X,Y (two finite numbers), got {text!r}")
+    if max(abs(v) for v in xy) > MAX_ABS_POSITION_M:
+        raise UsageError(f"--prior-mean: expected |X|, |Y| <= {MAX_ABS_POSITION_M:g} m, got "
+                         f"{text!r}")
     return xy
 
+
+def robot_list(text: str | None) -> list[str] | None:
+    """``--robot A,B`` as ``["A", "B"]`` (duplicates dropped); ``None`` when not given
+    (every robot). A value that names no robot (``--robot ',,,'``) is bad input."""
+    if text is None:
+        return None
+    robots = list(dict.fromkeys(split_names(text)))
+    if not robots:
+        raise UsageError(f"--robot: expected comma-separated robot ids, got {text!r}")
+    return robots

@@ -203,13 +203,13 @@ def prior_for(
 ) -> tuple[NDArray, NDArray]:
     """The filters' prior ``(mean (2,), cov (2, 2))`` for ``track``: ``log``'s side-file
     ``prior`` when it has one, else :func:`position_prior` of the track's first row."""
+    check_prior_std(prior_std)  # refused even where the side file's prior is used
     prior = log.meta.get("prior")
     if isinstance(prior, Mapping) and "mean" in prior and "cov" in prior:
         try:
             return check_prior(prior["mean"], prior["cov"])
         except GmflocError as exc:
             raise GmflocError(f"the log's side-file prior: {exc}") from None
-    check_prior_std(prior_std)
     if len(track) == 0:
         raise GmflocError(f"robot {track.robot!r}: the track has no rows")
     return position_prior(track.xy[0], prior_std)

@@ -35,7 +35,10 @@ filters cannot represent) out. ``|t| <= 1e10`` s (:data:`MAX_ABS_TIME_S`, three
 centuries: Unix times fit) and a step forward of at most ``max_gap_s`` (default one
 day, :data:`DEFAULT_MAX_GAP_S`; ``None``: no limit) keep one absurd time from making
 every later input "go backwards". The echo of a refused value in a message is cut to
-200 characters (:data:`MAX_ECHO`).
+200 characters (:data:`MAX_ECHO`). :func:`read_line` reads one line of a stream of
+them, refusing a line longer than 1 MiB (:data:`MAX_LINE_BYTES`) — read to its end
+and skipped, never held whole in memory — so that a stream without newlines
+(``< /dev/zero``) cannot exhaust the memory.
 A refused input raises :class:`TrackInputError` (a
 :class:`~gmfloc.errors.GmflocError`, so a ``ValueError``) naming the problem;
 the filter, the step index and the last time are left as they were, only the
@@ -49,6 +52,7 @@ from __future__ import annotations
 import json
 import math
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,10 +80,12 @@ __all__ = [
     "MAX_ABS_SNR_DB",
     "MAX_ABS_TIME_S",
     "MAX_ECHO",
+    "MAX_LINE_BYTES",
     "TrackEstimate",
     "TrackInputError",
     "Tracker",
     "parse_line",
+    "read_line",
 ]
 
 
@@ -130,6 +136,8 @@ MAX_ABS_TIME_S = 1e10
 DEFAULT_MAX_GAP_S = 86_400.0
 #: the longest echo of a refused value in a message (characters)
 MAX_ECHO = 200
+#: the longest accepted input line (bytes, newline excluded): 1 MiB
+MAX_LINE_BYTES = 1 << 20
 
 
 def _show(value: object) -> str:
@@ -194,6 +202,27 @@ def parse_line(line: str) -> dict[str, Any] | None:
     if missing:
         raise TrackInputError(f"missing key(s) {', '.join(map(repr, missing))}")
     return {"t": obj["t"], "x": obj["x"], "y": obj["y"], "snr": obj.get("snr")}
+
+
+def read_line(
+    readline: Callable[[int], bytes | str], limit: int = MAX_LINE_BYTES
+) -> tuple[str | None, int]:
+    """The next line of a stream, by its ``readline(size)`` (binary or text):
+    ``(text, size)`` — ``("", 0)`` at the end of the stream; ``(None, size)`` for a line
+    longer than ``limit`` (newline excluded), which is read to its end in pieces of at
+    most ``limit`` and dropped. Bytes that are not UTF-8 are replaced (the line is then
+    refused as bad JSON)."""
+    raw = readline(limit + 1)
+    size = len(raw)
+    newline = b"\n" if isinstance(raw, bytes) else "\n"
+    if size > limit and not raw.endswith(newline):
+        while True:  # skip to the next newline (or the end)
+            more = readline(limit)
+            size += len(more)
+            if not more or more.endswith(newline):
+                return None, size
+    text = raw.decode("utf-8", errors="replace") if isinstance(raw, bytes) else raw
+    return text, size
 
 
 class Tracker:
@@ -328,6 +357,12 @@ class Tracker:
         cov.setflags(write=False)
         self.last = TrackEstimate(tv, mean, cov, n, dt, k, z is not None, offset)
         return self.last
+
+    def refuse(self, problem: str) -> TrackInputError:
+        """Count an input refused outside :meth:`feed` (e.g. a line too long to read:
+        :func:`read_line`); return the :class:`TrackInputError` to report."""
+        self.rejected += 1
+        return TrackInputError(problem)
 
     def feed(self, line: str) -> TrackEstimate | None:
         """One JSON line (see :func:`parse_line`) → :meth:`step`; ``None`` for a blank line."""

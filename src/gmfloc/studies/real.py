@@ -47,6 +47,13 @@ References reported beside the filters, on the same steps
   and calibrates itself on the test source; its error is a constant per
   source.
 
+Bad input is refused before anything runs (:class:`GmflocError` naming it): a robot
+the truth's ``assignment`` does not name, an assigned source without a position
+(finite, ``|x|, |y| <= 1e7`` m), a track with a position or reading out of range
+(:func:`gmfloc.radio.localize.check_track`), a log or a selection of sources with
+no reading at all, and under ``loo`` a source whose other sources have no reading to
+calibrate on.
+
 Per source and method: ``mean_error_m`` (the time average of ``‖ŝ_k − s‖``
 over the run, averaged over the runs), ``final_error_m`` (the last step's
 error, averaged over the runs). ``summary`` averages those over sources.
@@ -68,7 +75,13 @@ from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.baselines import baseline_strongest, batch_ls
 from gmfloc.radio.calibrate import calibrate_log
-from gmfloc.radio.localize import localize_track, track_rng, validate_setup
+from gmfloc.radio.localize import (
+    MAX_ABS_POSITION_M,
+    check_track,
+    localize_track,
+    track_rng,
+    validate_setup,
+)
 from gmfloc.radio.logs import RadioLog, Track
 
 __all__ = [
@@ -138,6 +151,9 @@ def _model_for(
             raise GmflocError(f"protocol 'loo': source {source!r} has no other source to "
                               "calibrate on")
         train = [r for rs in others.values() for r in rs]
+        if not any(log.track(r).n_readings for r in train):
+            raise GmflocError(f"protocol 'loo': the other sources of {source!r} "
+                              f"({', '.join(sorted(others))}) have no readings to calibrate on")
         cal = calibrate_log(_source_log(log, train), per_source_offset=estimate_offset)
         params = cal["model"]
         info = {"protocol": "loo", "calibrated_on": sorted(others), **cal}
@@ -167,6 +183,40 @@ def _prior(track: Track, model: RadioSNR | WithOffset, info: Mapping[str, Any]):
                                      np.zeros(2))[0, 0])
         return model.prior(mean, cov, b0, GENERIC_OFFSET_STD)
     return model.prior(mean, cov, 0.0, info["offset_std_db"])
+
+
+def _sources_of_robots(log: RadioLog) -> dict[str, list[str]]:
+    """``{source: [robot, …]}`` from the truth's ``assignment``, checked: every robot
+    assigned, every assigned source with a sensible position, every track in range."""
+    assignment = log.meta.get("assignment")
+    sources = log.meta.get("sources")
+    if not isinstance(assignment, Mapping) or not isinstance(sources, Mapping):
+        raise GmflocError("evaluating needs the truth: 'sources' {id: [x, y]} and "
+                          "'assignment' {robot: id}")
+    by_source: dict[str, list[str]] = {}
+    for robot in log.robots():
+        if robot not in assignment:
+            raise GmflocError(f"truth: robot {robot!r} is not in the assignment "
+                              f"(assigned: {sorted(map(str, assignment))})")
+        sid = assignment[robot]
+        if not isinstance(sid, str) or sid not in sources:
+            raise GmflocError(f"truth: robot {robot!r} is assigned to {sid!r}, which is not "
+                              f"among the sources {sorted(map(str, sources))}")
+        try:
+            xy = np.asarray(sources[sid], dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            xy = np.array([])
+        if not (2 <= xy.size <= 3 and np.all(np.isfinite(xy))
+                and np.all(np.abs(xy) <= MAX_ABS_POSITION_M)):
+            raise GmflocError(f"truth: source {sid!r}: expected [x, y] with finite |x|, |y| "
+                              f"<= {MAX_ABS_POSITION_M:g} m, got {sources[sid]!r}")
+        track = log.track(robot)
+        if track.n_readings:
+            check_track(track)
+        by_source.setdefault(sid, []).append(robot)
+    if not by_source or not any(log.track(r).n_readings for r in log.robots()):
+        raise GmflocError("no readings at all (every snr is empty): nothing to evaluate")
+    return by_source
 
 
 def _errors(est: NDArray, truth: NDArray) -> dict[str, float | None]:
@@ -211,10 +261,7 @@ def evaluate_dataset(
     filters = list(filters)
     opts = validate_setup(filters, n_particles, options, RadioSNR())
     log: RadioLog = dataset.log
-    by_source: dict[str, list[str]] = {}
-    for robot in log.robots():
-        sid = log.meta["assignment"][robot]
-        by_source.setdefault(sid, []).append(robot)
+    by_source = _sources_of_robots(log)
     wanted = list(by_source) if sources is None else list(sources)
     unknown = sorted(set(wanted) - set(by_source))
     if unknown:
@@ -225,6 +272,10 @@ def evaluate_dataset(
     bad = sorted(set(test_runs) - set(all_runs))
     if bad or not test_runs:
         raise GmflocError(f"runs: unknown {bad or test_runs}; the data set has {all_runs}")
+    if not any(log.track(r).n_readings for sid in wanted for r in by_source[sid]
+               if run_of[r] in test_runs):
+        raise GmflocError(f"no readings at all from the sources {wanted} in the runs "
+                          f"{test_runs}: nothing to evaluate")
     t0 = time.perf_counter()
     per_source: dict[str, Any] = {}
     per_run: dict[str, Any] = {}
