@@ -314,3 +314,93 @@ def test_cli_localize_reads_a_bag_and_names_bad_topics(tmp_path):
     assert rc == 2 and "/nope" in err and "/odom" in err  # names the topic and lists others
     rc, out, err = run_cli(["radio", "localize", str(bag), "--out", str(tmp_path / "y")])
     assert rc == 2 and "--pose-topic" in err
+
+
+# --- corrupt bags: every failure is a LogFormatError naming the file ---------------------
+FUZZ_KINDS = [(1, "sqlite3"), (2, "sqlite3"), (2, "mcap")]
+
+
+@pytest.fixture(scope="module")
+def reference_bags(tmp_path_factory):
+    """One good bag of each kind (ROS 1, ROS 2 sqlite3, ROS 2 mcap)."""
+    d = tmp_path_factory.mktemp("fuzz-ref")
+    return {(ros, storage): write_bag(d / f"ref{ros}{storage}{'.bag' if ros == 1 else ''}",
+                                      ros=ros, storage=storage)
+            for ros, storage in FUZZ_KINDS}
+
+
+def _corrupt_copy(ref: Path, dest: Path, rng) -> Path:
+    """A copy of bag ``ref`` at ``dest`` with a few random bytes overwritten (sometimes
+    truncated as well)."""
+    import shutil
+
+    if ref.is_file():
+        dest = dest.with_suffix(".bag")
+        shutil.copy(ref, dest)
+        target = dest
+    else:
+        shutil.copytree(ref, dest)
+        target = next(f for f in sorted(dest.iterdir()) if f.suffix in (".db3", ".mcap"))
+    data = bytearray(target.read_bytes())
+    for _ in range(int(rng.choice([1, 2, 4, 8, 32]))):
+        data[int(rng.integers(len(data)))] = int(rng.integers(256))
+    if rng.random() < 0.1:
+        data = data[: int(rng.integers(len(data)))]
+    target.write_bytes(bytes(data))
+    return dest
+
+
+def _fuzz(reference_bags, tmp_path, n_per_kind, seed):
+    rng = np.random.default_rng(seed)
+    outcomes = {"read": 0, "refused": 0}
+    for (ros, storage), ref in reference_bags.items():
+        for i in range(n_per_kind):
+            bag = _corrupt_copy(ref, tmp_path / f"b{ros}{storage}{i}", rng)
+            try:
+                log = read_bag(bag, pose_topic="/odom", signal_topic="/rssi")
+            except LogFormatError as exc:
+                assert str(bag) in str(exc)
+                outcomes["refused"] += 1
+            else:  # a corruption the bag survives: still a usable log
+                assert len(log) > 0 and log.xy.shape == (len(log), 2)
+                outcomes["read"] += 1
+    assert sum(outcomes.values()) == n_per_kind * len(reference_bags)
+    return outcomes
+
+
+def test_corrupt_bags_are_log_format_errors(reference_bags, tmp_path):
+    """12 corrupt bags of each kind (36 in all); anything else escaping fails the test."""
+    _fuzz(reference_bags, tmp_path, 12, seed=0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_many_corrupt_bags_are_log_format_errors(reference_bags, tmp_path, seed):
+    """150 corrupt bags of each kind per seed (1350 in all)."""
+    _fuzz(reference_bags, tmp_path, 150, seed=seed)
+
+
+def test_a_pose_with_a_far_future_stamp_is_dropped(tmp_path):
+    from rosbags.rosbag1 import Writer
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    bag = tmp_path / "run.bag"
+    far = 2_100_000_000  # s: the year 2036, 12 years after the others
+    with Writer(bag) as w:
+        pose = w.add_connection("/odom", "geometry_msgs/msg/PoseStamped", typestore=ts)
+        sig = w.add_connection("/rssi", "std_msgs/msg/Float32", typestore=ts)
+        for t in (0.0, 1.0, 2.0, 3.0, 4.0):
+            w.write(pose, _ns(t), ts.serialize_ros1(
+                _pose_msg(ts, "geometry_msgs/msg/PoseStamped", t), "geometry_msgs/msg/PoseStamped"))
+        bad = _pose_msg(ts, "geometry_msgs/msg/PoseStamped", 0.0)
+        bad.header.stamp.sec = far
+        w.write(pose, _ns(4.5), ts.serialize_ros1(bad, "geometry_msgs/msg/PoseStamped"))
+        for t in (0.5, 1.5, 3.5):
+            w.write(sig, _ns(t), ts.serialize_ros1(ts.types["std_msgs/msg/Float32"](
+                data=-40.0 - 10 * t), "std_msgs/msg/Float32"))
+    log = read_bag(bag, pose_topic="/odom", signal_topic="/rssi")
+    (why, n), = log.meta["dropped_poses"].items()
+    assert n == 1 and "outside the signals' time span" in why
+    x, y = _velocity(np.array([0.5, 1.5, 3.5]))
+    np.testing.assert_allclose(log.xy, np.column_stack([x, y]), atol=1e-6)  # undistorted
+    assert log.meta["dropped"]["after last pose"] == 0

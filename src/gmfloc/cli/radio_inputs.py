@@ -137,6 +137,9 @@ def read_radio_log(args: argparse.Namespace):
 
         log = read_bag(args.log, pose_topic=args.pose_topic, signal_topic=args.signal_topic,
                        signal_field=args.signal_field, truth=args.truth)
+        for why, n in (log.meta.get("dropped_poses") or {}).items():
+            print(f"gmfloc: {args.log}: warning: dropped {n} pose(s) {why} (outlying "
+                  "stamps)", file=sys.stderr)
         snr, dropped = drop_invalid_readings(log.snr, args.sentinel)
         if dropped:
             meta = {**log.meta, "dropped": {**(log.meta.get("dropped") or {}), **dropped}}

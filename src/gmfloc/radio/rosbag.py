@@ -23,6 +23,15 @@ straight from the bag::
   signals before the first or after the last pose are dropped and counted in
   ``meta["dropped"]``. ``t`` is in seconds from the first pose (``meta["t0_ns"]``, the
   absolute time in ns).
+* **Outlying pose stamps**: a pose stamped more than ``max(60 s, the signals' time
+  span)`` (:data:`POSE_MARGIN_S`) before the first or after the last signal is dropped —
+  one pose with a corrupt (e.g. far-future) stamp would otherwise stretch the track's
+  clock and the interpolation — and counted in ``meta["dropped_poses"]`` (``gmfloc
+  radio`` prints a warning line for them).
+* **Corrupt bags**: every error the ``rosbags`` library raises while reading (a
+  truncated or overwritten file can make it raise anything, an ``AssertionError`` or a
+  ``MemoryError`` included) is a :class:`~gmfloc.radio.logs.LogFormatError` naming
+  the file.
 
 ROS 1 ``.bag`` files are read with :class:`rosbags.rosbag1.Reader` (type store
 ``ROS1_NOETIC``), ROS 2 bag directories and ``.mcap``/``.db3`` files with
@@ -44,7 +53,7 @@ from numpy.typing import NDArray
 from gmfloc.errors import GmflocError
 from gmfloc.radio.logs import LogFormatError, RadioLog, read_meta
 
-__all__ = ["POSE_TYPES", "read_bag"]
+__all__ = ["POSE_MARGIN_S", "POSE_TYPES", "read_bag"]
 
 #: supported pose message types → attribute path of their position
 POSE_TYPES: dict[str, tuple[str, ...]] = {
@@ -54,6 +63,9 @@ POSE_TYPES: dict[str, tuple[str, ...]] = {
 }
 
 _ROS2_SUFFIXES = (".mcap", ".db3")
+
+#: the smallest margin (s) around the signals' time span within which poses are kept
+POSE_MARGIN_S = 60.0
 
 
 def _fields(msg: object) -> list[str]:
@@ -74,6 +86,13 @@ def _stamp_ns(msg: object, received_ns: int) -> int:
         return received_ns
     ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
     return ns if ns != 0 else received_ns
+
+
+def _describe(exc: BaseException) -> str:
+    """An exception of the bag library in a few words (type and message, cut)."""
+    text = " ".join(str(exc).split())
+    text = text if len(text) <= 200 else text[:200] + "…"
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def _is_number(v: object) -> bool:
@@ -154,16 +173,14 @@ def read_bag(
     if truth is not None:
         meta = dict(truth) if isinstance(truth, Mapping) else read_meta(Path(truth))
 
-    read_errors: tuple[type[BaseException], ...] = (
-        ReaderError1, ReaderError2, OSError, KeyError, ValueError, EOFError
-    )
+    # a corrupt bag makes rosbags raise about anything (ReaderError, OSError, KeyError,
+    # AssertionError, OverflowError, MemoryError, sqlite3 errors, …): all of it is a bad bag
+    read_errors = (ReaderError1, ReaderError2, Exception)
     try:
         reader = reader_cls(path)
         reader.open()
-    except LogFormatError:
-        raise
     except read_errors as exc:
-        raise LogFormatError(f"{path}: cannot read the bag: {exc}") from None
+        raise LogFormatError(f"{path}: cannot read the bag: {_describe(exc)}") from None
     try:
         topics = reader.topics
 
@@ -219,7 +236,7 @@ def read_bag(
             except Exception as exc:  # rosbags raises assorted errors on corrupt data
                 raise LogFormatError(
                     f"{path}: cannot deserialise a {conn.msgtype} message on {conn.topic!r}: "
-                    f"{exc}"
+                    f"{_describe(exc)}"
                 ) from None
             if conn.topic == pose_topic:
                 p = _get(msg, POSE_TYPES[pose_type])
@@ -241,11 +258,14 @@ def read_bag(
             sig_t.append(_stamp_ns(msg, received))
             sig_v.append(float(value))  # type: ignore[arg-type]
     except read_errors as exc:
-        if isinstance(exc, LogFormatError):
+        if isinstance(exc, GmflocError):
             raise
-        raise LogFormatError(f"{path}: cannot read the bag: {exc}") from None
+        raise LogFormatError(f"{path}: cannot read the bag: {_describe(exc)}") from None
     finally:
-        reader.close()
+        try:
+            reader.close()
+        except Exception:  # a corrupt bag may fail to close as well
+            pass
 
     if not pose_t:
         raise LogFormatError(f"{path}: no pose messages on {pose_topic!r}")
@@ -279,6 +299,18 @@ def _to_log(
         raise LogFormatError(f"{path}: a pose on {meta['pose_topic']!r} is not finite")
     order = np.argsort(sig_t, kind="stable")
     sig_t, sig_v = sig_t[order], sig_v[order]
+    margin_ns = max(POSE_MARGIN_S * 1e9, float(sig_t[-1] - sig_t[0]))
+    near = (pose_t >= sig_t[0] - margin_ns) & (pose_t <= sig_t[-1] + margin_ns)
+    outliers = int((~near).sum())
+    if outliers:
+        if not near.any():
+            raise LogFormatError(
+                f"{path}: no pose on {meta['pose_topic']!r} is stamped within "
+                f"{margin_ns / 1e9:g} s of the signals' time span"
+            )
+        pose_t, pose_xy = pose_t[near], pose_xy[near]
+        meta = {**meta, "dropped_poses": {
+            f"stamped more than {margin_ns / 1e9:g} s outside the signals' time span": outliers}}
     t0 = int(pose_t[0])
     before, after = sig_t < pose_t[0], sig_t > pose_t[-1]
     keep = ~before & ~after
