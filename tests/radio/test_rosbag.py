@@ -380,7 +380,8 @@ def test_many_corrupt_bags_are_log_format_errors(reference_bags, tmp_path, seed)
     _fuzz(reference_bags, tmp_path, 150, seed=seed)
 
 
-def test_a_pose_with_a_far_future_stamp_is_dropped(tmp_path):
+def _bag_with_a_far_future_pose(tmp_path: Path) -> Path:
+    """Poses at 0…4 s and one more stamped 12 years later; signals at 0.5, 1.5, 3.5 s."""
     from rosbags.rosbag1 import Writer
 
     ts = get_typestore(Stores.ROS1_NOETIC)
@@ -398,9 +399,35 @@ def test_a_pose_with_a_far_future_stamp_is_dropped(tmp_path):
         for t in (0.5, 1.5, 3.5):
             w.write(sig, _ns(t), ts.serialize_ros1(ts.types["std_msgs/msg/Float32"](
                 data=-40.0 - 10 * t), "std_msgs/msg/Float32"))
+    return bag
+
+
+def test_a_pose_with_a_far_future_stamp_is_dropped(tmp_path):
+    bag = _bag_with_a_far_future_pose(tmp_path)
     log = read_bag(bag, pose_topic="/odom", signal_topic="/rssi")
     (why, n), = log.meta["dropped_poses"].items()
     assert n == 1 and "outside the signals' time span" in why
     x, y = _velocity(np.array([0.5, 1.5, 3.5]))
     np.testing.assert_allclose(log.xy, np.column_stack([x, y]), atol=1e-6)  # undistorted
     assert log.meta["dropped"]["after last pose"] == 0
+
+
+def test_the_cli_warns_of_dropped_poses(tmp_path):
+    from support import run_cli
+
+    bag = _bag_with_a_far_future_pose(tmp_path)
+    rc, out, err = run_cli(["radio", "localize", str(bag), "--pose-topic", "/odom",
+                            "--signal-topic", "/rssi", "--particles", "50", "--prior-std", "5",
+                            "--out", str(tmp_path / "loc"), "--json"])
+    assert rc == 0, err
+    assert f"gmfloc: {bag}: warning: dropped 1 pose(s) stamped more than 60 s outside the " \
+           "signals' time span" in err
+    assert json.loads(out)["steps"] == 3
+
+
+def test_a_bag_whose_poses_are_all_far_from_the_signals_is_refused(tmp_path):
+    bag = write_bag(tmp_path / "run.bag", ros=1, pose_times=(1000.0, 1001.0),
+                    signal_times=(0.0, 1.0))
+    with pytest.raises(LogFormatError, match="no pose on '/odom' is stamped within 60 s"):
+        read_bag(bag, pose_topic="/odom", signal_topic="/rssi")
+

@@ -22,7 +22,15 @@ from gmfloc.errors import GmflocError
 from gmfloc.radio.localize import localize_track, validate_setup
 from gmfloc.radio.logs import Track
 from gmfloc.radio.sim import load_scenario, simulate
-from gmfloc.radio.tracking import Tracker, TrackEstimate, TrackInputError, parse_line
+from gmfloc.radio.tracking import (
+    MAX_ECHO,
+    MAX_LINE_BYTES,
+    Tracker,
+    TrackEstimate,
+    TrackInputError,
+    parse_line,
+    read_line,
+)
 
 N = 150  # particles: small, these tests check plumbing, not accuracy
 ROOT = Path(__file__).resolve().parents[2]
@@ -129,6 +137,9 @@ def test_tracker_default_prior_is_around_the_first_position(track):
         ({"snr": 1e300}, "snr"),  # finite, but no radio: it would only break the filter
         ({"x": -1e300}, "x"),
         ({"t": 0.5}, "backwards"),
+        ({"t": 1e308}, "out of range"),  # would make every later time "go backwards"
+        ({"t": -1e11}, "out of range"),
+        ({"t": 1.0 + 86_400.0 + 1e-3}, "a jump of"),  # more than a day forward
     ],
 )
 def test_bad_input_is_refused_and_changes_nothing(track, kwargs, field):
@@ -185,6 +196,18 @@ def test_estimate_is_frozen_and_json_able():
         {"prior": ([0.0, 0.0], -np.eye(2))},
         {"rng": "seed"},
         {"model": "3d"},
+        {"prior_std": 1e200},
+        {"prior_std": 1e-300},
+        {"prior": ([1e300, 0.0], np.eye(2))},
+        {"prior": ([0.0, 0.0], [[1.0, 2.0], [2.0, 1.0]])},
+        {"prior": ([0.0, 0.0], np.zeros((2, 2)))},
+        {"prior": ([0.0, 0.0], [[1.0, 0.5], [0.0, 1.0]])},
+        {"prior": ([0.0, 0.0], 1e300 * np.eye(2))},
+        {"max_gap_s": 0.0},
+        {"max_gap_s": float("nan")},
+        {"max_gap_s": 1e300},
+        {"max_gap_s": True},
+        {"estimate_offset": True, "offset_std": 1e200},
     ],
 )
 def test_bad_settings_fail_at_construction(kwargs):
@@ -432,3 +455,54 @@ def test_sigint_prints_the_summary_and_exits_0(track):
     summary = json.loads(lines[0])["summary"]
     assert summary["end"] == "interrupted" and summary["steps"] == 3
     assert err.decode() == ""
+
+
+# --- hostile streams: bounded memory, bounded messages, bounded times --------------------
+def test_read_line_refuses_an_over_long_line_without_holding_it():
+    chunks = []
+
+    def reader(data: bytes):
+        stream = io.BytesIO(data)
+
+        def readline(size):
+            piece = stream.readline(size)
+            chunks.append(len(piece))
+            return piece
+        return readline
+
+    line = b'{"t": 0, "x": 1, "y": 2}\n'
+    readline = reader(b"x" * (3 * MAX_LINE_BYTES + 5) + b"\n" + line + b"y" * 10)
+    assert read_line(readline) == (None, 3 * MAX_LINE_BYTES + 6)
+    assert max(chunks) <= MAX_LINE_BYTES + 1  # never more than a line's worth at once
+    assert read_line(readline) == (line.decode(), len(line))
+    assert read_line(readline) == ("y" * 10, 10)  # the last line needs no newline
+    assert read_line(readline) == ("", 0)
+    exact = b"z" * MAX_LINE_BYTES + b"\n"  # exactly at the limit: accepted
+    assert read_line(reader(exact)) == (exact.decode(), len(exact))
+    # no newline at all (``< /dev/zero``): read to the end in pieces, then refused
+    assert read_line(reader(b"\0" * (5 * MAX_LINE_BYTES))) == (None, 5 * MAX_LINE_BYTES)
+    assert read_line(io.StringIO("text\n").readline) == ("text\n", 5)  # a text stream
+    assert read_line(reader(b"\xff\xfe{}\n"))[0] == "\ufffd\ufffd{}\n"
+
+
+def test_refused_values_are_echoed_cut_short():
+    tracker = Tracker("gmf", N, rng=1, warm_up=False)
+    for row in ({"t": 0, "x": "a" * 10_000_000, "y": 0}, {"t": 0, "x": 0, "y": [1] * 10**6},
+                {"t": 0, "x": 0, "y": 0, "snr": "s" * 10**6}):
+        with pytest.raises(TrackInputError) as info:
+            tracker.feed(json.dumps(row))
+        assert len(str(info.value)) < MAX_ECHO + 100, len(str(info.value))
+    assert tracker.rejected == 3
+
+
+def test_max_gap_is_configurable_and_none_is_no_limit():
+    t = Tracker("gmf", N, rng=1, warm_up=False, max_gap_s=10.0)
+    t.step(0.0, 1.0, 2.0)
+    with pytest.raises(TrackInputError, match=r"a jump of 10\.5 s forward"):
+        t.step(10.5, 1.0, 2.0)
+    assert t.step(10.0, 1.0, 2.0).k == 2
+    free = Tracker("gmf", N, rng=1, warm_up=False, max_gap_s=None)
+    free.step(-1e10, 1.0, 2.0)
+    assert free.step(1e10, 1.0, 2.0).k == 2  # the whole range of t in one jump
+    assert free.refuse("too long").args == ("too long",) and free.rejected == 1
+

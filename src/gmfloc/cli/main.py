@@ -19,7 +19,10 @@ one ``gmfloc: error: ...`` line and exit 2; so is an ``OSError`` that reaches it
 failure), after which stdout is pointed at ``/dev/null`` so that Python's own
 flush at exit adds no second message; Ctrl-C (``SIGINT``) anywhere, start-up
 included (``import gmfloc`` loads nothing heavy; this module's imports are guarded),
-is ``gmfloc: error: interrupted`` and exit 130, without a traceback.
+is ``gmfloc: error: interrupted`` and exit 130, without a traceback. (When the
+interrupt came while a module was being imported, Python itself then ends the
+process by SIGINT, its convention for an interrupted program: a shell reports that
+as status 130 too.)
 
 Crash-safe studies: while a study runs, every finished run is written to
 ``OUT/.runs/`` (atomically: temporary file, fsync, rename; see
