@@ -132,5 +132,12 @@ def test_prior_and_bad_input():
         WithOffset(LinearGaussian(np.eye(2), np.eye(2), np.eye(2), np.eye(2)))
     with pytest.raises(GmflocError, match="q_offset"):
         WithOffset(RadioSNR(), q_offset=-1.0)
+    for q in (1e300, float("nan"), True, "1"):
+        with pytest.raises(GmflocError, match="q_offset"):
+            WithOffset(RadioSNR(), q_offset=q)
+    for kw in ({"offset_std": 1e200}, {"offset_std": 1e-300}, {"offset": 1e300},
+               {"offset": float("nan")}, {"offset": "0"}, {"offset_std": True}):
+        with pytest.raises(GmflocError, match="offset prior"):
+            model.prior([0.0, 0.0], np.eye(2), **kw)
     with pytest.raises(GmflocError, match="Model"):
         WithOffset("radio")

@@ -506,3 +506,30 @@ def test_max_gap_is_configurable_and_none_is_no_limit():
     assert free.step(1e10, 1.0, 2.0).k == 2  # the whole range of t in one jump
     assert free.refuse("too long").args == ("too long",) and free.rejected == 1
 
+
+@pytest.mark.parametrize(("change", "needle"), [
+    ("far", "out of range"),
+    ("loud", "out of range"),
+    ("silent", "no readings"),
+    (([1e300, 0.0], np.eye(2)), "prior mean"),
+    (([0.0, 0.0], [[1.0, 2.0], [2.0, 1.0]]), "positive definite"),
+    (([0.0, 0.0], [[1.0, 0.5], [0.0, 1.0]]), "symmetric"),
+    (([0.0, 0.0], 1e-300 * np.eye(2)), "variances"),
+    (([0.0, 0.0], np.eye(3)), "prior"),
+    (([0.0, 0.0],), "prior"),
+])
+def test_localize_track_refuses_absurd_tracks_and_priors(track, change, needle):
+    xy, snr = track.xy.copy(), track.snr.copy()
+    prior = ([30.0, 17.0], 100.0 * np.eye(2))
+    if change == "far":
+        xy[5] = [1e200, 0.0]
+    elif change == "loud":
+        snr[np.flatnonzero(np.isfinite(snr))[0]] = 1e300
+    elif change == "silent":
+        snr[:] = np.nan
+    else:
+        prior = change
+    bad = Track(track.robot, track.t, xy, snr, track.source_xy)
+    with pytest.raises(GmflocError, match=needle):
+        localize_track(bad, "gmf", N, np.random.default_rng(0), prior)
+

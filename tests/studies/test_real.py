@@ -182,6 +182,34 @@ def test_evaluate_bad_input():
         evaluate_dataset(ds, ["kalman9"], 100)
 
 
+@pytest.mark.parametrize(("change", "needle"), [
+    ({"assignment": {"rs1": "s1", "rs2": "s2", "rs3": "s9"}}, "not among the sources"),
+    ({"assignment": {"rs1": "s1", "rs2": "s2"}}, "robot 'rs3' is not in the assignment"),
+    ({"sources": {**SOURCES, "s3": [1e300, 0.0]}}, "source 's3'"),
+    ({"sources": {**SOURCES, "s3": [float("nan"), 0.0]}}, "source 's3'"),
+    ({"assignment": None}, "needs the truth"),
+    ("far", "out of range"),
+    ("silent", "no readings at all"),
+    ("silent-s1", "no readings to calibrate on"),
+])
+def test_evaluate_refuses_bad_truth_positions_and_readings(change, needle):
+    from types import SimpleNamespace
+
+    log = synthetic_log(K=40)
+    xy, snr, meta = log.xy.copy(), log.snr.copy(), dict(log.meta)
+    if change == "far":
+        xy[3, 0] = 1e200
+    elif change == "silent":
+        snr[:] = np.nan
+    elif change == "silent-s1":
+        snr[log.robot != "rs1"] = np.nan  # s1's model is calibrated on s2, s3: silent
+    else:
+        meta.update(change)
+    ds = SimpleNamespace(name="synthetic", log=RadioLog(log.t, log.robot, xy, snr, meta))
+    with pytest.raises(GmflocError, match=needle):
+        evaluate_dataset(ds, ["gmf"], 50)
+
+
 def test_cli_calibrate_then_localize_with_the_model_and_offset(tmp_path):
     log = synthetic_log(5, K=150)
     write_log(tmp_path / "run.csv", log)
