@@ -186,6 +186,14 @@ def test_a_robot_list_naming_no_robot_is_refused(sim_log, tmp_path, command, rob
     assert not out.exists()
 
 
+@pytest.mark.parametrize("option", ["--sources", "--runs"])
+def test_evaluate_refuses_a_list_naming_nothing(sim_log, tmp_path, option):
+    rc, _, err = run_cli(["radio", "evaluate", sim_log, option, ",,,", "--out", tmp_path / "o",
+                          *FEW])
+    _one_error_line(rc, err, option)
+    assert not (tmp_path / "o").exists()
+
+
 # --- track: settings refused before any input is read -----------------------------------
 @pytest.mark.parametrize("argv", [
     ["--prior-std", "1e-300"],

@@ -235,8 +235,8 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
     if out is not None:
         check_out_dir(out)
     filters = split_names(args.filters)
-    sources = None if not args.sources else split_names(args.sources)
-    runs = None if not args.runs else split_names(args.runs)
+    sources = robot_list(args.sources, "--sources", "source ids")
+    runs = robot_list(args.runs, "--runs", "run names")
     options = filter_options_from_cli(args.option)
     progress = None
     if not (args.json or args.no_progress):

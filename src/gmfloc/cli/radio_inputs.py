@@ -194,12 +194,14 @@ def prior_mean(text: str | None) -> list[float] | None:
     return xy
 
 
-def robot_list(text: str | None) -> list[str] | None:
+def robot_list(text: str | None, option: str = "--robot", what: str = "robot ids"
+               ) -> list[str] | None:
     """``--robot A,B`` as ``["A", "B"]`` (duplicates dropped); ``None`` when not given
-    (every robot). A value that names no robot (``--robot ',,,'``) is bad input."""
+    (every robot). A value that names none (``--robot ',,,'``) is bad input. ``option``
+    and ``what`` name another such list (``--sources``, ``--runs``) in the message."""
     if text is None:
         return None
-    robots = list(dict.fromkeys(split_names(text)))
-    if not robots:
-        raise UsageError(f"--robot: expected comma-separated robot ids, got {text!r}")
-    return robots
+    names = list(dict.fromkeys(split_names(text)))
+    if not names:
+        raise UsageError(f"{option}: expected comma-separated {what}, got {text!r}")
+    return names
