@@ -78,6 +78,7 @@ def _variant(sim_log: Path, d: Path, *, prior=None, row=None, meta=None,
         lines = out
     (d / "run.csv").write_text("\n".join(lines) + "\n")
     side = json.loads(sim_log.with_suffix(".json").read_text())
+    side.pop("csv_sha256", None)  # the CSV was edited: a hand-made pair
     if prior is not None:
         side["prior"] = prior
     side.update(meta or {})
@@ -87,18 +88,18 @@ def _variant(sim_log: Path, d: Path, *, prior=None, row=None, meta=None,
 
 # --- localize: positions, side-file priors, --prior-std ------------------------------------
 LOG_CASES = [
-    pytest.param({"row": {"x": "1e200"}}, "out of range", id="pose-x-1e200"),
-    pytest.param({"row": {"y": "-1e200"}}, "out of range", id="pose-y-minus-1e200"),
-    pytest.param({"row": {"x": "1e8"}}, "out of range", id="pose-x-1e8"),
+    pytest.param({"row": {"x": "1e200"}}, "must be within ±1e+07 m", id="pose-x-1e200"),
+    pytest.param({"row": {"y": "-1e200"}}, "must be within ±1e+07 m", id="pose-y-minus-1e200"),
+    pytest.param({"row": {"x": "1e8"}}, "must be within ±1e+07 m", id="pose-x-1e8"),
     pytest.param({"prior": {"mean": [30, 17], "cov": [[1, 2], [2, 1]]}}, "positive definite",
                  id="prior-not-spd"),
     pytest.param({"prior": {"mean": [30, 17], "cov": [[0, 0], [0, 0]]}}, "positive definite",
                  id="prior-zero"),
     pytest.param({"prior": {"mean": [30, 17], "cov": [[1, 0.5], [0, 1]]}}, "symmetric",
                  id="prior-asymmetric"),
-    pytest.param({"prior": {"mean": [1e300, 17], "cov": [[1, 0], [0, 1]]}}, "prior mean",
+    pytest.param({"prior": {"mean": [1e300, 17], "cov": [[1, 0], [0, 1]]}}, "within ±1e+07 m",
                  id="prior-mean-1e300"),
-    pytest.param({"prior": {"mean": [30, 17], "cov": [[1e300, 0], [0, 1]]}}, "variances",
+    pytest.param({"prior": {"mean": [30, 17], "cov": [[1e300, 0], [0, 1]]}}, "within ±1e+14 m²",
                  id="prior-cov-1e300"),
     pytest.param({"prior": {"mean": [30, 17], "cov": [[1e-300, 0], [0, 1]]}}, "variances",
                  id="prior-cov-1e-300"),
@@ -266,7 +267,7 @@ def test_track_bounds_times_and_forward_jumps(monkeypatch):
     ({"empty": ["r1"]}, ["--robot", "r1"], "robot 'r1' has no readings"),
     ({"empty": ["r1"]}, ["--robot", "r2,r1"], "robot 'r1' has no readings"),
     ({"empty": "all"}, [], "no readings at all"),
-    ({"row": {"x": "1e200"}}, [], "out of range"),
+    ({"row": {"x": "1e200"}}, [], "must be within ±1e+07 m"),
     ({}, ["--robot", "r9"], "r9"),
 ])
 def test_calibrate_refuses_logs_without_usable_readings(sim_log, tmp_path, change, argv,
@@ -283,7 +284,7 @@ def test_calibrate_refuses_logs_without_usable_readings(sim_log, tmp_path, chang
     ({"meta": {"assignment": {"r1": "s1"}}}, "robot 'r2' is not in the assignment"),
     ({"meta": {"sources": {"s1": [15.0, 26.0], "s2": [1e300, 3.0]}}}, "source 's2'"),
     ({"meta": {"sources": {"s1": [15.0, 26.0], "s2": "here"}}}, "source 's2'"),
-    ({"row": {"x": "1e200"}}, "out of range"),
+    ({"row": {"x": "1e200"}}, "must be within ±1e+07 m"),
     ({"empty": "all"}, "no readings at all"),
     ({"empty": ["r1"]}, "no readings to calibrate on"),
 ])

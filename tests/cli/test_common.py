@@ -20,8 +20,9 @@ ALLOWED = {
     "radio_inputs": {"common"},
     "bench": {"common"},
     "tricyclist": {"common"},
-    "radio": {"common", "radio_inputs"},
-    "main": {"common", "tricyclist", "radio", "bench"},
+    "radio_study": {"common", "radio_inputs"},
+    "radio": {"common", "radio_inputs", "radio_study"},
+    "main": {"common", "tricyclist", "radio", "radio_study", "bench"},
 }
 
 

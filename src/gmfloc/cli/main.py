@@ -50,7 +50,8 @@ from collections.abc import Sequence
 try:  # Ctrl-C while the command line loads (NumPy …): a clean exit 130, no traceback
     from gmfloc.cli.bench import add_bench_arguments, run_bench
     from gmfloc.cli.common import PROG, Parser, Subcommand, UsageError, print_error
-    from gmfloc.cli.radio import add_demo_arguments, add_radio_arguments, run_demo, run_radio
+    from gmfloc.cli.radio import add_radio_arguments, run_radio
+    from gmfloc.cli.radio_study import add_demo_arguments, run_demo
     from gmfloc.cli.tricyclist import add_tricyclist_arguments, run_tricyclist
     from gmfloc.errors import GmflocError
     from gmfloc.runtime import tune_allocator

@@ -13,8 +13,9 @@
     gmfloc radio track --filter gmf [--model FILE] < lines.jsonl     # online, JSON lines
     gmfloc demo [--out DIR]
 
-``bench`` and ``demo`` checkpoint every finished run under ``DIR/.runs/``;
-``--resume DIR`` continues an interrupted study (see :mod:`gmfloc.studies.montecarlo`).
+``bench`` and ``demo`` (:mod:`gmfloc.cli.radio_study`) checkpoint every finished run
+under ``DIR/.runs/``; ``--resume DIR`` continues an interrupted study (see
+:mod:`gmfloc.studies.checkpoints`).
 
 Bad input (unknown scenario or filter, a malformed log, a robot with no
 readings, an unwritable output) is one ``gmfloc: error: ...`` line and exit
@@ -24,43 +25,22 @@ status 2, with nothing written.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 from gmfloc.cli.common import (
-    CHECKPOINT_DIR,
     PROG,
     Parser,
     UsageError,
     check_out_dir,
-    check_saved_setup,
-    check_study_size,
     command_line,
-    discard,
-    explicit_options,
     filter_options_from_cli,
-    finish_study,
-    interrupted,
-    lock_study,
-    manifest_file,
-    new_dirs,
     nonneg_int,
-    option_out_conflicts,
     print_error,
-    refuse_conflicts,
-    refuse_unfinished,
     require_positive,
-    resume_manifest,
-    run_conflicts,
-    same_json,
-    saved_command,
-    saved_fields,
     split_names,
-    write_failed,
     write_text,
 )
 from gmfloc.cli.radio_inputs import (
@@ -73,9 +53,10 @@ from gmfloc.cli.radio_inputs import (
     read_radio_log,
     robot_list,
 )
+from gmfloc.cli.radio_study import run_bench_action
 from gmfloc.errors import GmflocError
 
-__all__ = ["add_demo_arguments", "add_radio_arguments", "run_demo", "run_radio"]
+__all__ = ["add_radio_arguments", "run_radio"]
 
 
 # --- simulate --------------------------------------------------------------------
@@ -373,156 +354,6 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
     return status
 
 
-# --- bench -----------------------------------------------------------------------
-_SCENARIO_SETS = {"both": ["los", "nlos"]}
-
-
-def _bench_resume_config(
-    args: argparse.Namespace, argv: list[str], scenarios: list[str],
-    held: contextlib.ExitStack,
-) -> tuple[Path, dict[str, Any], Any, str]:
-    """``(out, config, model, command)`` of the study ``--resume`` continues (its lock
-    taken into ``held``); explicitly given study options must agree with it, and a
-    manifest of the wrong shape is bad input."""
-    from gmfloc.models.radio import RadioSNR
-    from gmfloc.studies.radio import validate_setup
-
-    out, manifest = resume_manifest(args.resume, "radio", held)
-    path = manifest_file(out, "radio")
-    cfg = saved_fields(manifest.get("config"), path, {
-        "scenarios": list, "filters": list, "particles": int, "runs": int, "seed": int,
-        "options": dict, "model_params": dict})
-    if not (1 <= len(cfg["scenarios"]) <= 64
-            and all(isinstance(x, str) and 0 < len(x) <= 4096 for x in cfg["scenarios"])
-            and all(isinstance(k, str) for k in cfg["model_params"])):
-        raise UsageError(f"--resume: {path} is not a usable study manifest "
-                         f"(bad 'scenarios' or 'model_params')")
-    check_saved_setup(cfg, path)
-    given = explicit_options(args, argv)
-    conflicts = []
-    if "scenario" in given and scenarios != cfg["scenarios"]:
-        conflicts.append(f"--scenario {args.scenario} "
-                         f"(the study's: {','.join(cfg['scenarios'])})")
-    conflicts += run_conflicts(args, given, cfg)
-    if "model" in given:
-        try:
-            same = same_json(RadioSNR(**load_model(args.model)[1]).to_dict(),
-                             RadioSNR(**cfg["model_params"]).to_dict())
-        except (GmflocError, TypeError, UsageError):
-            same = False
-        if not same:
-            conflicts.append(f"--model {args.model} (the study's parameters: "
-                             f"{json.dumps(cfg['model_params'])})")
-    conflicts += option_out_conflicts(
-        args, given, cfg, out,
-        lambda opts: validate_setup(cfg["filters"], cfg["particles"], opts,
-                                    RadioSNR(**cfg["model_params"])),
-        (GmflocError, TypeError, UsageError),
-    )
-    refuse_conflicts(out, conflicts)
-    try:
-        model = RadioSNR(**cfg["model_params"])
-    except (GmflocError, TypeError) as exc:
-        raise UsageError(f"--resume: {path}: model parameters: {exc}") from None
-    return out, cfg, model, saved_command(manifest, argv)
-
-
-def _bench_like(args: argparse.Namespace, argv: list[str], scenarios: list[str],
-                title: str) -> int:
-    """``radio bench`` and ``demo``: run (or resume) a study of ``scenarios``, holding
-    the lock of ``OUT/.runs`` from its start to its end."""
-    require_positive("workers", args.workers)
-    with contextlib.ExitStack() as held:
-        return _bench_held(args, argv, scenarios, title, held)
-
-
-def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
-                title: str, held: contextlib.ExitStack) -> int:
-    from gmfloc.radio.localize import validate_setup
-    from gmfloc.radio.sim import load_scenario
-    from gmfloc.studies.checkpoints import CheckpointWriteError, completed_runs
-    from gmfloc.studies.montecarlo import default_workers
-    from gmfloc.studies.radio import (
-        format_table,
-        run_radio_bench,
-        scenario_checkpoint_dir,
-    )
-    from gmfloc.studies.radio_report import write_report
-
-    me = args._study_parser.prog  # "gmfloc radio bench" or "gmfloc demo"
-    resume = args.resume is not None
-    if resume:
-        out, cfg, model, command = _bench_resume_config(args, argv, scenarios, held)
-        scenarios, filters = cfg["scenarios"], cfg["filters"]
-        particles, runs, seed = cfg["particles"], cfg["runs"], cfg["seed"]
-        options, model_params = cfg["options"], cfg["model_params"]
-    else:
-        require_positive("particles", args.particles)
-        require_positive("runs", args.runs)
-        check_study_size(args.particles, args.runs)
-        if args.out is None:
-            raise UsageError("--out: the output directory is required (or --resume DIR)")
-        filters = split_names(args.filters)
-        particles, runs, seed = args.particles, args.runs, args.seed
-        options = filter_options_from_cli(args.option)
-        out = Path(args.out)
-        model, model_params = load_model(getattr(args, "model", None))
-        command = command_line(argv)
-    check_out_dir(out)
-    try:
-        for s in scenarios:
-            load_scenario(s)
-        options = validate_setup(filters, particles, options, model)
-    except GmflocError as exc:
-        raise UsageError(str(exc)) from None
-    ckpt = out / CHECKPOINT_DIR
-    made = new_dirs(out)
-    if not resume:
-        lock_study(held, ckpt, create=True)  # before anything is read or written there
-        refuse_unfinished(out, me, "radio")
-    workers = args.workers if args.workers is not None else default_workers()
-    if resume and not args.no_progress:
-        done = sum(len(completed_runs(scenario_checkpoint_dir(ckpt, scenarios, j)))
-                   for j in range(len(scenarios)))
-        print(f"{PROG}: resuming {out}: {done} of {runs * len(scenarios)} runs done",
-              file=sys.stderr)
-    try:
-        report, captures = run_radio_bench(
-            scenarios, filters, n_particles=particles, n_runs=runs, seed=seed,
-            workers=workers, scheduler=args.scheduler, options=options,
-            model_params=model_params, progress=not args.no_progress,
-            checkpoint_dir=ckpt, checkpoint_meta={"command": command},
-        )
-    except CheckpointWriteError as exc:  # a full disk: the finished runs stay
-        return write_failed(exc, ckpt, out, me)
-    except GmflocError as exc:
-        if not resume:
-            discard(ckpt, made)
-        if "runs failed" in str(exc):
-            print_error(f"{exc}; nothing written")
-            return 1
-        raise UsageError(str(exc)) from None
-    except KeyboardInterrupt:
-        return interrupted(ckpt, out, me, None if resume else made)
-    report["config"]["command"] = command
-    for f in report["failed_runs"]:
-        print(f"{PROG}: scenario {f['scenario']} run {f['run']} failed (seed {f['seed']}): "
-              f"{f['error']}", file=sys.stderr)
-    table = format_table(report)
-    t0 = time.perf_counter()
-    return finish_study(
-        args, out, ckpt, me, lambda: write_report(out, report, captures, table, command,
-                                                  title=title),
-        report, table, lambda: f"study {report['config']['study_wall_s']:.1f} s, figures "
-                               f"{time.perf_counter() - t0:.1f} s; written to {out}",
-    )
-
-
-def _bench(args: argparse.Namespace, argv: list[str]) -> int:
-    scenarios = _SCENARIO_SETS.get(args.scenario, [args.scenario])
-    return _bench_like(args, argv, scenarios, "Radio source localisation benchmark")
-
-
 def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     """The ``radio`` sub-commands."""
     sub = p.add_subparsers(dest="radio_command", metavar="ACTION", parser_class=Parser)
@@ -588,7 +419,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     b = sub.add_parser("bench", help="the paper's Tables V/VI on simulated scenarios")
     b.add_argument("--scenario", default="both", help="los, nlos, both, or a scenario file")
     add_study_arguments(b, runs=20, out=None)
-    b.set_defaults(_radio=_bench)
+    b.set_defaults(_radio=run_bench_action)
     tr = sub.add_parser("track", help="online tracking: JSON lines in (stdin), estimates out")
     tr.add_argument("--filter", default="gmf", help="filter name (default: %(default)s)")
     tr.add_argument("--particles", type=int, default=3000, help="N (default: %(default)s)")
@@ -614,14 +445,3 @@ def run_radio(args: argparse.Namespace, argv: list[str]) -> int:
             "radio: expected an action: simulate, localize, calibrate, evaluate, bench or track"
         )
     return args._radio(args, argv)
-
-
-# --- demo ------------------------------------------------------------------------
-def add_demo_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default="nlos", help="scenario (default: %(default)s)")
-    add_study_arguments(p, runs=2, out="results/demo")
-
-
-def run_demo(args: argparse.Namespace, argv: list[str]) -> int:
-    """The README's main job: the ``nlos`` scenario, the four filters, all figures."""
-    return _bench_like(args, argv, [args.scenario], "gmfloc demo")
