@@ -36,7 +36,9 @@ def test_every_spec_option_exists_with_its_default():
                                      "resample", "scheme", "ess_threshold")} == {
         "init_cov": "identity", "mean_noise": True, "mi_bound": "replace", "weight_cov": "R",
         "resample": "always", "scheme": "systematic", "ess_threshold": 0.5}
-    assert o("pf") == {"ess_threshold": 0.5, "scheme": "systematic"}
+    assert o("gmf")["mi_bound_order"] == "physical"
+    assert o("pf") == {"ess_threshold": 0.5, "scheme": "systematic", "roughen": 0.0}
+    assert o("pgm-ds")["innovation"] == "consistent"
     for name in ("pgm-ds", "pgm-du"):
         d = o(name)
         assert (d["eps"], d["min_pts"], d["merge_threshold"], d["weight_cov"], d["refine"]) == (
@@ -107,7 +109,8 @@ def test_belief_shapes_and_components(name, linear2d):
 
 def test_gmf_project_keeps_components_below_the_bound_after_predict(linear2d):
     model, zs, _, _ = linear2d
-    filt = make("gmf", model, N=400, mi_bound="project", init_cov="prior")
+    filt = make("gmf", model, N=400, mi_bound="project", init_cov="prior",
+                mi_bound_order="paper")
     estimates_over(filt, zs, 3)
     filt.predict(4)
     b = filt.belief
@@ -115,6 +118,21 @@ def test_gmf_project_keeps_components_below_the_bound_after_predict(linear2d):
     gap = np.linalg.eigvalsh(P_bound - b.covs).min(axis=-1)
     assert gap.min() >= -1e-10 * np.abs(P_bound).max()
     assert filt.last_mi_violations > 0  # the bound was active, not vacuous
+
+
+def test_gmf_physical_order_adds_the_process_noise_after_the_bound(linear2d):
+    """mean_noise=False, physical order: P_i = bound(F P_i Fᵀ) + Q, so every component
+    carries at least Q and at most P_bound + Q."""
+    model, zs, _, _ = linear2d
+    filt = make("gmf", model, N=400, mean_noise=False, resample="ess")
+    estimates_over(filt, zs, 3)
+    filt.predict(4)
+    b = filt.belief
+    P_bound = scaled_sample_covariance(b.means, filt.h, b.weights)
+    above_q = np.linalg.eigvalsh(b.covs - Q2).min(axis=-1)
+    below = np.linalg.eigvalsh(P_bound + Q2 - b.covs).min(axis=-1)
+    assert above_q.min() >= -1e-12 and below.min() >= -1e-10
+    assert filt.last_mi_violations > 0
 
 
 def test_gmf_mi_off_keeps_propagated_covariances(linear2d):

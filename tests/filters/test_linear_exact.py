@@ -45,10 +45,11 @@ def test_pgm_ds_reference_form_counts_R_twice(linear2d):
     """The reference PGM-DS (noisy ζ and P_zz += R) is the Kalman filter with 2R.
 
     It is therefore *not* the Bayes filter (shown against the true posterior),
-    which is why ``innovation="consistent"`` exists.
+    which is why ``innovation="consistent"`` is the default.
     """
     model, zs, _means, covs = linear2d
-    filt = gmfloc.make_filter("pgm-ds", model, n_particles=N, rng=np.random.default_rng(1), **PGM)
+    filt = gmfloc.make_filter("pgm-ds", model, n_particles=N, rng=np.random.default_rng(1),
+                              innovation="reference", **PGM)
     mean, cov = estimates_over(filt, zs, 50)[-1]
     m2, c2 = kalman_reference(F2, Q2, H2, 2 * R2, MU0, P0, zs, 50)
     assert_close_to_kalman(mean, cov, m2[-1], c2[-1], N)

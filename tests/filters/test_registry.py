@@ -52,14 +52,15 @@ def model():
 def test_filter_options_are_the_declared_defaults():
     assert filter_options("ekf") == {}
     assert filter_options("ukf") == {"alpha": 1.0, "beta": 2.0, "kappa": 0.0}
-    assert filter_options("pf") == {"ess_threshold": 0.5, "scheme": "systematic"}
+    assert filter_options("pf") == {"ess_threshold": 0.5, "scheme": "systematic",
+                                    "roughen": 0.0}
     assert filter_options("gmf") == {
         "init_cov": "identity", "mean_noise": True, "mi_bound": "replace", "weight_cov": "R",
         "resample": "always", "scheme": "systematic", "ess_threshold": 0.5,
-        "bandwidth": None, "branches": "dominant"}
+        "bandwidth": None, "mi_bound_order": "physical", "branches": "dominant"}
     shared = {"eps": 5.0, "min_pts": 8, "merge_threshold": None, "weight_cov": "R",
               "refine": None, "scheme": "systematic", "dbscan_method": "auto"}
-    assert filter_options("pgm-ds") == {**shared, "innovation": "reference"}
+    assert filter_options("pgm-ds") == {**shared, "innovation": "consistent"}
     assert filter_options("pgm-du") == {**shared, "alpha": 0.01, "beta": 2.0, "kappa": 0.0}
     for name in available_filters():
         assert options_type(name).filter_name == name

@@ -18,6 +18,14 @@ A filter class registers itself under its name with
 ``Options`` declaration (a :class:`~gmfloc.filters.options.FilterOptions`
 dataclass), given as keywords and kept, checked, in ``filt.options``.
 
+Beyond the loop: ``filt.log_evidence`` is ``log p(z_k | z_{1:k−1})`` of the last
+update under the filter's own predictive belief (NaN before the first update and after a
+predict-only step); ``filt.set_bounds(lower, upper)`` keeps every particle, component
+mean or estimate inside a box (each one outside is projected onto it, coordinate by
+coordinate, after initialisation, every predict, update and rejuvenation);
+``filt.rejuvenate(fraction, mean, cov)`` replaces the lowest-weight ``fraction`` of the
+particles or components by draws from ``N(mean, cov)`` (the augmented-MCL recovery).
+
 Input checks: the prior must be finite, symmetric positive definite and no entry
 beyond ``1e100`` (:data:`MAX_ABS_ENTRY`: their squares stay finite); an
 :meth:`Filter.estimate` that is not finite (a model returning NaN or inf) raises
@@ -43,6 +51,7 @@ __all__ = [
     "Mixture",
     "SingleGaussian",
     "check_finite_estimate",
+    "replace_lowest",
     "uniform_log_w",
 ]
 
@@ -145,6 +154,9 @@ class Filter:
         self.options = type(self).Options.from_mapping(options)
         self._ready = False
         self.k: int | None = None
+        #: ``log p(z_k | z_{1:k−1})`` of the last update; NaN before one / after a predict
+        self.log_evidence: float = float("nan")
+        self._bounds: tuple[NDArray, NDArray] | None = None
 
     # --- public interface ------------------------------------------------------
     def initialize(self, mean: ArrayLike, cov: ArrayLike) -> None:
@@ -174,12 +186,18 @@ class Filter:
         self._initialize(mean, cov, L)
         self._ready = True
         self.k = 0
+        self.log_evidence = float("nan")
+        if self._bounds is not None:
+            self._apply_bounds()
 
     def predict(self, k: int) -> None:
         """Time update from step ``k−1`` to ``k`` (the model's transition of step ``k``)."""
         self._require_ready()
         self._predict(int(k))
         self.k = int(k)
+        self.log_evidence = float("nan")
+        if self._bounds is not None:
+            self._apply_bounds()
 
     def update(self, k: int, z: ArrayLike | None = None, context: object = None) -> None:
         """Measurement update with ``z`` of step ``k``; ``z=None`` means no measurement.
@@ -190,12 +208,16 @@ class Filter:
         """
         self._require_ready()
         if z is None:
+            self.log_evidence = float("nan")
             return
         z = self._check_z(int(k), z, context)
         if z.shape[0] == 0:
+            self.log_evidence = float("nan")
             return
-        self._update(int(k), z, context)
+        self.log_evidence = float(self._update(int(k), z, context))
         self.k = int(k)
+        if self._bounds is not None:
+            self._apply_bounds()
 
     def step(self, k: int, z: ArrayLike | None = None, context: object = None) -> None:
         """``predict(k)`` then ``update(k, z, context)``."""
@@ -209,6 +231,86 @@ class Filter:
         mean, cov = self.belief.moments()
         check_finite_estimate(self.name, self.k, mean, cov)
         return mean, cov
+
+    # --- bounds and recovery -----------------------------------------------------
+    @property
+    def bounds(self) -> tuple[NDArray, NDArray] | None:
+        """The box ``(lower, upper)`` (copies, ``(n,)`` each) or ``None`` (no box)."""
+        if self._bounds is None:
+            return None
+        return self._bounds[0].copy(), self._bounds[1].copy()
+
+    def set_bounds(self, lower: ArrayLike | None, upper: ArrayLike | None = None) -> None:
+        """Keep the state inside ``lower ≤ x ≤ upper`` (``(n,)`` each, ``±inf`` allowed;
+        ``lower=None`` with ``upper=None`` clears the box).
+
+        From now on every particle or component mean (the EKF/UKF: the mean) outside the
+        box is projected onto it, ``x ← min(max(x, lower), upper)``, after initialisation
+        (the prior draws), every predict, update and :meth:`rejuvenate`; when the filter
+        is already initialised, the projection is applied at once. NaN, a wrong shape or
+        ``lower > upper`` anywhere is a :class:`GmflocError`.
+        """
+        if lower is None and upper is None:
+            self._bounds = None
+            return
+        n = self.model.n
+        lo = np.full(n, -np.inf) if lower is None else np.asarray(lower, dtype=float)
+        hi = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=float)
+        for name, a in (("lower", lo), ("upper", hi)):
+            if a.shape != (n,):
+                raise ShapeError(f"{name}: expected shape ({n},), got {a.shape}")
+            if np.any(np.isnan(a)):
+                raise GmflocError(f"{name}: contains NaN (use ±inf for no bound)")
+        if np.any(lo > hi):
+            raise GmflocError(f"bounds: lower {lo.tolist()} exceeds upper {hi.tolist()}")
+        if np.any(lo == np.inf) or np.any(hi == -np.inf):
+            raise GmflocError("bounds: lower = +inf or upper = −inf leaves no state")
+        self._bounds = (lo.copy(), hi.copy())
+        if self._ready:
+            self._apply_bounds()
+
+    def rejuvenate(self, fraction: float, mean: ArrayLike, cov: ArrayLike) -> None:
+        """Replace the lowest-weight ``fraction`` ∈ (0, 1] of the particles or components
+        by draws from ``N(mean, cov)`` (projected into the bounds), with this filter's
+        generator; what each filter does exactly is in its ``_rejuvenate``. ``mean``
+        ``(n,)``, ``cov`` SPD ``(n, n)``."""
+        self._require_ready()
+        if isinstance(fraction, bool) or not isinstance(
+                fraction, int | float | np.integer | np.floating) or not 0.0 < fraction <= 1.0:
+            raise GmflocError(f"fraction: expected a number in (0, 1], got {fraction!r}")
+        n = self.model.n
+        mean = check_array("mean", mean, (n,))
+        cov = np.asarray(cov, dtype=float)
+        if cov.shape != (n, n):
+            raise ShapeError(f"cov: expected shape ({n}, {n}), got {cov.shape}")
+        if not np.all(np.isfinite(cov)) or not np.allclose(cov, cov.T, rtol=1e-9):
+            raise NotPositiveDefiniteError("cov: expected a finite symmetric matrix")
+        cov = 0.5 * (cov + cov.T)
+        try:
+            L = np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            raise NotPositiveDefiniteError(
+                "cov: expected a symmetric positive definite matrix") from None
+        self._rejuvenate(float(fraction), mean, cov, L)
+        if self._bounds is not None:
+            self._apply_bounds()
+
+    def _n_replaced(self, fraction: float) -> int:
+        """``⌈fraction · N⌉`` (at least 1, at most ``N``), the count :meth:`rejuvenate`
+        replaces."""
+        return int(min(self.N, max(1, np.ceil(fraction * self.N - 1e-9))))
+
+    def _clip(self, x: NDArray) -> NDArray:
+        """``x`` ``(N, n)`` projected into the bounds (unchanged rows stay bit-identical)."""
+        lo, hi = self._bounds  # type: ignore[misc]
+        return np.minimum(np.maximum(x, lo), hi)
+
+    def _apply_bounds(self) -> None:
+        """Project the filter's means / particles into ``self._bounds`` (subclasses)."""
+        self._x = self._clip(self._x)  # type: ignore[has-type]
+
+    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+        raise NotImplementedError
 
     @property
     def belief(self) -> Mixture:
@@ -269,8 +371,20 @@ class Filter:
     def _predict(self, k: int) -> None:
         raise NotImplementedError
 
-    def _update(self, k: int, z: NDArray, context: object) -> None:
+    def _update(self, k: int, z: NDArray, context: object) -> float:
+        """The measurement update; returns ``log p(z_k | z_{1:k−1})`` (the evidence)."""
         raise NotImplementedError
+
+
+def replace_lowest(log_w: NDArray, M: int) -> tuple[NDArray, NDArray]:
+    """The indices of the ``M`` lowest log-weights (ties: the first ones) and the new
+    normalised log-weights with those set to ``log(1/N)`` before renormalising."""
+    N = log_w.shape[0]
+    idx = np.argsort(log_w, kind="stable")[:M]
+    lw = log_w.copy()
+    lw[idx] = -np.log(N)
+    lw = lw - float(np.logaddexp.reduce(lw))
+    return idx, lw
 
 
 class SingleGaussian(Filter):
@@ -285,3 +399,7 @@ class SingleGaussian(Filter):
 
     def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
         self._x, self._P = mean[None].copy(), cov[None].copy()
+
+    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+        """Toward the prior: ``P ← P + fraction · cov`` (the mean is kept)."""
+        self._P = self._P + fraction * cov[None]

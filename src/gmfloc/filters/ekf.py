@@ -4,7 +4,9 @@ One Gaussian ``N(x, P)``. Predict: ``x ← f(x, 0)``,
 ``P ← F P Fᵀ + Γ Q Γᵀ`` (the paper's eq. 7 for one component). Update: the
 linearised step of eq. (9), (10), (12), (13) in Joseph form
 (:func:`gmfloc.numerics.kalman.ekf_update`). On a linear-Gaussian model this is the
-exact Kalman filter. An update that would make the state NaN or inf (a model
+exact Kalman filter. Evidence: ``log N(ν; 0, S)``, ``S = H P⁻ Hᵀ + R`` (exact on a
+linear-Gaussian model). Bounds clip the mean; ``rejuvenate`` widens ``P`` by
+``fraction · cov``. An update that would make the state NaN or inf (a model
 returning NaN) raises :class:`~gmfloc.errors.GmflocError`, the state unchanged.
 """
 
@@ -17,7 +19,7 @@ from numpy.typing import NDArray
 from gmfloc.filters.base import SingleGaussian, check_finite_estimate
 from gmfloc.filters.options import FilterOptions
 from gmfloc.filters.registry import register
-from gmfloc.numerics.gaussian import propagate_cov
+from gmfloc.numerics.gaussian import log_gaussian, propagate_cov
 from gmfloc.numerics.kalman import ekf_update
 
 __all__ = ["EKF", "EKFOptions"]
@@ -41,11 +43,12 @@ class EKF(SingleGaussian):
         self._P = propagate_cov(F, P, G, model.Q(k))  # eq. (7), one component
         self._x = model.f(x, k, None)
 
-    def _update(self, k: int, z: NDArray, context: object) -> None:
+    def _update(self, k: int, z: NDArray, context: object) -> float:
         model, x = self.model, self._x
         nu = model.residual(z, model.h(x, k, context))
-        x_new, P_new, _ = ekf_update(
+        x_new, P_new, S = ekf_update(
             x, self._P, nu, model.H(x, k, context), model.R(k, z, context)
         )
         check_finite_estimate(self.name, k, x_new, P_new)  # state unchanged when not
         self._x, self._P = x_new, P_new
+        return float(log_gaussian(nu, S)[0])  # log N(ν; 0, H P⁻ Hᵀ + R)

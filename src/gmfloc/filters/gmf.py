@@ -13,7 +13,13 @@ the steps below say which option switches what.
 3. **MI bounding** (eq. 8): ``P_bound = h² Ĉ``, ``Ĉ`` the weighted sample
    covariance of the propagated means; a component with ``P_i ≰ P_bound`` is
    replaced by ``P_bound`` (the paper), projected below it, or left alone
-   (``mi_bound``).
+   (``mi_bound``). ``mi_bound_order`` says what is bounded: ``"physical"`` (the
+   default) bounds the propagated ``F_i P_i F_iᵀ`` and *then* adds ``Γ_i Q Γ_iᵀ``,
+   so every component keeps the model's process noise (the bandwidth is sampling
+   diversity, the process noise physical motion: the bound must not discard the
+   latter); ``"paper"`` bounds the whole ``F_i P_i F_iᵀ + Γ_i Q Γ_iᵀ`` (the paper's
+   literal order, which on a random-walk model resets every component to
+   ``h² Ĉ`` and so reports a far smaller covariance than the model implies).
 4. **Measurement update** (eq. 9–13): per component, an EKF step in Joseph
    form; weight (eq. 11) ``log w_i += log p(z | x_i)`` with the model's full
    likelihood at the predicted mean (for a Gaussian model ``log N(ν_i; 0, R)``,
@@ -32,6 +38,13 @@ the steps below say which option switches what.
 
 Estimate: ``x̂ = Σ w_i x_i``, ``P̂ = Σ w_i (P_i + (x_i − x̂)(x_i − x̂)ᵀ)``.
 Number of mixtures: ``N``.
+
+Evidence: ``log p(z_k | z_{1:k−1}) ≈ log Σ_i w_i N(ν_i; 0, S_i)``, ``S_i = H_i P_i H_iᵀ +
+R`` with the weights before the update (for a model with several likelihood branches,
+``log Σ_i w_i Σ_b π_b N(ν_ib; 0, S_ib)``), whatever ``weight_cov`` says: the predictive
+density of the mixture, linearised per component. ``rejuvenate``: the lowest-weight
+components get means drawn from the given Gaussian, covariance ``h² cov`` and weight
+``1/N``; all weights are renormalised.
 """
 
 from __future__ import annotations
@@ -42,12 +55,13 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.filters.base import Filter, Mixture, uniform_log_w
+from gmfloc.filters.base import Filter, Mixture, replace_lowest, uniform_log_w
 from gmfloc.filters.options import FilterOptions, Range, Scheme, option
 from gmfloc.filters.registry import register
 from gmfloc.models.protocol import Model, measurement_terms
 from gmfloc.numerics.gaussian import (
     cholesky,
+    congruence,
     log_gaussian,
     logsumexp,
     propagate_cov,
@@ -88,6 +102,9 @@ class GMFOptions(FilterOptions):
         0.5, "τ of resample=\"ess\"", within=Range(0.0, 1.0, lo_open=True))
     bandwidth: float | None = option(
         None, "the bandwidth h; None: N^(−1/5)", within=Range(0.0, 10.0, lo_open=True))
+    mi_bound_order: Literal["physical", "paper"] = option(
+        "physical", "bound F P Fᵀ, then add Γ Q Γᵀ (each component keeps the process noise), "
+        "or bound F P Fᵀ + Γ Q Γᵀ (the paper)")
     branches: Literal["dominant", "split"] = option(
         "dominant", "split: one child component per likelihood branch (LOS/NLOS) at "
         "each update")
@@ -134,30 +151,44 @@ class GMF(Filter):
         F = model.F(x, k)
         G = model.Gamma(x, k)
         Q = model.Q(k)
-        P = propagate_cov(F, P, G, Q)  # eq. (7)
+        # "physical": the process noise enters once — through the means when they are
+        # propagated with sampled noise, else through every component's covariance —
+        # and the MI bound acts on F P Fᵀ only
+        physical = self.options.mi_bound_order == "physical" and self.options.mi_bound != "off"
+        if physical:
+            P = propagate_cov(F, P, G, np.zeros_like(np.asarray(Q, dtype=float)))  # F P Fᵀ
+        else:
+            P = propagate_cov(F, P, G, Q)  # eq. (7)
         w = self._noise(k, self.N) if self.options.mean_noise else None
         x = model.f(x, k, w)  # eq. (6)
         if self.options.mi_bound != "off":
             P_bound = scaled_sample_covariance(x, self.h, np.exp(self._log_w))  # eq. (8)
             P, violated = _MI[self.options.mi_bound](P, P_bound)
             self.last_mi_violations = int(violated.sum())
+        if physical and not self.options.mean_noise:
+            GQG = congruence(G, np.asarray(Q, dtype=float))
+            P = P + (GQG[None] if GQG.ndim == 2 else GQG)  # the physical noise, kept
         self._x, self._P = x, P
 
-    def _update(self, k: int, z: NDArray, context: object) -> None:
+    def _update(self, k: int, z: NDArray, context: object) -> float:
         if self.options.branches == "split":
-            self._update_split(k, z, context)
-            return
+            return self._update_split(k, z, context)
         model, x, P = self.model, self._x, self._P
         by_r = self.options.weight_cov == "R"
         # h, H and the likelihood terms from one evaluation where the model offers it
         terms = measurement_terms(model, x, k, context, z if by_r else None, branches=not by_r)
         R = model.R(k, z, context)
         nu = model.residual(z, terms.zhat)
-        x_new, P_new, _ = ekf_update(x, P, nu, terms.H, R)  # eq. (9), (10), (12), (13)
+        x_new, P_new, S = ekf_update(x, P, nu, terms.H, R)  # eq. (9), (10), (12), (13)
         if by_r:  # eq. (11): full likelihood at the predicted mean
             log_lik = terms.log_lik
+            if terms.branches is not None and len(terms.branches) > 1:
+                log_pred = _log_likelihood_of_branches(model, z, P, terms.branches, R)
+            else:
+                log_pred = log_gaussian(nu, S)
         else:
-            log_lik = _log_likelihood_of_branches(model, z, P, terms.branches, R)
+            log_lik = log_pred = _log_likelihood_of_branches(model, z, P, terms.branches, R)
+        evidence = logsumexp(self._log_w + log_pred)
         self._log_w, W, n_eff = normalize_with_ess(self._log_w + log_lik)
         self._x, self._P = x_new, P_new
         mode = self.options.resample
@@ -165,8 +196,9 @@ class GMF(Filter):
             mode == "ess" and n_eff < self.options.ess_threshold * self.N
         ):
             self._resample(W)
+        return float(evidence)
 
-    def _update_split(self, k: int, z: NDArray, context: object) -> None:
+    def _update_split(self, k: int, z: NDArray, context: object) -> float:
         """``branches="split"``: one EKF child per branch, ``w ∝ π_b N(ν_b; 0, S_b)``."""
         model, x, P = self.model, self._x, self._P
         R = model.R(k, z, context)
@@ -177,9 +209,19 @@ class GMF(Filter):
             xs.append(xb)
             Ps.append(Pb)
             lws.append(self._log_w + b.log_prior + log_gaussian(nu, Sb))
+        joint = np.concatenate(lws)
+        evidence = logsumexp(joint)
         self._x, self._P = np.concatenate(xs), np.concatenate(Ps)
-        self._log_w = normalize_log_weights(np.concatenate(lws))
+        self._log_w = normalize_log_weights(joint)
         self._resample()  # back to N components
+        return float(evidence)
+
+    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+        idx, self._log_w = replace_lowest(self._log_w, self._n_replaced(fraction))
+        x, P = self._x.copy(), self._P.copy()
+        x[idx] = sample_gaussian(self.rng, mean, L, size=idx.size)
+        P[idx] = self.h**2 * cov
+        self._x, self._P = x, P
 
     def _resample(self, W: NDArray | None = None) -> None:
         """Eq. (14): draw from the mixture, reset covariances to ``h² Ĉ`` (eq. 8).

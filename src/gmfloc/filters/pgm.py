@@ -18,11 +18,13 @@ below name the ones they use.
    covariance (eq. 3);
 4. update each component:
 
-   * **PGM-DS** (``"pgm-ds"``): ``ζ_j = h(x_j) + v_j``, ``v_j ~ N(0, R)``;
-     ``ẑ_c`` their cluster mean, ``P_xz, P_zz`` the cluster sample cross/auto
-     covariances, ``P_zz += R`` (the reference form — ``R`` enters twice;
-     ``innovation="consistent"`` uses noise-free ``ζ_j = h(x_j)`` instead, which
-     is exact on linear models);
+   * **PGM-DS** (``"pgm-ds"``): ``ζ_j = h(x_j)`` (``innovation="consistent"``, the
+     default); ``ẑ_c`` their cluster mean, ``P_xz, P_zz`` the cluster sample
+     cross/auto covariances, ``P_zz += R`` — exact on linear-Gaussian models.
+     ``innovation="reference"`` draws ``ζ_j = h(x_j) + v_j``, ``v_j ~ N(0, R)`` (the
+     reference code's form, which reproduces the paper's numbers): ``R`` then enters
+     ``P_zz`` twice, so the posterior covariance is too large (by 50 % on a
+     linear-Gaussian model with ``H P Hᵀ = R``);
    * **PGM-DU** (``"pgm-du"``): ``ẑ_c, P_xz, P_zz`` from the unscented
      transform of ``(μ_c, Σ_c)`` (``alpha, beta, kappa``);
 
@@ -37,6 +39,12 @@ prediction with no update, the particles' mean and covariance. ``belief`` is
 the mixture built at the last update (a single Gaussian, the prior, before the
 first); ``particles`` the current particle cloud. ``n_components`` is the
 number of clusters of the last update.
+
+Evidence: ``log p(z_k | z_{1:k−1}) ≈ log Σ_c π_c N(ν_c; 0, P_zz,c)`` (the clusters'
+weights before the update). Bounds project the particles and the component means.
+``rejuvenate``: a random ``fraction`` of the (equally weighted) particles, chosen with
+the filter's generator, is redrawn from the given Gaussian, and the belief becomes
+``(1 − f) · mixture + f · N(mean, cov)``.
 
 ``refine="kmeans"`` also fits K-means with ``K = 1 … C−1`` clusters (at most 8)
 and keeps the mixture with the highest likelihood of the particles, as the
@@ -62,6 +70,7 @@ from gmfloc.numerics.gaussian import (
     cholesky,
     floor_eigenvalues,
     log_gaussian,
+    logsumexp,
     mixture_log_pdf,
     sample_gaussian,
     symmetrize,
@@ -110,7 +119,8 @@ class PGMDSOptions(PGMOptions):
     """PGM-DS's options: the shared ones and the innovation form."""
 
     innovation: Literal["reference", "consistent"] = option(
-        "reference", "predicted measurements h(x_j) + v_j (R counted twice) or h(x_j)")
+        "consistent", "predicted measurements h(x_j) (exact on linear models) or "
+        "h(x_j) + v_j (the reference code: R counted twice)")
 
 
 @dataclass(frozen=True)
@@ -249,7 +259,7 @@ class _PGM(Filter):
         self._x = self.model.f(self._x, k, self._noise(k, self.N))
         self._fresh = False
 
-    def _update(self, k: int, z: NDArray, context: object) -> None:
+    def _update(self, k: int, z: NDArray, context: object) -> float:
         x = self._x
         labels, C = self._clusters(x)
         counts, mu, Sigma = cluster_moments(x, labels, C)
@@ -258,13 +268,36 @@ class _PGM(Filter):
         zhat, Pxz, Pzz, Sigma = self._measurement_moments(k, z, context, x, labels, C, mu, Sigma, R)
         nu = self.model.residual(z, zhat)
         mu, Sigma = gain_update(mu, Sigma, nu, Pxz, Pzz)
+        log_pred = log_gaussian(nu, Pzz)
+        evidence = logsumexp(log_pi + log_pred)
         S_w = R if self.options.weight_cov == "R" else Pzz
-        log_pi = normalize_log_weights(log_pi + log_gaussian(nu, S_w))
+        log_pi = normalize_log_weights(log_pi + (log_pred if S_w is Pzz else log_gaussian(nu, S_w)))
         Sigma = floor_eigenvalues(Sigma, rel=1e-9, abs_floor=1e-12)
         comp = resample(self.options.scheme, log_pi, self.rng, self.N)
         self._x = sample_gaussian(self.rng, mu[comp], cholesky(Sigma)[comp])
         self._mix = Mixture(log_pi, mu, Sigma)
         self._fresh = True
+        return float(evidence)
+
+    def _apply_bounds(self) -> None:
+        self._x = self._clip(self._x)
+        m = self._mix
+        self._mix = Mixture(m.log_w, self._clip(m.means), m.covs)
+
+    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+        M = self._n_replaced(fraction)
+        idx = self.rng.choice(self.N, size=M, replace=False)
+        x = self._x.copy()
+        x[idx] = sample_gaussian(self.rng, mean, L, size=M)
+        self._x = x
+        f = M / self.N
+        m = self._mix
+        log_w = np.concatenate([m.log_w + np.log1p(-f) if f < 1.0 else
+                                np.full(m.log_w.shape, -np.inf), [np.log(f)]])
+        keep = np.isfinite(log_w)
+        self._mix = Mixture(normalize_log_weights(log_w[keep]),
+                            np.concatenate([m.means, mean[None]])[keep],
+                            np.concatenate([m.covs, cov[None]])[keep])
 
     def _clusters(self, x: NDArray) -> tuple[NDArray, int]:
         o = self.options

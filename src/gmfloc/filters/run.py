@@ -34,7 +34,8 @@ class StepResult:
     ``mean`` ``(n,)`` and ``cov`` ``(n, n)`` the estimate (``None`` when not
     estimated), ``n_components`` the filter's mixture size after the step,
     ``seconds`` the wall time of the predict / update / estimate calls, ``measured``
-    whether ``z`` held a value (an update was made).
+    whether ``z`` held a value (an update was made), ``log_evidence`` the filter's
+    ``log p(z_k | z_{1:k−1})`` of the update (NaN when there was no reading).
     """
 
     k: int
@@ -43,6 +44,7 @@ class StepResult:
     n_components: int
     seconds: float
     measured: bool
+    log_evidence: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -52,7 +54,9 @@ class FilterRun:
     ``k`` ``(K,)`` the step numbers; ``mean`` ``(K, n)`` and ``cov`` ``(K, n, n)``
     the estimates (``None`` when run with ``estimate=False``); ``n_components``
     ``(K,)``; ``seconds`` ``(K,)`` per-step wall time (:attr:`StepResult.seconds`);
-    ``measured`` ``(K,)`` bool; ``beliefs`` ``{k: Mixture}`` copies of the belief
+    ``measured`` ``(K,)`` bool; ``log_evidence`` ``(K,)`` (NaN at steps without a
+    reading; their sum over the measured steps is the log marginal likelihood of the
+    readings, ``log p(z_{1:K})``); ``beliefs`` ``{k: Mixture}`` copies of the belief
     after the steps in ``capture``.
     """
 
@@ -63,6 +67,7 @@ class FilterRun:
     seconds: NDArray
     measured: NDArray
     beliefs: dict[int, Mixture] = field(default_factory=dict)
+    log_evidence: NDArray = field(default_factory=lambda: np.zeros(0))
 
     def __len__(self) -> int:
         return int(self.k.shape[0])
@@ -91,7 +96,9 @@ def filter_step(
         filt.update(k, z, context)
     mean, cov = filt.estimate() if estimate else (None, None)
     seconds = clock() - t0
-    return StepResult(int(k), mean, cov, int(filt.n_components), float(seconds), _has_value(z))
+    measured = _has_value(z)
+    ev = float(filt.log_evidence) if measured else float("nan")
+    return StepResult(int(k), mean, cov, int(filt.n_components), float(seconds), measured, ev)
 
 
 def run_filter(
@@ -138,4 +145,5 @@ def run_filter(
         seconds=np.array([r.seconds for r in results], dtype=float),
         measured=np.array([r.measured for r in results], dtype=bool),
         beliefs=beliefs,
+        log_evidence=np.array([r.log_evidence for r in results], dtype=float),
     )

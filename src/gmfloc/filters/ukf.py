@@ -6,8 +6,9 @@ One Gaussian ``N(x, P)``. Predict: sigma points of the *augmented* state
 speed noise) is treated exactly as the model states it. Update: sigma points
 of ``N(x, P)`` through ``h``, ``P_zz = Σ Wc δz δzᵀ + R``,
 ``K = P_xz P_zz⁻¹`` (:mod:`gmfloc.numerics.kalman`). On a linear-Gaussian model this is
-the exact Kalman filter. An update that would make the state NaN or inf (a model
-returning NaN) raises :class:`~gmfloc.errors.GmflocError`, the state unchanged.
+the exact Kalman filter. Evidence: ``log N(ν; 0, P_zz)``. Bounds clip the mean;
+``rejuvenate`` widens ``P`` by ``fraction · cov``. An update that would make the state
+NaN or inf (a model returning NaN) raises :class:`~gmfloc.errors.GmflocError`, the state unchanged.
 
 Options (:class:`UKFOptions`): the scaled-UT parameters; the defaults
 ``α = 1, β = 2, κ = 0`` give positive, well-conditioned weights (``W0m = 0``).
@@ -23,6 +24,7 @@ from numpy.typing import NDArray
 from gmfloc.filters.base import SingleGaussian, check_finite_estimate
 from gmfloc.filters.options import FilterOptions, option
 from gmfloc.filters.registry import register
+from gmfloc.numerics.gaussian import log_gaussian
 from gmfloc.numerics.kalman import (
     check_ut_params,
     gain_update,
@@ -74,7 +76,7 @@ class UKF(SingleGaussian):
         P = (d.T * Wc) @ d
         self._P = (0.5 * (P + P.T))[None]
 
-    def _update(self, k: int, z: NDArray, context: object) -> None:
+    def _update(self, k: int, z: NDArray, context: object) -> float:
         model = self.model
         X, Wm, Wc = sigma_points(self._x, self._P, *self._ut)
         Z = model.h(X[0], k, context)[None]
@@ -85,3 +87,4 @@ class UKF(SingleGaussian):
         x_new, P_new = gain_update(self._x, self._P, nu, Pxz, Pzz)
         check_finite_estimate(self.name, k, x_new, P_new)  # state unchanged when not
         self._x, self._P = x_new, P_new
+        return float(log_gaussian(nu, Pzz)[0])  # log N(ν; 0, P_zz)
