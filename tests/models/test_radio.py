@@ -410,7 +410,7 @@ def test_missing_reading_is_predict_only_covariance_grows_by_Q():
     assert np.array_equal(b1.means, b0.means) and np.allclose(b1.covs, b0.covs + Q)
     assert np.allclose(gmf.estimate()[1], c0 + Q)
     # GMF as in the paper: P_i + Q (no MI violation under a broad prior), means diffuse by Q
-    gmf = gmfloc.make_filter("gmf", MODEL, 4000, rng=2)
+    gmf = gmfloc.make_filter("gmf", MODEL, 4000, rng=2, mi_bound_order="paper")
     gmf.initialize([20.0, 20.0], 25.0 * np.eye(2))
     b0 = gmf.belief
     gmf.predict(1)
@@ -509,6 +509,8 @@ def test_gmf_weight_cov_S_on_linear_model_is_textbook_gaussian_sum(linear2d):
 
 
 def _radio_gmf_one_step(**opts):
+    # the paper's order: the components carry h² I + Q, so S differs from R
+    opts.setdefault("mi_bound_order", "paper")
     gmf = gmfloc.make_filter("gmf", MODEL, 400, rng=9, resample=None, **opts)
     gmf.initialize([8.0, 4.0], 100.0 * np.eye(2))
     gmf.predict(1)

@@ -214,7 +214,8 @@ class Filter:
         if z.shape[0] == 0:
             self.log_evidence = float("nan")
             return
-        self.log_evidence = float(self._update(int(k), z, context))
+        evidence = self._update(int(k), z, context)
+        self.log_evidence = float("nan") if evidence is None else float(evidence)
         self.k = int(k)
         if self._bounds is not None:
             self._apply_bounds()

@@ -47,7 +47,8 @@ __all__ = [
 
 #: the options of gmfloc's GMF that :func:`loop_gmf_step` implements (the paper's GMF)
 PAPER_GMF_OPTIONS = {"resample": "always", "mean_noise": True, "weight_cov": "R",
-                     "mi_bound": "replace", "scheme": "systematic"}
+                     "mi_bound": "replace", "scheme": "systematic",
+                     "mi_bound_order": "paper"}
 #: the options of gmfloc's PF that :func:`loop_sir_step` implements (resample every step)
 SIR_OPTIONS = {"ess_threshold": 1.0, "scheme": "systematic"}
 

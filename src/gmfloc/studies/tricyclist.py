@@ -97,10 +97,12 @@ __all__ = [
 #: the filters of the paper's comparison (the CLI default)
 DEFAULT_FILTERS = ("gmf", "pf", "pgm-ds", "pgm-du")
 
-#: benchmark defaults per filter (override with ``options`` / ``--option``)
+#: benchmark defaults per filter (override with ``options`` / ``--option``); PGM-DS runs
+#: the reference code's update (``innovation="reference"``, ``R`` counted twice), the
+#: filter the paper compares with
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "pf": {"ess_threshold": 5.0 / 7.0},
-    "pgm-ds": {"eps": 5.0, "min_pts": 8},
+    "pgm-ds": {"eps": 5.0, "min_pts": 8, "innovation": "reference"},
     "pgm-du": {"eps": 5.0, "min_pts": 8, "alpha": 0.01, "beta": 2.0, "kappa": 0.0},
 }
 
