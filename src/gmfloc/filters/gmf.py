@@ -14,8 +14,10 @@ the steps below say which option switches what.
    covariance of the propagated means; a component with ``P_i ≰ P_bound`` is
    replaced by ``P_bound`` (the paper), projected below it, or left alone
    (``mi_bound``). ``mi_bound_order`` says what is bounded: ``"physical"`` (the
-   default) bounds the propagated ``F_i P_i F_iᵀ`` and *then* adds ``Γ_i Q Γ_iᵀ``,
-   so every component keeps the model's process noise (the bandwidth is sampling
+   default) bounds the propagated ``F_i P_i F_iᵀ`` and *then* adds ``Γ_i Q Γ_iᵀ``
+   (with ``mean_noise`` on, the sampled noise in the means already carries ``Q``, and
+   nothing is added: the noise enters once), so the belief keeps the model's process
+   noise (the bandwidth is sampling
    diversity, the process noise physical motion: the bound must not discard the
    latter); ``"paper"`` bounds the whole ``F_i P_i F_iᵀ + Γ_i Q Γ_iᵀ`` (the paper's
    literal order, which on a random-walk model resets every component to
