@@ -101,8 +101,9 @@ def test_every_filter_estimates_the_offset(name):
 
 def test_without_the_offset_state_the_same_data_mislead_the_filter():
     """The control of the test above: the PF on the base model, which assumes the
-    radio's nominal power, ends far from the source."""
-    base = RadioSNR(R_min=9.0, R_max=9.0)
+    radio's nominal power, ends far from the source (without the outlier component,
+    which would discount the worst of the shifted readings)."""
+    base = RadioSNR(R_min=9.0, R_max=9.0, outlier_prob=0.0)
     source = np.array([12.0, 6.0])
     ang = np.linspace(0, 6 * np.pi, 300)
     robot = np.column_stack([10 + 14 * np.cos(ang), 5 + 10 * np.sin(0.5 * ang)])

@@ -17,9 +17,10 @@ from gmfloc.models.radio import DEFAULTS
 from oracles import MU0, P0
 
 # The fitted defaults (p1, p2, d_th, z_lo, z_hi) may be re-fitted; the by-hand checks pin
-# round values. π, d_min, R_min, R_max and q_var are the model's defaults.
+# round values. π, d_min, R_min, R_max and q_var are the model's defaults; the by-hand
+# checks are of the bimodal likelihood itself, without the outlier component.
 PINNED = {"p1_los": -20.0, "p2_los": 60.0, "p1_nlos": -30.0, "p2_nlos": 55.0, "d_th": 12.0,
-          "z_lo": 5.0, "z_hi": 45.0}
+          "z_lo": 5.0, "z_hi": 45.0, "outlier_prob": 0.0}
 MODEL = RadioSNR(**PINNED)
 DEFAULT = RadioSNR()
 ROBOT = np.array([3.0, -2.0])
@@ -203,7 +204,7 @@ def test_R_blends_linearly_between_R_max_and_R_min():
     assert R(15.0) == pytest.approx(35.0 - 27.0 * 0.25)
     zs = np.linspace(5.0, 45.0, 9)
     assert np.allclose(np.diff([R(z) for z in zs], 2), 0.0)  # linear
-    m = RadioSNR(R_min=2.0, R_max=10.0, z_lo=0.0, z_hi=10.0)
+    m = RadioSNR(R_min=2.0, R_max=10.0, z_lo=0.0, z_hi=10.0, outlier_prob=0.0)
     assert m.R(1, np.array([7.5]), ROBOT)[0, 0] == pytest.approx(4.0)
 
 
@@ -233,7 +234,7 @@ def test_check_model_passes(dim):
 
 @pytest.mark.parametrize(
     "context",
-    [None, [1.0], [1.0, 2.0, 3.0], [[1.0, 2.0]], [np.nan, 1.0], [1.0, np.inf], "ab", {"x": 1}],
+    [None, [1.0], [1.0, 2.0, 3.0, 4.0], [[1.0, 2.0]], [np.nan, 1.0], [1.0, np.inf], "ab", {"x": 1}],
 )
 def test_bad_context_is_a_shape_error_naming_context(context):
     x = np.ones((4, 2))

@@ -81,3 +81,34 @@ def test_radio_defaults_are_the_fit_to_the_simulator():
     for key, tol in (("p1_los", 1.5), ("p2_los", 1.5), ("p1_nlos", 1.5), ("p2_nlos", 1.5),
                      ("d_th", 3.0)):
         assert abs(p[key] - DEFAULTS[key]) <= tol, (key, p[key], DEFAULTS[key])
+
+
+def test_calibration_of_a_log_with_heights_uses_3d_distances():
+    """A drone 8 m above a source on a 2 m mast: readings drawn from the model with
+    3-D distances. The fit on 3-D distances finds the LOS line; the plan distances do
+    not (near the source they are up to 6 m short)."""
+    from gmfloc.models.radio import RadioSNR
+    from gmfloc.radio.calibrate import calibrate_log, source_distances
+    from gmfloc.radio.logs import RadioLog
+
+    truth = RadioSNR(pi_los_near=0.999, pi_los_far=0.001, d_th=1e3, R_min=4.0, R_max=4.0,
+                     source_height=2.0, outlier_prob=0.0)
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-40, 40, (3000, 2))
+    pos = np.column_stack([xy, np.full(3000, 8.0)])
+    snr = truth.simulate_readings([0.0, 0.0], pos, rng)
+    meta = {"sources": {"s": [0.0, 0.0]}, "assignment": {"r1": "s"}}
+    log = RadioLog(np.arange(3000.0), ["r1"] * 3000, xy, snr, meta, z=pos[:, 2])
+    d, _, _ = source_distances(log, source_height=2.0)
+    np.testing.assert_allclose(d, np.hypot(np.hypot(xy[:, 0], xy[:, 1]), 6.0))
+    p1, p2, _ = fit_log_distance(d, snr)
+    assert p1 == pytest.approx(truth.p1_los, abs=0.5)
+    assert p2 == pytest.approx(truth.p2_los, abs=0.8)
+    flat_p1, _, _ = fit_log_distance(np.hypot(xy[:, 0], xy[:, 1]), snr)
+    assert abs(flat_p1 - truth.p1_los) > 3.0
+    cal = calibrate_log(log, source_height=2.0)
+    assert cal["model"]["source_height"] == 2.0
+    flat = RadioLog(log.t, log.robot, log.xy, log.snr, meta)
+    assert "source_height" not in calibrate_log(flat)["model"]
+    with pytest.raises(GmflocError, match="source_height"):
+        source_distances(log, source_height=float("nan"))

@@ -487,3 +487,56 @@ def test_read_estimates_refuses_other_files(tmp_path):
                    "iteration_time_s,error_m\n0,r1,1,2\n", "e.csv")
     with pytest.raises(LogFormatError, match="line 2"):
         read_estimates(p)
+
+
+# --- the receiver's height (the optional z column) --------------------------------------
+def test_z_column_round_trip_and_track_positions(tmp_path):
+    log = sample_log()
+    z = [10.0, 0.25, 12.5, 0.0, -3.0, 1e-3, 1 / 3]
+    with_z = RadioLog(log.t, log.robot, log.xy, log.snr, log.meta, z=z)
+    path, _ = write_log(tmp_path / "run.csv", with_z)
+    assert path.read_text().splitlines()[0] == "t,robot,x,y,z,snr"
+    assert path.read_text().splitlines()[1] == "0,r2,2.1,3.05,10.0,41"
+    back = read_log(path)
+    assert np.array_equal(back.z, z) and np.array_equal(back.xy, log.xy)
+    assert np.array_equal(back.snr, log.snr, equal_nan=True)
+    tr = back.track("r1")
+    np.testing.assert_array_equal(tr.z, [0.25, 0.0, 1e-3, 1 / 3])
+    assert tr.positions.shape == (4, 3)
+    np.testing.assert_array_equal(tr.positions[:, 2], tr.z)
+    # without the column: no z, positions are the plane's
+    plain = read_log(write_log(tmp_path / "plain.csv", log)[0])
+    assert plain.z is None and plain.track("r1").z is None
+    tr1 = plain.track("r1")
+    assert tr1.positions is tr1.xy
+    assert (tmp_path / "plain.csv").read_text().splitlines()[0] == ",".join(COLUMNS)
+
+
+@pytest.mark.parametrize(("text", "problem"), [
+    ("t,robot,x,y,z,snr\n0,r1,1,2,abc,40\n", "z is not a number"),
+    ("t,robot,x,y,z,snr\n0,r1,1,2,nan,40\n", "z must be finite"),
+    ("t,robot,x,y,z,snr\n0,r1,1,2,2e7,40\n", "z must be within"),
+    ("t,robot,x,y,z,snr\n0,r1,1,2,40\n", "expected 6 columns"),
+    ("t,robot,x,y,snr\n0,r1,1,2,3,40\n", "expected 5 columns"),
+    ("t,robot,x,y,snr,z\n0,r1,1,2,40,3\n", "expected the header"),
+])
+def test_bad_z_rows_name_the_problem(tmp_path, text, problem):
+    with pytest.raises(LogFormatError, match=problem):
+        read_log(write_text(tmp_path, text))
+
+
+def test_z_log_read_in_chunks_and_the_careful_path_agree(tmp_path):
+    rows = "".join(f"{k},r1,{k * 0.5},1.0,{k % 7}.5,{30 - k % 11}\n" for k in range(40000))
+    fast = read_log(write_text(tmp_path, "t,robot,x,y,z,snr\n" + rows, "a.csv"))
+    assert fast.z.shape == (40000,) and fast.z[8] == 1.5
+    careful = read_log(write_text(tmp_path, "t,robot,x,y,z,snr\n" + rows.replace(
+        "0,r1,0.0,1.0,0.5,30\n", "0,r1, 0.0,1.0,0.5,30\n"), "b.csv"))
+    np.testing.assert_array_equal(fast.z, careful.z)
+
+
+def test_radio_log_checks_z():
+    log = sample_log()
+    with pytest.raises(GmflocError, match="z"):
+        RadioLog(log.t, log.robot, log.xy, log.snr, z=[1.0, 2.0])
+    with pytest.raises(GmflocError, match="z"):
+        RadioLog(log.t, log.robot, log.xy, log.snr, z=[np.nan] * 7)

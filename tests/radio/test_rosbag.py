@@ -29,6 +29,11 @@ def _velocity(t):
     return 1.0 + 2.0 * t, -3.0 + 0.5 * t
 
 
+def _height(t):
+    """The pose's z (m): a climb of 1.5 m/s from 10 m."""
+    return 10.0 + 1.5 * t
+
+
 def _ns(t: float) -> int:
     """Absolute time (ns) of ``t`` s after T0, exactly."""
     return T0 * 1_000_000_000 + round(t * 1e9)
@@ -51,7 +56,7 @@ def _pose_msg(ts, kind: str, t: float, stamp: bool = True):
     g = ts.types
     x, y = _velocity(t)
     pose = g["geometry_msgs/msg/Pose"](
-        position=g["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+        position=g["geometry_msgs/msg/Point"](x=x, y=y, z=_height(t)),
         orientation=g["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
     )
     header = _header(ts, _ns(t) if stamp else 0)
@@ -148,6 +153,21 @@ def test_interpolated_positions_exact_for_a_linear_trajectory(tmp_path, ros, pos
     assert set(log.robot) == {"r7"}
     assert log.meta["t0_ns"] == T0 * 1_000_000_000
     assert log.meta["pose_topic"] == "/odom" and log.meta["signal_field"] == "data"
+
+
+@pytest.mark.parametrize("ros", [1, 2])
+def test_keep_z_interpolates_the_height_and_writes_the_z_column(tmp_path, ros):
+    bag = write_bag(_bag_path(tmp_path, ros), ros=ros)
+    flat = read_bag(bag, pose_topic="/odom", signal_topic="/rssi")
+    assert flat.z is None
+    log = read_bag(bag, pose_topic="/odom", signal_topic="/rssi", keep_z=True)
+    np.testing.assert_allclose(log.z, _height(log.t), atol=1e-6)
+    np.testing.assert_array_equal(log.xy, flat.xy)
+    path, _ = write_log(tmp_path / "drone.csv", log)
+    assert path.read_text().startswith("t,robot,x,y,z,snr\n")
+    np.testing.assert_array_equal(read_log(path).z, log.z)
+    with pytest.raises(GmflocError, match="keep_z"):
+        read_bag(bag, pose_topic="/odom", signal_topic="/rssi", keep_z="yes")
 
 
 @pytest.mark.parametrize("ros", [1, 2])

@@ -492,3 +492,26 @@ def test_scenario_with_occupancy_map(tmp_path):
     assert sc.to_dict()["floorplan"]["map"] == str((tmp_path / "map.yaml").resolve())
     # the interior wall (image column 30 → x ∈ [15, 15.5]) costs 8 dB through both faces
     assert sc.floorplan.wall_losses([10.0, 5.0], [20.0, 5.0])[0] == 8.0
+
+
+def test_a_receiver_height_gives_3d_distances_and_the_z_column(tmp_path):
+    free = plan(np.zeros((0, 2, 2)), np.zeros(0))
+    pos = np.column_stack([np.linspace(0.0, 9.0, 50), np.zeros(50)])
+    _, clean, _ = snr_db(free, [0.0, 0.0], pos, pos[:, 0], np.random.default_rng(0),
+                         NO_RANDOM, height_m=4.0)
+    np.testing.assert_allclose(clean, 60.0 - 22.0 * np.log10(np.hypot(pos[:, 0], 4.0)))
+    spec = load_scenario("los").to_dict()
+    assert "receiver_height_m" not in spec  # the built-in logs are as before
+    spec["receiver_height_m"] = 20.0
+    sc = Scenario.from_dict(spec, where="drone")
+    res = simulate(sc, np.random.default_rng(4))
+    assert res.log.z is not None and np.all(res.log.z == 20.0)
+    assert res.log.meta["scenario"]["receiver_height_m"] == 20.0
+    assert Scenario.from_dict(res.log.meta["scenario"]).receiver_height_m == 20.0
+    # 20 m up, no reading is stronger than at 20 m from the source (plus the fading)
+    assert np.nanmax(res.log.snr) < 60.0 - 22.0 * np.log10(20.0) + 15.0
+    ground = simulate(load_scenario("los"), np.random.default_rng(4))
+    assert ground.log.z is None and np.nanmax(ground.log.snr) > np.nanmax(res.log.snr) + 10
+    for bad in (-1.0, "high", 1e5):
+        with pytest.raises(GmflocError, match="receiver_height_m"):
+            Scenario.from_dict({**spec, "receiver_height_m": bad}, where="drone")

@@ -36,12 +36,21 @@ from gmfloc.errors import GmflocError
 from gmfloc.models.protocol import Branch, Model
 from gmfloc.numerics.gaussian import log_gaussian
 
-__all__ = ["DEFAULT_OFFSET_Q", "DEFAULT_OFFSET_STD", "OFFSET_STD_RANGE", "WithOffset"]
+__all__ = ["DEFAULT_OFFSET_Q", "DEFAULT_OFFSET_STD", "OFFSET_SLACK_DB", "OFFSET_STD_RANGE",
+           "WithOffset"]
 
 #: default random-walk variance of the offset per step (dB²): slowly varying
 DEFAULT_OFFSET_Q = 0.01
-#: default prior standard deviation of the offset (dB)
-DEFAULT_OFFSET_STD = 10.0
+#: default prior standard deviation of the offset (dB): wide enough for real transmitters.
+#: Measured (``python scripts/fit_outlier_prob.py``): each source's intercept about a
+#: leave-one-out calibration of the other sources spreads by 2.8 dB (kolakowski-ble-flat,
+#: 6 sources, largest |offset| 4.0 dB), 3.9 dB (danis-ble-tracks, 12, 8.8 dB) and
+#: 11.1 dB (powder-frs-walking, 29, 41.2 dB); the default is the larger of the widest
+#: spread and a third of the largest offset (so it lies within 3σ), rounded up: 14 dB
+DEFAULT_OFFSET_STD = 14.0
+#: how far (dB) an offset may shift the line in the outlier bound of the base model's
+#: ``R`` (:meth:`gmfloc.models.radio.RadioSNR.robust_R`): three default prior deviations
+OFFSET_SLACK_DB = 3.0 * DEFAULT_OFFSET_STD
 #: the allowed prior standard deviations of the offset (dB)
 OFFSET_STD_RANGE = (1e-3, 1e3)
 #: the largest offset random-walk variance (dB²) and prior mean (dB)
@@ -74,9 +83,15 @@ def _append_ones(H: NDArray) -> NDArray:
 
 class WithOffset(Model):
     """``base`` with its measurement offset ``b`` (dB) appended to the state (module
-    docstring). ``q_offset`` (dB² per step) is the offset's random-walk variance."""
+    docstring). ``q_offset`` (dB² per step) is the offset's random-walk variance.
 
-    def __init__(self, base: Model, q_offset: float = DEFAULT_OFFSET_Q) -> None:
+    ``offset_slack_db`` is how far (dB) ``b`` may shift the lines in the base's outlier
+    bound (:meth:`robust_R`): by default :data:`OFFSET_SLACK_DB`, widened by
+    :meth:`prior` to ``|offset| + 3 · offset_std`` of the prior it builds when that is
+    larger (a generic model whose offset prior is centred far from 0)."""
+
+    def __init__(self, base: Model, q_offset: float = DEFAULT_OFFSET_Q,
+                 offset_slack_db: float | None = None) -> None:
         if not isinstance(base, Model):
             raise GmflocError(f"base: expected a gmfloc Model, got {base!r}")
         if isinstance(base, WithOffset):
@@ -86,8 +101,15 @@ class WithOffset(Model):
         if not (_real(q_offset) and 0 < q_offset <= _MAX_OFFSET_Q):
             raise GmflocError(f"q_offset: expected a positive number (dB²) <= "
                               f"{_MAX_OFFSET_Q:g}, got {q_offset!r}")
+        if offset_slack_db is not None and not (
+                _real(offset_slack_db) and 0 <= offset_slack_db <= 10 * _MAX_OFFSET_DB):
+            raise GmflocError(f"offset_slack_db: expected a number in [0, "
+                              f"{10 * _MAX_OFFSET_DB:g}] dB, got {offset_slack_db!r}")
         self.base = base
         self.q_offset = float(q_offset)
+        self._fixed_slack = offset_slack_db is not None
+        self.offset_slack_db = OFFSET_SLACK_DB if offset_slack_db is None else float(
+            offset_slack_db)
         self.n = base.n + 1
         self.q = base.q + 1
         self.m = 1
@@ -100,7 +122,8 @@ class WithOffset(Model):
         offset_std: float = DEFAULT_OFFSET_STD,
     ) -> tuple[NDArray, NDArray]:
         """The base prior ``(mean (n,), cov (n, n))`` extended with ``b ~ N(offset,
-        offset_std²)``: ``(n + 1,)``, ``(n + 1, n + 1)``."""
+        offset_std²)``: ``(n + 1,)``, ``(n + 1, n + 1)``. Widens :attr:`offset_slack_db`
+        to ``|offset| + 3 · offset_std`` when that is larger (unless it was given)."""
         lo, hi = OFFSET_STD_RANGE
         if not (_real(offset) and _real(offset_std) and abs(offset) <= _MAX_OFFSET_DB
                 and lo <= offset_std <= hi):
@@ -115,6 +138,8 @@ class WithOffset(Model):
             raise GmflocError(
                 f"prior: expected mean ({n0},) and cov ({n0}, {n0}), got {mean.shape}, {cov.shape}"
             )
+        if not self._fixed_slack:
+            self.offset_slack_db = max(self.offset_slack_db, abs(offset) + 3.0 * offset_std)
         return np.append(mean, offset), _block(cov, None, offset_std**2)
 
     # --- dynamics --------------------------------------------------------------
@@ -143,8 +168,40 @@ class WithOffset(Model):
     def H(self, x: NDArray, k: int, context: object = None) -> NDArray:
         return _append_ones(self.base.H(x[:, : self.base.n], k, context))
 
+    @property
+    def offset_index(self) -> int:
+        """The offset's index in the state (the last entry)."""
+        return self.n - 1
+
     def R(self, k: int, z: NDArray, context: object = None) -> NDArray:
-        return self.base.R(k, z, context)
+        """The base's ``R``; a base with an outlier bound (``robust_R``) gets its lines
+        widened by :attr:`offset_slack_db`, since ``b`` shifts them."""
+        return self.robust_R(k, z, context, 0.0)
+
+    def robust_R(self, k: int, z: NDArray, context: object = None,
+                 slack_db: float = 0.0) -> NDArray:
+        robust = getattr(self.base, "robust_R", None)
+        if robust is None:
+            return self.base.R(k, z, context)
+        return robust(k, z, context, slack_db + self.offset_slack_db)
+
+    def log_likelihood(
+        self, z: NDArray, x: NDArray, k: int, context: object = None
+    ) -> NDArray:
+        """``log Σ_β π_β N(z; ẑ_β + b, R)`` (N,) by log-sum-exp over the branches — or,
+        for a base with the ``shifted_log_likelihood`` hook (the radio model and
+        :class:`~gmfloc.models.slope.WithSlope`), the base's own likelihood with ``b``
+        added to every branch (its outlier component included)."""
+        n0 = self.base.n
+        shifted = getattr(self.base, "shifted_log_likelihood", None)
+        if shifted is not None:
+            return shifted(z, x[:, :n0], k, context, x[:, n0])
+        R = self.R(k, z, context)
+        terms = [
+            br.log_prior + log_gaussian(self.residual(z, br.zhat), R)
+            for br in self.branches(x, k, context)
+        ]
+        return np.logaddexp.reduce(np.stack(terms), axis=0)
 
     def residual(self, z: NDArray, zhat: NDArray) -> NDArray:
         return self.base.residual(z, zhat)
@@ -157,14 +214,3 @@ class WithOffset(Model):
         for br in self.base.branches(x[:, :n0], k, context):
             out.append(Branch(br.log_prior, br.zhat + b, _append_ones(br.H)))
         return out
-
-    def log_likelihood(
-        self, z: NDArray, x: NDArray, k: int, context: object = None
-    ) -> NDArray:
-        """``log Σ_β π_β N(z; ẑ_β + b, R)`` (N,) by log-sum-exp over the branches."""
-        R = self.R(k, z, context)
-        terms = [
-            br.log_prior + log_gaussian(self.residual(z, br.zhat), R)
-            for br in self.branches(x, k, context)
-        ]
-        return np.logaddexp.reduce(np.stack(terms), axis=0)

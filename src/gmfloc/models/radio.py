@@ -35,13 +35,37 @@ inside ``d_min``, where ``d`` is clamped); the Kalman-type updates (GMF, EKF,
 UKF, PGM) use them. :meth:`RadioSNR.branches` lists both branches for filters
 that use them (GMF's ``weight_cov="S"`` and ``branches="split"``).
 
+**Context.** A plain position — ``(n,)``, or for the 2-D state ``(x, y, z)`` — or a
+:class:`RadioContext` ``(position, r_scale)``: ``r_scale ≥ 1`` multiplies the reading's
+``R`` (tempering: the reading counts as ``1/r_scale`` of an independent one). A
+:class:`RadioContext` of scale 1 gives the same bits as its plain position.
+
+**Receiver height.** For the 2-D state and a receiver ``p = (x, y, z)`` the distance is
+3-D, ``d = max(√(‖s − p_xy‖² + (z − source_height)²), d_min)`` (m), and
+``H = p1 / (ln 10 · d) · (s − p_xy)ᵀ / d`` is ``∂h/∂(x, y)`` of it.
+
+**Outliers.** With ``ε = outlier_prob`` the likelihood is
+
+    p(z | s) = (1 − ε) · p_bimodal(z | s) + ε · U(z),   U = 1/(hi − lo) on SNR_RANGE
+
+(what the PF and the mixture weights use). The Kalman-type updates get
+``R / (1 − ρ)`` (:meth:`RadioSNR.R`), ``ρ = ε U / (ε U + (1 − ε) L̄(z))`` the reading's
+outlier responsibility with ``L̄(z) ≥ max_s p_bimodal(z | s)`` (a bound over every
+source position, since ``R`` is shared by all components): a reading that no source
+position explains (``ρ → 1``) moves no estimate. The default ``ε`` = 0.014 is the EM
+estimate on the simulator the line parameters were fitted to (``los`` 0.022, ``nlos``
+0.0026, pooled 0.014; ``python scripts/fit_outlier_prob.py``; the real data sets under
+leave-one-out calibration give ε < 1e-4). ``outlier_prob = 0`` is the bimodal model,
+bit for bit.
+
 **Parameter ranges** (:data:`BOUNDS`; anything outside is a :class:`GmflocError`
 naming the parameter, so that a model file with absurd values is refused before
 a filter runs): ``|p1_*| <= 1000`` dB/decade, ``|p2_*| <= 1000`` dB, ``|z_lo|,
 |z_hi| <= 1000`` dB (the readings' own bound), ``0.001 <= d_min < d_th <= 1e7`` m,
 ``0.001 <= R_min <= R_max <= 1e6`` dB², ``1e-12 <= q_var <= 1e10`` m², the LOS
-priors in ``(0, 1)``. They are far wider than any radio or robot world and keep
-every quantity the filters compute (``H ∝ p1 / d``, ``R``, ``ẑ``) representable.
+priors in ``(0, 1)``, ``|source_height| <= 1e7`` m, ``0 <= outlier_prob <= 0.5``. They
+are far wider than any radio or robot world and keep every quantity the filters compute
+(``H ∝ p1 / d``, ``R``, ``ẑ``) representable.
 
 The paper does not publish ``p1``, ``p2`` or ``d_th``. The defaults were fitted
 once to data of the built-in simulator (``gmfloc.radio.sim``, both scenarios, 40
@@ -54,6 +78,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -66,11 +91,25 @@ from gmfloc.models.protocol import (
     Model,
     generic_measurement_terms,
 )
-from gmfloc.numerics.gaussian import LOG_2PI
+from gmfloc.numerics.gaussian import LOG_2PI, log_gaussian
 
-__all__ = ["BOUNDS", "DEFAULTS", "RadioSNR"]
+__all__ = ["BOUNDS", "DEFAULTS", "SNR_RANGE", "RadioContext", "RadioSNR"]
 
 _LN10 = math.log(10.0)
+
+#: the one valid SNR range (dB or dBm) of a reading: ``read_log`` drops readings outside it
+#: (counted), the tracker refuses them, and the outlier component is uniform over it
+SNR_RANGE: tuple[float, float] = (-200.0, 200.0)
+
+#: default outlier probability ``ε`` (module docstring): the EM estimate on the simulator
+#: the defaults were fitted to (both scenarios, 10 runs each, 10 785 readings: 0.014)
+OUTLIER_PROB = 0.014
+
+#: the position bound (m) of a receiver (as the log format's)
+_MAX_POSITION_M = 1e7
+
+#: the largest outlier probability accepted
+_MAX_OUTLIER_PROB = 0.5
 
 #: documented defaults (see the module docstring for where the fitted ones come from)
 DEFAULTS: dict[str, float] = {
@@ -88,6 +127,10 @@ DEFAULTS: dict[str, float] = {
     "z_lo": 5.0,
     "z_hi": 45.0,
     "q_var": 0.5,
+    # the height (m) of the source above the floor the receiver's z is measured from
+    "source_height": 0.0,
+    # measured: python scripts/fit_outlier_prob.py (EM, module docstring)
+    "outlier_prob": OUTLIER_PROB,
 }
 
 #: the closed range ``(lo, hi)`` each parameter must lie in (module docstring); the LOS
@@ -104,7 +147,44 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "z_lo": (-1e3, 1e3),
     "z_hi": (-1e3, 1e3),
     "q_var": (1e-12, 1e10),
+    "source_height": (-_MAX_POSITION_M, _MAX_POSITION_M),
+    "outlier_prob": (0.0, _MAX_OUTLIER_PROB),
 }
+
+
+@dataclass(frozen=True, eq=False)
+class RadioContext:
+    """The context of one reading: the receiver's ``position`` ``(x, y)`` or ``(x, y, z)``
+    (m; 2 or 3 finite entries within ±1e7 m) and ``r_scale`` (finite, ≥ 1), which
+    multiplies the reading's ``R`` — a reading worth ``1/r_scale`` of an independent
+    one (tempering). ``position`` is stored as a read-only float array."""
+
+    position: Any
+    r_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        try:
+            p = np.array(self.position, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise GmflocError(
+                f"RadioContext.position: expected (x, y) or (x, y, z) in metres, "
+                f"got {self.position!r}") from None
+        if p.shape not in ((2,), (3,)) or not np.all(np.isfinite(p)) or np.any(
+                np.abs(p) > _MAX_POSITION_M):
+            raise GmflocError(
+                f"RadioContext.position: expected 2 or 3 finite numbers within "
+                f"±{_MAX_POSITION_M:g} m, got {self.position!r}")
+        r = self.r_scale
+        if isinstance(r, bool) or not (isinstance(r, numbers.Real) and math.isfinite(r)
+                                       and 1.0 <= r <= 1e12):
+            raise GmflocError(f"RadioContext.r_scale: expected a finite number in [1, 1e12], "
+                              f"got {r!r}")
+        p.setflags(write=False)
+        object.__setattr__(self, "position", p)
+        object.__setattr__(self, "r_scale", float(r))
+
+    def __repr__(self) -> str:
+        return f"RadioContext(position={self.position.tolist()!r}, r_scale={self.r_scale!r})"
 
 
 class RadioSNR(Model):
@@ -174,30 +254,43 @@ class RadioSNR(Model):
         return self.q_var * np.eye(self.n)
 
     # --- measurement (eq. 17, two branches) -------------------------------------
-    def _robot(self, context: object) -> NDArray:
+    def _robot(self, context: object) -> tuple[NDArray, float]:
+        """The receiver position ``(n,)`` (or ``(3,)`` for a 2-D state: a height) and the
+        reading's ``r_scale`` from a plain position or a :class:`RadioContext`."""
+        r_scale = 1.0
+        if isinstance(context, RadioContext):
+            context, r_scale = context.position, context.r_scale
         try:
             p = np.asarray(context, dtype=float)
         except (TypeError, ValueError):
             raise ShapeError(
                 f"context: expected the robot position ({self.n},), got {context!r}"
             ) from None
-        if p.shape != (self.n,) or not np.all(np.isfinite(p)):
+        ok = p.shape == (self.n,) or (self.n == 2 and p.shape == (3,))
+        if not ok or not np.all(np.isfinite(p)):
+            sizes = "2 or 3" if self.n == 2 else str(self.n)
             raise ShapeError(
-                f"context: expected the robot position as {self.n} finite numbers, got {context!r}"
+                f"context: expected the robot position as {sizes} finite numbers, got {context!r}"
             )
-        return p
+        return p, r_scale
 
     def _geometry(self, x: NDArray, context: object) -> tuple[NDArray, NDArray, NDArray]:
-        """``(s − p)`` (N, n), the raw distance ``‖s − p‖`` (N,) and ``d`` clamped at ``d_min``.
+        """``(s − p)`` (N, n), the raw distance (N,) and ``d`` clamped at ``d_min``.
 
-        ``s − p`` column by column: NumPy's broadcasting over a trailing axis of 2 or 3
-        costs several times a plain pass over each column (same values).
+        The distance is ``‖s − p‖``, or for a 2-D state and a receiver ``(x, y, z)``
+        ``√(‖s − p_xy‖² + (z − source_height)²)``. ``s − p`` column by column: NumPy's
+        broadcasting over a trailing axis of 2 or 3 costs several times a plain pass over
+        each column (same values).
         """
-        p = self._robot(context)
+        p, _ = self._robot(context)
         diff = np.empty(x.shape)
         for j in range(self.n):
             np.subtract(x[:, j], p[j], out=diff[:, j])
-        r = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        if p.shape[0] == self.n:
+            r = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        else:  # a receiver at height z over a source at source_height
+            dz = p[2] - self.source_height
+            r = np.sqrt(np.einsum("ij,ij->i", diff, diff) + dz * dz)
         return diff, r, np.maximum(r, self.d_min)
 
     def los_prior(self, d: NDArray) -> NDArray:
@@ -297,31 +390,126 @@ class RadioSNR(Model):
         the generic path."""
         if type(self) is not RadioSNR and any(
             getattr(type(self), name) is not getattr(RadioSNR, name)
-            for name in ("h", "H", "branches", "log_likelihood", "R", "residual", "_geometry")
+            for name in ("h", "H", "branches", "log_likelihood", "R", "residual", "_geometry",
+                         "noise_var")
         ):
             return generic_measurement_terms(self, x, k, context, z, branches)
         if z is None:
             zhat, H, br, _ = self._terms(x, context)
             return MeasurementTerms(zhat, H, br, None)
-        R = float(self.R(k, z, context)[0, 0])
+        R = self.noise_var(z, context)
         z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
         zhat, H, br, ll = self._terms(x, context, z0, R)
-        return MeasurementTerms(zhat, H, br, ll)
+        return MeasurementTerms(zhat, H, br, self.mix_outlier(ll, z))
 
-    def R(self, k: int, z: NDArray, context: object = None) -> NDArray:
-        """Adaptive ``R_k`` (1, 1) in dB², a linear blend by the reading ``z``."""
+    def noise_var(self, z: NDArray, context: object = None) -> float:
+        """The reading's variance ``R_k · r_scale`` (dB²) of the LOS/NLOS branches: the
+        adaptive blend by ``z`` (module docstring) times the context's ``r_scale``."""
         z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
         a = min(max((z0 - self.z_lo) / (self.z_hi - self.z_lo), 0.0), 1.0)
-        return np.array([[self.R_max - (self.R_max - self.R_min) * a]])
+        R = self.R_max - (self.R_max - self.R_min) * a
+        if isinstance(context, RadioContext) and context.r_scale != 1.0:
+            R = R * context.r_scale
+        return R
+
+    def outlier_density(self, z: NDArray) -> float:
+        """``U(z)``: ``1 / (hi − lo)`` inside :data:`SNR_RANGE`, 0 outside (1/dB)."""
+        z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
+        lo, hi = SNR_RANGE
+        return 1.0 / (hi - lo) if lo <= z0 <= hi else 0.0
+
+    def outlier_responsibility(
+        self, z: NDArray, context: object = None, slack_db: float = 0.0
+    ) -> float:
+        """A lower bound of the posterior probability that ``z`` is an outlier, whatever
+        the source position: ``ρ = ε U / (ε U + (1 − ε) L̄)``, with ``L̄ ≥ max_s p(z | s)``
+        the bimodal likelihood's upper bound over every distance ``d ≥ d_min``: for each
+        branch and distance region (``d ≤ d_th``: ``π_near``; beyond: ``π_far``) the
+        Gaussian at the predicted ``ẑ`` nearest to ``z`` (the lines' ranges widened by
+        ``slack_db`` dB each way, for wrappers whose state shifts the line), summed.
+        Zero when ``outlier_prob`` is 0."""
+        eps = self.outlier_prob
+        if eps == 0.0:
+            return 0.0
+        u = self.outlier_density(z)
+        if u == 0.0:
+            return 0.0
+        z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
+        R = self.noise_var(z, context)
+        l0, l1 = math.log10(self.d_min), math.log10(self.d_th)
+        bound = 0.0
+        for p1, p2, pis in ((self.p1_los, self.p2_los, (self.pi_los_near, self.pi_los_far)),
+                            (self.p1_nlos, self.p2_nlos,
+                             (1.0 - self.pi_los_near, 1.0 - self.pi_los_far))):
+            a0, a1 = p1 * l0 + p2, p1 * l1 + p2
+            far_end = -math.inf if p1 < 0 else math.inf if p1 > 0 else a1
+            for (e0, e1), pi in (((a0, a1), pis[0]), ((a1, far_end), pis[1])):
+                lo, hi = min(e0, e1) - slack_db, max(e0, e1) + slack_db
+                gap = z0 - min(max(z0, lo), hi)
+                bound += pi * math.exp(-0.5 * gap * gap / R) / math.sqrt(2.0 * math.pi * R)
+        out = eps * u
+        return out / (out + (1.0 - eps) * bound)
+
+    def R(self, k: int, z: NDArray, context: object = None) -> NDArray:
+        """``R`` (1, 1) in dB² for the Kalman-type updates: the adaptive ``R_k`` (a linear
+        blend by the reading ``z``) times the context's ``r_scale``, divided by ``1 − ρ``
+        with ``ρ`` the reading's outlier responsibility
+        (:meth:`outlier_responsibility`), so a reading no source position explains
+        moves no estimate (``ρ → 1``: ``R → ∞``); ``ρ`` is capped at ``1 − 1e-12``."""
+        return self._R(z, context, 0.0)
+
+    def _R(self, z: NDArray, context: object, slack_db: float) -> NDArray:
+        R = self.noise_var(z, context)
+        if self.outlier_prob > 0.0:
+            rho = min(self.outlier_responsibility(z, context, slack_db), 1.0 - 1e-12)
+            R = R / (1.0 - rho)
+        return np.array([[R]])
+
+    def robust_R(self, k: int, z: NDArray, context: object = None,
+                 slack_db: float = 0.0) -> NDArray:
+        """:meth:`R` with the predicted lines widened by ``slack_db`` dB each way in the
+        outlier bound (what :class:`~gmfloc.models.offset.WithOffset` and
+        :class:`~gmfloc.models.slope.WithSlope` use: their state shifts the line)."""
+        return self._R(z, context, float(slack_db))
+
+    def mix_outlier(self, ll: NDArray, z: NDArray) -> NDArray:
+        """``log((1 − ε) p + ε U(z))`` (N,) from the clean ``log p`` (N,) (``ε =
+        outlier_prob``; ``ll`` itself when ``ε = 0``)."""
+        eps = self.outlier_prob
+        if eps == 0.0:
+            return ll
+        u = self.outlier_density(z)
+        if u == 0.0:
+            return ll + math.log1p(-eps)
+        return np.logaddexp(ll + math.log1p(-eps), math.log(eps * u))
 
     def log_likelihood(
         self, z: NDArray, x: NDArray, k: int, context: object = None
     ) -> NDArray:
-        """``log(π_LOS N(z; ẑ_LOS, R) + π_NLOS N(z; ẑ_NLOS, R))`` (N,), the full bimodal
-        likelihood, by log-sum-exp so it never underflows."""
-        R = float(self.R(k, z, context)[0, 0])
+        """``log((1 − ε)(π_LOS N(z; ẑ_LOS, R) + π_NLOS N(z; ẑ_NLOS, R)) + ε U(z))`` (N,):
+        the bimodal likelihood (``R`` = :meth:`noise_var`, not inflated) with the outlier
+        component (``ε = outlier_prob``, ``U`` uniform over :data:`SNR_RANGE`), by
+        log-sum-exp so it never underflows."""
+        R = self.noise_var(z, context)
         z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
-        return self._terms(x, context, z0, R, jacobians=False)[3]
+        return self.mix_outlier(self._terms(x, context, z0, R, jacobians=False)[3], z)
+
+    def shifted_log_likelihood(
+        self, z: NDArray, x: NDArray, k: int, context: object, shift: NDArray
+    ) -> NDArray:
+        """:meth:`log_likelihood` with every branch's ``ẑ`` shifted by ``shift`` (N,) dB —
+        what :class:`~gmfloc.models.offset.WithOffset` needs: ``log((1 − ε) Σ_β π_β N(z;
+        ẑ_β + b, R) + ε U)``, ``R`` = :meth:`noise_var`."""
+        R = np.array([[self.noise_var(z, context)]])
+        b = np.asarray(shift, dtype=float).reshape(-1, 1)
+        terms = [br.log_prior + log_gaussian(z - (br.zhat + b), R)
+                 for br in self.branches(x, k, context)]
+        return self.mix_outlier(np.logaddexp.reduce(np.stack(terms), axis=0), z)
+
+    def distance(self, x: NDArray, context: object = None) -> NDArray:
+        """The distance ``d`` (N,) m from each row of ``x`` to the receiver, clamped at
+        ``d_min`` (3-D for a receiver ``(x, y, z)``, see :meth:`_geometry`)."""
+        return self._geometry(np.asarray(x, dtype=float), context)[2]
 
     def simulate_readings(
         self, source: ArrayLike, robot_xy: ArrayLike, rng: np.random.Generator
@@ -331,11 +519,12 @@ class RadioSNR(Model):
         if not isinstance(rng, np.random.Generator):
             raise GmflocError(f"rng: expected a numpy.random.Generator, got {rng!r}")
         s = np.asarray(source, dtype=float).reshape(1, self.n)
-        P = np.asarray(robot_xy, dtype=float).reshape(-1, self.n)
+        P = np.asarray(robot_xy, dtype=float)
+        P = P.reshape(-1, P.shape[-1] if P.ndim == 2 and P.shape[-1] in (2, 3) else self.n)
         out = np.empty(P.shape[0])
         for j, p in enumerate(P):  # one reading per robot pose (not per particle)
             los, nlos = self.branches(s, 0, p)
             b = los if rng.random() < math.exp(los.log_prior[0]) else nlos
             zhat = b.zhat[0, 0]
-            out[j] = zhat + math.sqrt(self.R(0, np.array([zhat]), p)[0, 0]) * rng.standard_normal()
+            out[j] = zhat + math.sqrt(self.noise_var(np.array([zhat]), p)) * rng.standard_normal()
         return out

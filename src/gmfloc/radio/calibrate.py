@@ -1,8 +1,10 @@
 """Fitting the bimodal log-linear SNR model to readings with a known source.
 
 Data: distances ``d_j = max(‖s − p_j‖, d_min)`` (m) between the source and the
-robot at each reading, the readings ``z_j`` (dB) and, when known (a
-simulator), whether each reading was in line of sight.
+robot at each reading (3-D for a log with the receivers' heights ``z``: ``‖s −
+p_j‖² = ‖s − p_xy,j‖² + (z_j − source_height)²``, the radio model's geometry), the
+readings ``z_j`` (dB) and, when known (a simulator), whether each reading was in line of
+sight.
 
 - :func:`fit_log_distance` — least squares of ``z = p1 · log10 d + p2``:
   ``[p1, p2] = argmin Σ (z_j − p1 log10 d_j − p2)²``, with the residual
@@ -194,12 +196,14 @@ def fit_radio_model(
 
 
 def source_distances(
-    log: RadioLog, robots: Sequence[str] | None = None
+    log: RadioLog, robots: Sequence[str] | None = None, source_height: float = 0.0
 ) -> tuple[NDArray, NDArray, NDArray]:
     """Distances ``d_j`` (m) from each reading's robot position to its source, the
     readings ``z_j`` (dB) and the source ids, over the rows of ``robots`` (default:
-    all) that have a reading and a known source. Raises when no robot has a known
-    source."""
+    all) that have a reading and a known source. For a log with heights (``log.z``)
+    the distances are 3-D, the sources at ``source_height`` (m). Raises when no robot
+    has a known source."""
+    _check_height(source_height)
     ds, zs, ids = [], [], []
     assignment = log.meta.get("assignment") or {}
     has_reading = np.isfinite(log.snr)
@@ -212,7 +216,10 @@ def source_distances(
             continue
         idx = np.flatnonzero(sel & has_reading)  # the robot's rows with a reading
         del sel
-        ds.append(np.hypot(log.xy[idx, 0] - src[0], log.xy[idx, 1] - src[1]))
+        d = np.hypot(log.xy[idx, 0] - src[0], log.xy[idx, 1] - src[1])
+        if log.z is not None:
+            d = np.hypot(d, log.z[idx] - float(source_height))
+        ds.append(d)
         zs.append(log.snr[idx])
         ids.append(np.full(idx.size, str(assignment.get(robot, robot))))
     if not ds:
@@ -221,6 +228,13 @@ def source_distances(
             "({\"sources\": {id: [x, y]}, \"assignment\": {robot: id}})"
         )
     return np.concatenate(ds), np.concatenate(zs), np.concatenate(ids)
+
+
+def _check_height(h: object) -> None:
+    if isinstance(h, bool) or not (isinstance(h, int | float) and math.isfinite(h)
+                                   and abs(h) <= 1e7):
+        raise GmflocError(f"source_height: expected a finite number of metres within ±1e7, "
+                          f"got {h!r}")
 
 
 def source_offsets(
@@ -284,6 +298,7 @@ def calibrate_log(
     robots: Sequence[str] | None = None,
     d_min: float = DEFAULTS["d_min"],
     per_source_offset: bool = False,
+    source_height: float = 0.0,
 ) -> dict[str, Any]:
     """Calibrate the radio model on the readings of ``robots`` of a log with known sources.
 
@@ -295,8 +310,10 @@ def calibrate_log(
     power and the spread of the shifts (``offset_std_db``) is the prior of an unknown
     one (``--estimate-offset``). Returns ``{"model": {RadioSNR keyword arguments},
     "calibration": {figures of the fit}}`` — the model-file form ``--model FILE`` reads.
+    A log with heights is fitted on 3-D distances to sources at ``source_height`` (m),
+    and the model then carries ``source_height``.
     """
-    d, z, src = source_distances(log, robots)
+    d, z, src = source_distances(log, robots, source_height)
     extra: dict[str, Any] = {}
     if per_source_offset:
         shifts = source_offsets(d, z, src, d_min)
@@ -307,6 +324,8 @@ def calibrate_log(
     fit = fit_radio_model(d, z, d_min=d_min, d_th_candidates=cand[cand > d_min])
     noise = fit_noise_levels(d, z, fit["params"], d_min=d_min)
     model = {**fit["params"], **noise, "d_min": d_min}
+    if log.z is not None:
+        model["source_height"] = float(source_height)
     RadioSNR(**model)  # validates (raises on an inconsistent fit)
     return {
         "model": model,

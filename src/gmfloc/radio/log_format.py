@@ -7,7 +7,10 @@ that the format's rules are stated once:
   with optional spaces or tabs around — not what :func:`float` accepts
   (``3_0``, ``١٢``, ``infinity``). ``nan`` / ``inf`` are recognised to say "must be
   finite" (``nan`` is "no reading" for the SNR).
-- **Positions** must satisfy ``|x|, |y| <=`` :data:`MAX_ABS_POSITION_M` (the bound
+- **Columns**: ``t,robot,x,y,snr`` (:data:`COLUMNS`), or with the receiver's height
+  ``t,robot,x,y,z,snr`` (:data:`COLUMNS_Z`; ``z`` in metres, in the frame the source
+  height is measured in — a drone's altitude over the floor).
+- **Positions** must satisfy ``|x|, |y|, |z| <=`` :data:`MAX_ABS_POSITION_M` (the bound
   of :class:`gmfloc.radio.tracking.Tracker`); a source or prior mean too.
 - **Robot ids** (:func:`check_robot_id`) are printable, at most
   :data:`MAX_ROBOT_ID_CHARS` characters, without surrounding whitespace, and do not
@@ -43,6 +46,7 @@ from gmfloc.errors import GmflocError
 __all__ = [
     "CHUNK_ROWS",
     "COLUMNS",
+    "COLUMNS_Z",
     "MAX_ABS_POSITION_M",
     "MAX_INT_DIGITS",
     "MAX_ROBOT_ID_CHARS",
@@ -57,6 +61,8 @@ __all__ = [
 
 #: the CSV header, in this order
 COLUMNS = ("t", "robot", "x", "y", "snr")
+#: the CSV header of a log with the receiver's height ``z`` (m)
+COLUMNS_Z = ("t", "robot", "x", "y", "z", "snr")
 
 #: ``|x|, |y|`` bound (m) of positions in a log, its sources and its prior (as the tracker)
 MAX_ABS_POSITION_M = 1e7
@@ -131,7 +137,8 @@ def _bounded(v: float, name: str) -> None:
 @dataclass
 class Columns:
     """What :func:`parse_rows` returns: per row ``t``, ``robot`` (code into ``ids``),
-    ``xy``, ``snr`` (NaN = no reading); ``last_line`` the file's last line number."""
+    ``xy``, ``snr`` (NaN = no reading), ``z`` (or ``None`` for a log without the
+    column); ``last_line`` the file's last line number."""
 
     t: NDArray
     code: NDArray
@@ -139,6 +146,7 @@ class Columns:
     snr: NDArray
     ids: list[str]
     last_line: int = 0
+    z: NDArray | None = None
 
 
 @dataclass
@@ -174,18 +182,24 @@ def _fast_floats(col: tuple[str, ...], empty_is_nan: bool) -> NDArray | None:
         return None
 
 
-def _chunk_fast(rows: list[list[str]], st: _State) -> tuple[NDArray, ...] | None:
-    """Columns of a chunk of clean rows, or ``None`` if any row needs the careful path."""
-    if set(map(len, rows)) != {5}:
+def _chunk_fast(
+    rows: list[list[str]], st: _State, ncols: int = 5
+) -> tuple[NDArray, ...] | None:
+    """Columns of a chunk of clean rows, or ``None`` if any row needs the careful path
+    (``ncols`` 6: with the ``z`` column, returned last)."""
+    if set(map(len, rows)) != {ncols}:
         return None
-    tc, rc, xc, yc, sc = zip(*rows, strict=True)
+    cols = list(zip(*rows, strict=True))
+    tc, rc, xc, yc, sc = cols[0], cols[1], cols[2], cols[3], cols[-1]
     t, x, y = _fast_floats(tc, False), _fast_floats(xc, False), _fast_floats(yc, False)
     s = _fast_floats(sc, True)
-    if t is None or x is None or y is None or s is None:
+    z = _fast_floats(cols[4], False) if ncols == 6 else np.zeros(0)
+    if t is None or x is None or y is None or s is None or z is None:
         return None
     if not (np.all(np.isfinite(t)) and np.all(np.abs(x) <= MAX_ABS_POSITION_M)
-            and np.all(np.abs(y) <= MAX_ABS_POSITION_M) and not np.any(np.isinf(s))):
-        return None  # NaN x/y fail the bound test too
+            and np.all(np.abs(y) <= MAX_ABS_POSITION_M) and not np.any(np.isinf(s))
+            and np.all(np.abs(z) <= MAX_ABS_POSITION_M)):
+        return None  # NaN x/y/z fail the bound test too
     try:
         for cell in dict.fromkeys(rc):  # each distinct cell once, in order of appearance
             st.code_of(cell)
@@ -207,17 +221,18 @@ def _chunk_fast(rows: list[list[str]], st: _State) -> tuple[NDArray, ...] | None
     last[:-1] = first[1:]
     for c, v in zip(cs[last].tolist(), ts[last].tolist(), strict=True):
         st.last_t[c] = v
-    return t, code, np.column_stack([x, y]), s
+    return t, code, np.column_stack([x, y]), s, z
 
 
-def _chunk_careful(rows: list[list[str]], st: _State) -> tuple[NDArray, ...]:
+def _chunk_careful(rows: list[list[str]], st: _State, ncols: int = 5) -> tuple[NDArray, ...]:
     """Row by row, as the format's reference: the first bad row raises :class:`_RowError`."""
-    t, code, xy, snr = [], [], [], []
+    names = COLUMNS if ncols == 5 else COLUMNS_Z
+    t, code, xy, snr, zs = [], [], [], [], []
     for i, row in enumerate(rows):
         if not row or (len(row) == 1 and not row[0].strip()):
             continue  # blank line
-        if len(row) != len(COLUMNS):
-            raise _RowError(i, f"expected {len(COLUMNS)} columns ({','.join(COLUMNS)}), "
+        if len(row) != ncols:
+            raise _RowError(i, f"expected {ncols} columns ({','.join(names)}), "
                                f"got {len(row)}")
         try:
             ti = parse_number(row[0], "t")
@@ -226,7 +241,11 @@ def _chunk_careful(rows: list[list[str]], st: _State) -> tuple[NDArray, ...]:
             y = parse_number(row[3], "y")
             _bounded(x, "x")
             _bounded(y, "y")
-            s = parse_number(row[4], "snr", allow_empty=True)
+            if ncols == 6:
+                zi = parse_number(row[4], "z")
+                _bounded(zi, "z")
+                zs.append(zi)
+            s = parse_number(row[-1], "snr", allow_empty=True)
         except ValueError as exc:
             raise _RowError(i, str(exc)) from None
         if ti < st.last_t[c]:
@@ -238,18 +257,21 @@ def _chunk_careful(rows: list[list[str]], st: _State) -> tuple[NDArray, ...]:
         xy.append((x, y))
         snr.append(s)
     return (np.array(t, dtype=float), np.array(code, dtype=np.int64),
-            np.array(xy, dtype=float).reshape(-1, 2), np.array(snr, dtype=float))
+            np.array(xy, dtype=float).reshape(-1, 2), np.array(snr, dtype=float),
+            np.array(zs, dtype=float))
 
 
 def parse_rows(
-    lines: Iterable[str], where: str, line_of: Callable[[int], int], first_line: int = 2
+    lines: Iterable[str], where: str, line_of: Callable[[int], int], first_line: int = 2,
+    with_z: bool = False,
 ) -> Columns:
     """Parse the data rows of a log (``lines``: the text after the header, as a file
     opened with ``newline=""`` yields it, starting on line ``first_line``) in chunks.
 
     ``where`` (the file name) and ``line_of(k)`` (the physical line on which data row
     ``k`` ends, counted from 0, blank rows included; called only to word an error, and
-    only when rows span several lines) make the messages ``"FILE:LINE: problem"``. Raises
+    only when rows span several lines) make the messages ``"FILE:LINE: problem"``.
+    ``with_z``: the rows are ``t,robot,x,y,z,snr`` (:data:`COLUMNS_Z`). Raises
     :class:`LogFormatError`; ``UnicodeDecodeError`` from ``lines`` is passed on.
     """
     reader = csv.reader(lines)
@@ -268,7 +290,8 @@ def parse_rows(
         one_line_each = reader.line_num - before == len(rows)
         try:
             # the fast path changes the robots' last times only when it succeeds
-            got = _chunk_fast(rows, st) or _chunk_careful(rows, st)
+            ncols = 6 if with_z else 5
+            got = _chunk_fast(rows, st, ncols) or _chunk_careful(rows, st, ncols)
         except _RowError as exc:
             line = (first_line + before + exc.index if one_line_each
                     else line_of(done + exc.index))
@@ -280,6 +303,7 @@ def parse_rows(
         xy=_cat([p[2] for p in parts], float).reshape(-1, 2),
         snr=_cat([p[3] for p in parts], float), ids=list(st.ids),
         last_line=first_line - 1 + reader.line_num,
+        z=_cat([p[4] for p in parts], float) if with_z else None,
     )
     return cols
 

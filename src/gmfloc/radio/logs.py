@@ -13,6 +13,11 @@ attempt — and an optional JSON *side file* next to it (``run.csv`` →
      "assignment": {"r1": "s1", "r2": "s2"},                 # robot r localises this source
      "scenario": {...}, "seed": 1}                           # anything else: kept as is
 
+A log may carry the receiver's height: the header ``t,robot,x,y,z,snr`` (``z`` in
+metres, e.g. a drone's altitude; the model's ``source_height`` is measured in the same
+frame), and the distances are then 3-D (:class:`gmfloc.models.radio.RadioSNR`). A
+log without the column is a log at one height, the source's (2-D distances).
+
 Rows of one robot must not go back in time. A missing side file, or one without
 ``sources``, means the truth is unknown (errors are then not computed).
 
@@ -62,8 +67,10 @@ from numpy.typing import NDArray
 
 from gmfloc.errors import GmflocError
 from gmfloc.files import atomic_path, atomic_write, check_target
+from gmfloc.models.radio import SNR_RANGE
 from gmfloc.radio.log_format import (
     COLUMNS,
+    COLUMNS_Z,
     MAX_ABS_POSITION_M,
     LogFormatError,
     check_meta,
@@ -75,6 +82,7 @@ from gmfloc.radio.log_format import (
 
 __all__ = [
     "COLUMNS",
+    "COLUMNS_Z",
     "ESTIMATE_COLUMNS",
     "MAX_ABS_POSITION_M",
     "SNR_RANGE",
@@ -98,16 +106,26 @@ HASH_KEY = "csv_sha256"
 @dataclass(frozen=True)
 class Track:
     """The rows of one robot: times ``t`` (K,) s, positions ``xy`` (K, 2) m, ``snr``
-    (K,) dB with NaN for no reading, and its source's true position (2,) m or ``None``."""
+    (K,) dB with NaN for no reading, its source's true position (2,) m or ``None``, and
+    the receiver's height ``z`` (K,) m or ``None`` (a log without the ``z`` column)."""
 
     robot: str
     t: NDArray
     xy: NDArray
     snr: NDArray
     source_xy: NDArray | None = None
+    z: NDArray | None = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
+
+    @property
+    def positions(self) -> NDArray:
+        """The receiver positions: ``xy`` (K, 2), or ``(x, y, z)`` (K, 3) with a height —
+        what the radio model takes as the context of each reading."""
+        if self.z is None:
+            return self.xy
+        return np.column_stack([self.xy, self.z])
 
     @property
     def n_readings(self) -> int:
@@ -121,7 +139,8 @@ class RadioLog:
 
     ``t`` (K,) s, ``robot`` (K,) str, ``xy`` (K, 2) m, ``snr`` (K,) dB with NaN
     for no reading, ``meta`` the side file's content (``sources``,
-    ``assignment``, anything else).
+    ``assignment``, anything else), ``z`` (K,) m the receivers' heights or ``None``
+    (written as the ``z`` column).
     """
 
     t: NDArray
@@ -129,6 +148,7 @@ class RadioLog:
     xy: NDArray
     snr: NDArray
     meta: dict[str, Any] = field(default_factory=dict)
+    z: NDArray | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float).reshape(-1)
@@ -143,7 +163,13 @@ class RadioLog:
             )
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(xy))):
             raise GmflocError("RadioLog: t and xy must be finite (snr NaN = no reading)")
-        for name, value in (("t", t), ("robot", robot), ("xy", xy), ("snr", snr)):
+        z = self.z
+        if z is not None:
+            z = np.asarray(z, dtype=float).reshape(-1)
+            if z.shape != (K,) or not np.all(np.isfinite(z)):
+                raise GmflocError(f"RadioLog: expected z (K,) = ({K},) finite heights or None, "
+                                  f"got {z.shape}")
+        for name, value in (("t", t), ("robot", robot), ("xy", xy), ("snr", snr), ("z", z)):
             object.__setattr__(self, name, value)
         object.__setattr__(self, "meta", dict(self.meta))
 
@@ -171,7 +197,8 @@ class RadioLog:
         sel = self.robot == robot
         if not sel.any():
             raise GmflocError(f"robot: no rows for robot {robot!r}; robots: {self.robots()}")
-        return Track(robot, self.t[sel], self.xy[sel], self.snr[sel], self.source_of(robot))
+        return Track(robot, self.t[sel], self.xy[sel], self.snr[sel], self.source_of(robot),
+                     None if self.z is None else self.z[sel])
 
 
 def side_file(path: str | os.PathLike) -> Path:
@@ -190,13 +217,19 @@ _WRITE_CHUNK = 1 << 15
 def _csv_chunks(log: RadioLog) -> Iterator[bytes]:
     buf = _io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
+    w.writerow(COLUMNS if log.z is None else COLUMNS_Z)
     for a in range(0, len(log), _WRITE_CHUNK):
         sl = slice(a, a + _WRITE_CHUNK)
-        for t, r, x, y, s in zip(log.t[sl].tolist(), log.robot[sl].tolist(),
-                                 log.xy[sl, 0].tolist(), log.xy[sl, 1].tolist(),
-                                 log.snr[sl].tolist(), strict=True):
-            w.writerow((_fmt(t), r, repr(x), repr(y), _fmt(s)))
+        if log.z is not None:
+            for t, r, x, y, h, s in zip(log.t[sl].tolist(), log.robot[sl].tolist(),
+                                        log.xy[sl, 0].tolist(), log.xy[sl, 1].tolist(),
+                                        log.z[sl].tolist(), log.snr[sl].tolist(), strict=True):
+                w.writerow((_fmt(t), r, repr(x), repr(y), repr(h), _fmt(s)))
+        else:
+            for t, r, x, y, s in zip(log.t[sl].tolist(), log.robot[sl].tolist(),
+                                     log.xy[sl, 0].tolist(), log.xy[sl, 1].tolist(),
+                                     log.snr[sl].tolist(), strict=True):
+                w.writerow((_fmt(t), r, repr(x), repr(y), _fmt(s)))
         yield buf.getvalue().encode("utf-8")
         buf.seek(0)
         buf.truncate()
@@ -259,16 +292,14 @@ def _number(text: str, name: str, where: str, allow_empty: bool = False) -> floa
         raise LogFormatError(f"{where}: {exc}") from None
 
 
-#: plausible readings (dB or dBm): a reading outside is dropped (counted), never used
-SNR_RANGE = (-200.0, 200.0)
-
 
 def drop_invalid_readings(
     snr: NDArray, sentinels: Sequence[float] = ()
 ) -> tuple[NDArray, dict[str, int]]:
     """``snr`` with the invalid readings set to NaN (no reading), and their counts by
     reason: each value of ``sentinels`` (e.g. ``−101``, a logger's "no reading"), and
-    readings outside :data:`SNR_RANGE`."""
+    readings outside :data:`SNR_RANGE` (:data:`gmfloc.models.radio.SNR_RANGE`, the one
+    valid range the tracker and the radio model's outlier component use too)."""
     snr = np.array(snr, dtype=float)
     dropped: dict[str, int] = {}
     for v in sentinels:
@@ -362,7 +393,7 @@ def read_log(
     if dropped:
         meta = {**meta, "dropped": dropped}
     robot = np.array(cols.ids, dtype=str)[cols.code]
-    return RadioLog(t=cols.t, robot=robot, xy=cols.xy, snr=snr_arr, meta=meta)
+    return RadioLog(t=cols.t, robot=robot, xy=cols.xy, snr=snr_arr, meta=meta, z=cols.z)
 
 
 def _read_rows(path: Path, fh: Any):
@@ -376,11 +407,13 @@ def _read_rows(path: Path, fh: Any):
         ) from None
     except csv.Error as exc:
         raise LogFormatError(f"{path}:1: malformed CSV: {exc}") from None
-    if header != list(COLUMNS):
+    if header not in (list(COLUMNS), list(COLUMNS_Z)):
         raise LogFormatError(
-            f"{path}:1: expected the header {','.join(COLUMNS)}, got {','.join(header)}"
+            f"{path}:1: expected the header {','.join(COLUMNS)} (or {','.join(COLUMNS_Z)}), "
+            f"got {','.join(header)}"
         )
-    return parse_rows(fh, str(path), lambda k: _line_after_row(path, k), first_line=2)
+    return parse_rows(fh, str(path), lambda k: _line_after_row(path, k), first_line=2,
+                      with_z=len(header) == len(COLUMNS_Z))
 
 
 def read_meta(path: str | os.PathLike) -> dict[str, Any]:

@@ -14,7 +14,9 @@ straight from the bag::
 * **Pose**: ``nav_msgs/msg/Odometry`` (``pose.pose.position``),
   ``geometry_msgs/msg/PoseStamped`` (``pose.position``) or
   ``geometry_msgs/msg/PoseWithCovarianceStamped`` (``pose.pose.position``); ``x``, ``y``
-  in m, in the frame the robot's SLAM/odometry publishes.
+  in m, in the frame the robot's SLAM/odometry publishes; with ``keep_z=True`` the
+  position's ``z`` too (m: the receiver's height, e.g. a drone's, written as the log's
+  ``z`` column — measured in the frame the model's ``source_height`` is given in).
 * **Signal**: any message with a numeric field reached by the dotted ``signal_field``
   (``std_msgs/msg/Float32`` → ``data``; a custom message → e.g. ``snr`` or
   ``reading.rssi``). A NaN/inf value is kept as "no reading" (NaN) and counted.
@@ -108,12 +110,14 @@ def read_bag(
     signal_field: str = "data",
     robot: str = "r1",
     truth: str | os.PathLike | Mapping[str, Any] | None = None,
+    keep_z: bool = False,
 ) -> RadioLog:
     """Read one robot's pose and signal topics from a ROS 1 or ROS 2 bag.
 
     Returns a :class:`RadioLog` with one row per signal message inside the pose's time
     span: ``t`` (s from the first pose), ``robot`` (``robot``), ``xy`` the interpolated
-    position (m), ``snr`` the field ``signal_field`` (NaN when not finite). ``meta`` holds
+    position (m), ``z`` the interpolated height (m) with ``keep_z`` (else ``None``),
+    ``snr`` the field ``signal_field`` (NaN when not finite). ``meta`` holds
     ``truth`` (a dict like a side file, or the path of a JSON side file: ``sources``,
     ``assignment``), ``dropped`` (``{"before first pose": n, "after last pose": n,
     "non-finite": n}``), ``t0_ns``, ``bag``, ``pose_topic``, ``signal_topic`` and
@@ -166,6 +170,8 @@ def read_bag(
     field_path = tuple(signal_field.split("."))
     if pose_topic == signal_topic:
         raise GmflocError(f"read_bag: pose_topic and signal_topic are both {pose_topic!r}")
+    if not isinstance(keep_z, bool):
+        raise GmflocError(f"read_bag: keep_z must be True or False, got {keep_z!r}")
     if not (isinstance(robot, str) and robot.strip() and robot.isprintable()):
         raise GmflocError(f"read_bag: robot must be a non-empty printable id, got {robot!r}")
 
@@ -227,7 +233,7 @@ def read_bag(
         pose_conns = topics[pose_topic].connections
         sig_conns = topics[signal_topic].connections
         pose_t: list[int] = []
-        pose_xy: list[tuple[float, float]] = []
+        pose_xy: list[tuple[float, float, float]] = []
         sig_t: list[int] = []
         sig_v: list[float] = []
         for conn, received, raw in reader.messages(connections=[*pose_conns, *sig_conns]):
@@ -241,7 +247,7 @@ def read_bag(
             if conn.topic == pose_topic:
                 p = _get(msg, POSE_TYPES[pose_type])
                 pose_t.append(_stamp_ns(msg, received))
-                pose_xy.append((float(p.x), float(p.y)))  # type: ignore[attr-defined]
+                pose_xy.append((float(p.x), float(p.y), float(p.z)))  # type: ignore[attr-defined]
                 continue
             try:
                 value = _get(msg, field_path)
@@ -273,6 +279,7 @@ def read_bag(
         raise LogFormatError(f"{path}: no signal messages on {signal_topic!r}")
     return _to_log(
         path, np.array(pose_t), np.array(pose_xy), np.array(sig_t), np.array(sig_v), robot,
+        keep_z=keep_z,
         meta={
             **meta,
             "bag": str(path),
@@ -291,8 +298,14 @@ def _to_log(
     sig_v: NDArray,
     robot: str,
     meta: dict[str, Any],
+    keep_z: bool = False,
 ) -> RadioLog:
-    """Interpolate the pose (ns, m) to the signal times and build the log."""
+    """Interpolate the pose (ns, m; ``pose_xy`` (P, 2) or (P, 3)) to the signal times and
+    build the log (with the ``z`` column for ``keep_z``)."""
+    if keep_z and pose_xy.shape[1] < 3:
+        raise LogFormatError(f"{path}: keep_z: the poses carry no z")
+    if not keep_z:
+        pose_xy = pose_xy[:, :2]
     order = np.argsort(pose_t, kind="stable")
     pose_t, pose_xy = pose_t[order], pose_xy[order]
     if not np.all(np.isfinite(pose_xy)):
@@ -337,4 +350,5 @@ def _to_log(
         xy=xy,
         snr=snr,
         meta={**meta, "dropped": dropped, "t0_ns": t0},
+        z=np.interp(ts, tp, pose_xy[:, 2]) if keep_z else None,
     )

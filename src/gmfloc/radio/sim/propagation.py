@@ -184,8 +184,13 @@ def snr_db(
     travelled_m: ArrayLike,
     rng: np.random.Generator,
     params: PropagationParams | Mapping[str, Any] | None = None,
+    height_m: float = 0.0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
     """Simulated SNR of a source at ``source_xy`` (2,) seen from ``positions`` (K, 2).
+
+    ``height_m`` is the receiver's height above the source (m, e.g. a drone over a
+    ground transmitter): the distance is then ``√(‖p − s‖² + height_m²)``; the walls
+    are full height (a path that crosses one in plan crosses it).
 
     ``travelled_m`` (K,) is the distance travelled along the path (for the shadowing
     correlation). Returns ``(snr, clean, los)``: ``snr`` (K,) whole-dB readings with NaN
@@ -206,7 +211,10 @@ def snr_db(
     crossed = floorplan.crossings(pos, src)
     los = ~crossed.any(axis=1)
     walls = crossed.astype(float) @ floorplan.wall_loss_db
-    d = np.maximum(np.hypot(pos[:, 0] - src[0], pos[:, 1] - src[1]), params.d_min_m)
+    d = np.hypot(pos[:, 0] - src[0], pos[:, 1] - src[1])
+    if height_m:
+        d = np.hypot(d, float(height_m))
+    d = np.maximum(d, params.d_min_m)
     shadow = shadowing_along_path(trav, params.shadowing_db, params.shadowing_corr_m, rng)
     fade = fading_db(los, params.rician_k_db, rng)
     if not params.fading:

@@ -28,6 +28,8 @@ metres, seconds, dB; ``[xmin, ymin, xmax, ymax]`` rectangles)::
     propagation: {snr_1m_db: 60, exponent: 2.2, d_min_m: 0.5, shadowing_db: 4,
                   shadowing_corr_m: 3, rician_k_db: 6, fading: true, noise_floor_db: 3}
     prior: {mean: [x, y], cov: [[.., ..], [.., ..]]}   # optional filter prior
+    receiver_height_m: 20.0            # optional: the robots fly at this height above the
+                                       #   sources (a drone over ground transmitters)
 
 Every key except ``floorplan``, ``area``, ``start_box``, ``robots``, ``sources`` and
 ``assignment`` is optional (the defaults are shown; ``propagation`` keys default one by
@@ -39,7 +41,10 @@ covariance ``diag((w/2)², (h/2)²)`` for an area ``w × h``.
 exploration route (:func:`gmfloc.radio.sim.route.exploration_route`), the SNR of its assigned
 source along it (:func:`gmfloc.radio.sim.propagation.snr_db`, the travelled distance driving
 the shadowing correlation) and the reported pose ``xy = true + N(0, pose_noise_m² I)``.
-All draws come from the one generator passed in, so a seed fixes the whole run.
+All draws come from the one generator passed in, so a seed fixes the whole run. With
+``receiver_height_m`` the distances are 3-D (the receiver that height above its source)
+and the log carries the ``z`` column (the height, exact), to be localised with the
+radio model's ``source_height = 0``; without it the log has no ``z`` column.
 """
 
 from __future__ import annotations
@@ -79,6 +84,7 @@ _OPTIONAL = {
     "clearance_m": 0.3,
     "propagation": None,
     "prior": None,
+    "receiver_height_m": None,
 }
 
 XY = tuple[float, float]
@@ -205,6 +211,7 @@ class Scenario:
     clearance_m: float = 0.3
     propagation: PropagationParams = field(default_factory=PropagationParams)
     prior: dict[str, Any] | None = None
+    receiver_height_m: float | None = None
 
     @classmethod
     def from_dict(cls, d: Any, where: str = "scenario", base_dir: str | os.PathLike | None = None
@@ -255,6 +262,11 @@ class Scenario:
         if isinstance(nwp, bool) or not isinstance(nwp, int) or nwp < 1:
             raise _fail(where, "n_waypoints", f"expected an integer >= 1, got {nwp!r}")
         prop = PropagationParams.from_dict(opt["propagation"], where=f"{where}: propagation")
+        height = opt["receiver_height_m"]
+        if height is not None:
+            height = _number(where, "receiver_height_m", height, nonneg=True)
+            if height > 1e4:
+                raise _fail(where, "receiver_height_m", f"expected at most 1e4 m, got {height}")
         prior = opt["prior"]
         if prior is not None:
             if not isinstance(prior, Mapping) or set(prior) != {"mean", "cov"}:
@@ -272,7 +284,8 @@ class Scenario:
             name=name, floorplan=fp, robots=dict(robots), sources=dict(sources),
             assignment={str(k): str(v) for k, v in assignment.items()}, floorplan_spec=fspec,
             description=opt["description"], pose_noise_m=pose_noise, n_waypoints=nwp,
-            clearance_m=clearance, propagation=prop, prior=prior, **nums,
+            clearance_m=clearance, propagation=prop, prior=prior, receiver_height_m=height,
+            **nums,
         )
 
     def prior_mean(self) -> NDArray[np.float64]:
@@ -297,7 +310,7 @@ class Scenario:
         """The scenario as a JSON-able mapping in the file schema (``from_dict`` reads it
         back)."""
         fp = self.floorplan
-        return {
+        out = {
             "name": self.name,
             "description": self.description,
             "floorplan": json.loads(json.dumps(self.floorplan_spec)),
@@ -316,6 +329,9 @@ class Scenario:
             "propagation": self.propagation.to_dict(),
             "prior": {"mean": self.prior_mean().tolist(), "cov": self.prior_cov().tolist()},
         }
+        if self.receiver_height_m is not None:
+            out["receiver_height_m"] = self.receiver_height_m
+        return out
 
 
 def _parse_file(path: Path) -> Any:
@@ -396,7 +412,8 @@ def simulate(scenario: Scenario | str, rng: np.random.Generator) -> SimResult:
         )
         travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(true, axis=0).T))])
         src = np.array(sc.sources[sc.assignment[rid]], dtype=float)
-        snr, clean, los = snr_db(fp, src, true, travelled, rng, sc.propagation)
+        snr, clean, los = snr_db(fp, src, true, travelled, rng, sc.propagation,
+                                 height_m=sc.receiver_height_m or 0.0)
         reported = true + rng.normal(0.0, sc.pose_noise_m, size=true.shape)
         parts["t"].append(t_one)
         parts["robot"].append(np.full(K, rid, dtype=object))
@@ -413,7 +430,8 @@ def simulate(scenario: Scenario | str, rng: np.random.Generator) -> SimResult:
         "assignment": dict(sc.assignment),
         "seed": None,
     }
+    z = None if sc.receiver_height_m is None else np.full(order.shape, sc.receiver_height_m)
     log = RadioLog(t=cat["t"][order], robot=cat["robot"][order].astype(str),
-                   xy=cat["xy"][order], snr=cat["snr"][order], meta=meta)
+                   xy=cat["xy"][order], snr=cat["snr"][order], meta=meta, z=z)
     return SimResult(log=log, true_xy=cat["true"][order], los=cat["los"][order],
                      snr_clean=cat["clean"][order])
