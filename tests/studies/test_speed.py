@@ -104,7 +104,7 @@ def test_steps_and_floor():
 
 
 def test_loop_likelihood_equals_vectorised():
-    model = RadioSNR()
+    model = RadioSNR(outlier_prob=0.0)  # the peers' loop is the bimodal likelihood
     rng = np.random.default_rng(3)
     x = rng.normal(0.0, 15.0, size=(200, 2))
     robot = np.array([1.0, -2.0])
@@ -142,7 +142,7 @@ def test_systematic_loop_equals_cumulative_sum():
 
 
 def _radio_data(K: int, seed: int):
-    model = RadioSNR()
+    model = RadioSNR(outlier_prob=0.0)  # the peers' loops are the bimodal model
     source = np.array([6.0, -4.0])
     ang = 2 * np.pi * np.arange(1, K + 1) / 60.0
     robot = 20.0 * np.column_stack([np.cos(ang), np.sin(ang)])
