@@ -13,6 +13,7 @@ from gmfloc.errors import GmflocError
 from gmfloc.filters import filter_step, make_filter, run_filter
 from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.localize import (
+    default_area,
     DEFAULT_OPTIONS,
     PRIOR_STD_M,
     localize_track,
@@ -135,9 +136,10 @@ def test_filter_step_without_estimate_and_with_a_clock(track):
 def test_tracker_and_localize_track_share_the_step(track, name):
     """Same rows, prior and seed: bit-identical estimates from the online tracker."""
     opts = validate_setup([name], N)[name]
+    area = default_area(track.xy)
     ref = localize_track(track, name, N, track_rng(2, name), position_prior(track.xy[0], 12.0),
-                         None, opts)
-    tracker = Tracker(name, N, rng=track_rng(2, name), prior_std=12.0, warm_up=False)
+                         None, opts, area=area)
+    tracker = Tracker(name, N, rng=track_rng(2, name), prior_std=12.0, warm_up=False, area=area)
     for k in range(len(track)):
         z = None if np.isnan(track.snr[k]) else float(track.snr[k])
         est = tracker.step(float(track.t[k]), *track.xy[k], z)

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from gmfloc.cli.main import main
 from gmfloc.errors import GmflocError
-from gmfloc.radio.localize import localize_track, validate_setup
+from gmfloc.radio.localize import default_area, localize_track, validate_setup
 from gmfloc.radio.logs import Track
 from gmfloc.radio.sim import load_scenario, simulate
 from gmfloc.radio.tracking import (
@@ -36,7 +36,7 @@ N = 150  # particles: small, these tests check plumbing, not accuracy
 ROOT = Path(__file__).resolve().parents[2]
 OUT_KEYS = {"t", "k", "estimate", "cov", "n_components", "iteration_time_s", "measured"}
 SUMMARY_KEYS = {"filter", "inputs", "steps", "readings", "rejected", "iteration_time_s",
-                "mean_mixtures", "last", "lines", "end"}
+                "mean_mixtures", "last", "lines", "end", "recoveries", "out_of_range", "area"}
 
 
 @pytest.fixture(scope="module")
@@ -78,8 +78,9 @@ def test_tracker_equals_localize_track(track, name):
     """Same prior and generator: the same numbers as localize_track, step by step."""
     prior = (np.array([30.0, 20.0]), np.diag([30.0, 20.0]) ** 2)
     opts = validate_setup([name], N, None)[name]
-    ref = localize_track(track, name, N, np.random.default_rng(3), prior, None, opts)
-    tracker = Tracker(name, N, rng=np.random.default_rng(3), prior=prior)
+    area = default_area(track.xy)  # the tracker's own default grows with the path
+    ref = localize_track(track, name, N, np.random.default_rng(3), prior, None, opts, area=area)
+    tracker = Tracker(name, N, rng=np.random.default_rng(3), prior=prior, area=area)
     got = _run_tracker(tracker, track)
     assert [e.k for e in got] == list(range(1, len(track) + 1))
     np.testing.assert_array_equal(np.array([e.mean for e in got]), ref["mean"])
@@ -98,10 +99,11 @@ def test_tracker_with_offset_equals_localize_track_with_offset(track, name):
     prior = (np.array([30.0, 20.0]), np.diag([30.0, 20.0]) ** 2)
     model = WithOffset(RadioSNR())
     opts = validate_setup([name], N, None, model)[name]
+    area = default_area(track.xy)
     ref = localize_track(track, name, N, np.random.default_rng(3), model.prior(*prior, 0.0, 6.0),
-                         model, opts)
+                         model, opts, area=area)
     tracker = Tracker(name, N, rng=np.random.default_rng(3), prior=prior, estimate_offset=True,
-                      offset_std=6.0)
+                      offset_std=6.0, area=area)
     got = _run_tracker(tracker, track)
     np.testing.assert_array_equal(np.array([e.mean for e in got]), ref["mean"])
     np.testing.assert_array_equal(np.array([e.offset_db for e in got]), ref["offset"])
@@ -115,8 +117,10 @@ def test_tracker_default_prior_is_around_the_first_position(track):
     for std in (30.0, 12.5):
         prior = (track.xy[0].astype(float), std**2 * np.eye(2))
         opts = validate_setup(["gmf"], N, None)["gmf"]  # the study's defaults, as Tracker's
-        ref = localize_track(track, "gmf", N, np.random.default_rng(5), prior, None, opts)
-        tracker = Tracker("gmf", N, rng=5, prior_std=std)  # an int seed = default_rng(seed)
+        area = default_area(track.xy)
+        ref = localize_track(track, "gmf", N, np.random.default_rng(5), prior, None, opts,
+                             area=area)
+        tracker = Tracker("gmf", N, rng=5, prior_std=std, area=area)  # int seed: default_rng
         got = _run_tracker(tracker, track)
         np.testing.assert_array_equal(np.array([e.mean for e in got]), ref["mean"])
 
@@ -222,7 +226,7 @@ def test_bad_settings_fail_at_construction(kwargs):
 def test_parse_line_and_feed():
     assert parse_line("   \n") is None
     assert parse_line('{"t": 1, "x": 2, "y": 3, "robot": "r1"}\n') == {
-        "t": 1, "x": 2, "y": 3, "snr": None}
+        "t": 1, "x": 2, "y": 3, "snr": None, "z": None}
     for bad, problem in [("nope", "JSON"), ("[1, 2]", "object"), ('{"t": 1, "x": 2}', "'y'"),
                          ("[" * 100_000, "JSON")]:
         with pytest.raises(TrackInputError, match=problem):
@@ -373,7 +377,7 @@ def test_model_file_and_prior_mean(track, tmp_path):
 def test_a_failing_filter_ends_with_the_summary_and_exit_1(monkeypatch):
     calls = []
 
-    def boom(self, t, x, y, snr=None):
+    def boom(self, t, x, y, snr=None, z=None):
         calls.append(t)
         raise FloatingPointError("overflow in the update")
 

@@ -31,6 +31,34 @@ filters cannot compute with.
 **Seeds.** :func:`track_rng` is the generator of one named thing (a robot, a
 robot's filter …) under a user's integer seed: the same whatever else is run.
 
+**The search area** (:func:`check_area`, :func:`default_area`, :func:`area_for`). A box
+``(xmin, ymin, xmax, ymax)`` m the source is known to be in: the filter's state is
+bounded by it (``filt.set_bounds``: the prior is drawn inside it, components or
+particles that leave it are projected back, and the estimate never leaves it). When
+none is given: the log's side-file ``area``, else the simulator's exploration area
+(its ``prior``: centre ± the 1σ half-extents), else :func:`default_area` — the walked
+path's bounding box grown on every side by ``max(20 m, 50 % of its diagonal)``
+(:data:`AREA_MARGIN_M`, :data:`AREA_MARGIN_FRACTION`), so that a radio 10 m beyond
+the path's end is still inside.
+
+**Recovery** (:class:`Recovery`, on by default). A filter that has become certain of
+a wrong place (a collapsed covariance, a source that moved) predicts the new readings
+badly. With ``ℓ_k = log p(z_k | z_{1:k−1})`` (``filt.log_evidence``) and the reading's
+(tempered) noise ``R_k``, the score ``u_k = ℓ_k + ½ log(2π R_k)`` (``−½`` of the
+normalised innovation squared for a Gaussian predictive with ``S = R``) is averaged
+over a short and a long horizon, ``ū_fast ← ū_fast + a_fast (u_k − ū_fast)`` and
+``ū_slow`` likewise (augmented MCL's ``w_fast``, ``w_slow``, in the log domain). When
+``ū_fast < ū_slow − threshold`` (after ``warmup`` readings, at most once every
+``cooldown`` readings) the lowest-weight fraction
+``min(max_fraction, 1 − exp(ū_fast − ū_slow))`` of the components is re-drawn from
+the area prior (:func:`area_prior`: centre, half-extents as 1σ) by
+``filt.rejuvenate``. Each firing is reported (``recovered`` per step, ``recoveries``
+in the summary).
+
+**Tempering** (on by default): each reading's ``R`` is multiplied by its
+:func:`gmfloc.radio.tempering.reading_scales` ``r_scale``, so that the result does not
+depend on the logging rate (:mod:`gmfloc.radio.tempering`).
+
 **Presets** (:data:`DEFAULT_OPTIONS`, used by ``gmfloc radio localize | track |
 bench``): PGM-DS/DU at the paper's DBSCAN and UT settings; GMF with
 ``resample="ess"``, ``mean_noise=False``, ``weight_cov="S"`` — a documented
@@ -51,21 +79,39 @@ from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
 from gmfloc.files import finite_or_none, floats
-from gmfloc.filters import check_setup, make_filter, run_filter
+from gmfloc.filters import check_setup, make_filter
 from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
+from gmfloc.numerics import kernels
+from gmfloc.radio.guard import (
+    AREA_MARGIN_FRACTION,
+    AREA_MARGIN_M,
+    Guard,
+    Recovery,
+    area_prior,
+    default_area,
+)
 from gmfloc.radio.logs import RadioLog, Track
+from gmfloc.radio.tempering import Tempering
 
 __all__ = [
+    "AREA_MARGIN_FRACTION",
+    "AREA_MARGIN_M",
     "DEFAULT_OPTIONS",
     "MAX_ABS_POSITION_M",
     "MAX_ABS_SNR_DB",
     "PAPER_GMF",
     "PRIOR_STD_M",
     "PRIOR_STD_RANGE_M",
+    "Guard",
+    "Recovery",
+    "area_for",
+    "area_prior",
+    "check_area",
     "check_prior",
     "check_prior_std",
     "check_track",
+    "default_area",
     "localize_track",
     "position_prior",
     "prior_for",
@@ -223,6 +269,45 @@ def track_rng(seed: int, *names: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), *key]))
 
 
+# --- the search area -----------------------------------------------------------------
+def check_area(area: object) -> NDArray:
+    """``area`` ``(xmin, ymin, xmax, ymax)`` m as a float array ``(4,)`` if it is a
+    finite box with ``xmin < xmax``, ``ymin < ymax`` within :data:`MAX_ABS_POSITION_M`,
+    else a :class:`GmflocError`."""
+    try:
+        a = np.array(area, dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        raise GmflocError(f"area: expected xmin, ymin, xmax, ymax, got {area!r}") from None
+    if a.shape != (4,) or not np.all(np.isfinite(a)):
+        raise GmflocError(f"area: expected four finite numbers xmin, ymin, xmax, ymax, got "
+                          f"{area!r}")
+    if np.max(np.abs(a)) > MAX_ABS_POSITION_M:
+        raise GmflocError(f"area: expected |x|, |y| <= {MAX_ABS_POSITION_M:g} m, got "
+                          f"{floats(a)}")
+    if not (a[0] < a[2] and a[1] < a[3]):
+        raise GmflocError(f"area: expected xmin < xmax and ymin < ymax, got {floats(a)}")
+    return a
+
+
+def area_for(log: RadioLog | None, track: Track, area: object = None) -> NDArray:
+    """The search area of ``track``: ``area`` when given, else the log's side-file
+    ``area``, else its simulator ``prior`` (centre ± 1σ), else :func:`default_area`."""
+    if area is not None:
+        return check_area(area)
+    meta = {} if log is None else log.meta
+    if meta.get("area") is not None:
+        try:
+            return check_area(meta["area"])
+        except GmflocError as exc:
+            raise GmflocError(f"the log's side-file area: {exc}") from None
+    prior = meta.get("prior")
+    if isinstance(prior, Mapping) and "mean" in prior and "cov" in prior:
+        m, P = check_prior(prior["mean"], prior["cov"])
+        half = np.sqrt(np.diag(P))
+        return check_area(np.concatenate([m - half, m + half]))
+    return default_area(track.xy)
+
+
 # --- one track ---------------------------------------------------------------------
 def localize_track(
     track: Track,
@@ -233,18 +318,28 @@ def localize_track(
     model: RadioSNR | WithOffset | None = None,
     options: Mapping[str, Any] | None = None,
     capture_steps: Sequence[int] = (),
+    *,
+    area: ArrayLike | None = None,
+    recovery: bool | Recovery = True,
+    tempering: bool | Tempering = True,
+    z: ArrayLike | None = None,
 ) -> dict[str, Any]:
     """Run one filter over one robot's track (see the module docstring).
 
     ``model`` may be a :class:`~gmfloc.models.offset.WithOffset` radio model (the
     prior then has 3 entries: position and SNR offset). The track and the prior are
     checked first (:func:`check_track`, :func:`check_prior`): bad ones raise
-    :class:`GmflocError` before the filter runs.
+    :class:`GmflocError` before the filter runs. ``area`` the search area
+    ``(xmin, ymin, xmax, ymax)`` m (``None``: :func:`default_area` of the track);
+    ``recovery`` and ``tempering`` ``True`` (the defaults), ``False`` (off) or the
+    object to use; ``z`` (K,) the robot's heights (m) when the model has a source
+    height.
 
     Returns ``{"mean" (K, 2), "cov" (K, 2, 2), "error" (K,) or None,
     "n_components" (K,), "iter_s" (K,), "measured" (K,) bool, "beliefs"
-    {step: Mixture}, "offset" (K,) dB or None}`` — ``beliefs`` for the 1-based
-    steps in ``capture_steps``, ``offset`` the offset estimate with ``WithOffset``.
+    {step: Mixture}, "offset" (K,) dB or None, "recovered" (K,) bool, "r_scale" (K,),
+    "area" (4,)}`` — ``beliefs`` for the 1-based steps in ``capture_steps``,
+    ``offset`` the offset estimate with ``WithOffset``.
     """
     model = model or RadioSNR()
     filt = make_filter(filter_name, model, n_particles=int(n_particles), rng=rng,
@@ -254,12 +349,30 @@ def localize_track(
         prior = check_prior(*prior, n=model.n)
     except (TypeError, ValueError) as exc:
         raise GmflocError(f"robot {track.robot!r}: {exc}") from None
+    box = check_area(area) if area is not None else default_area(track.xy)
+    rec = (Recovery() if recovery is True else recovery) or None
+    temp = (Tempering() if tempering is True else tempering) or None
+    guard = Guard(filt, box, rec, temp)
+    pos = track.xy if z is None else np.column_stack([track.xy, np.asarray(z, float)])
     measured = np.isfinite(track.snr)
-    steps = ((track.snr[i] if measured[i] else None, track.xy[i]) for i in range(len(track)))
-    run = run_filter(filt, steps, prior=prior, capture=capture_steps)
-    mean = run.mean[:, :2].copy()  # the position (the state may add an offset)
-    cov = run.cov[:, :2, :2].copy()
-    offset = run.mean[:, 2].copy() if isinstance(model, WithOffset) else None  # (x, y, b)
+    K, n = len(track), model.n
+    means, covs = np.empty((K, n)), np.empty((K, n, n))
+    seconds, ncomp = np.empty(K), np.empty(K, np.int64)
+    recovered, scales = np.zeros(K, bool), np.ones(K)
+    wanted = {int(s) for s in capture_steps}
+    beliefs = {}
+    guard.start(prior, pos[0])
+    kernels.warm_up()
+    for i in range(K):
+        zi = float(track.snr[i]) if measured[i] else None
+        means[i], covs[i], seconds[i], recovered[i], scales[i] = guard.step(
+            i + 1, float(track.t[i]), zi, pos[i])
+        ncomp[i] = filt.n_components
+        if i + 1 in wanted:
+            beliefs[i + 1] = filt.belief.copy()
+    mean = means[:, :2].copy()  # the position (the state may add an offset)
+    cov = covs[:, :2, :2].copy()
+    offset = means[:, 2].copy() if isinstance(model, WithOffset) else None  # (x, y, b)
     error = None
     if track.source_xy is not None:
         error = np.linalg.norm(mean - track.source_xy[None, :2], axis=1)
@@ -267,11 +380,14 @@ def localize_track(
         "mean": mean,
         "cov": cov,
         "error": error,
-        "n_components": run.n_components,
-        "iter_s": run.seconds,
+        "n_components": ncomp,
+        "iter_s": seconds,
         "measured": measured,
-        "beliefs": run.beliefs,
+        "beliefs": beliefs,
         "offset": offset,
+        "recovered": recovered,
+        "r_scale": scales,
+        "area": box,
     }
 
 
@@ -288,4 +404,6 @@ def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
         "iteration_time_s": finite_or_none(float(np.mean(it))) if it.size else None,
         "mean_mixtures": float(np.mean(res["n_components"])),
         "final_estimate": floats(res["mean"][-1]),
+        "recoveries": int(np.sum(res.get("recovered", 0))),
+        **({"area": floats(res["area"])} if res.get("area") is not None else {}),
     }

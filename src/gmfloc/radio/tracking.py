@@ -27,6 +27,21 @@ step as ``N(p_1, prior_std² I)`` around the robot's first position
 (:func:`~gmfloc.radio.localize.position_prior`, the rule of
 :func:`~gmfloc.radio.localize.prior_for` for a log without a prior).
 
+**Search area, recovery, tempering** (as in ``localize_track``, by the same
+:class:`~gmfloc.radio.guard.Guard`): ``area=(xmin, ymin, xmax, ymax)`` bounds the
+state; without it the path is not known in advance, so the area is the path walked so
+far grown by the default margin (:func:`~gmfloc.radio.localize.default_area`),
+recomputed whenever the robot leaves the box of the positions seen — it only grows.
+``recovery=True`` (default) re-draws components from the area prior when the readings'
+predictive likelihood drops (the step's output then says ``"recovered": true``, the
+summary counts ``recoveries``); ``tempering=True`` (default) gives each reading its
+``r_scale`` online (:class:`~gmfloc.radio.tempering.Tempering`). ``z`` (m) the robot's
+height, for a model with a source height.
+
+**Readings outside the valid range** (the radio model's ``SNR_RANGE``,
+:func:`~gmfloc.radio.tempering.snr_range`, as in ``read_log``) count as no reading
+(the summary counts them as ``out_of_range``); the bound below is a sanity bound.
+
 **Bad input is refused before anything changes.** ``t``, ``x`` and ``y`` must be
 finite real numbers (not booleans), ``snr`` ``None`` / NaN (no reading) or a
 finite real number, and ``t`` must not be before the previous accepted ``t``;
@@ -43,7 +58,7 @@ A refused input raises :class:`TrackInputError` (a
 :class:`~gmfloc.errors.GmflocError`, so a ``ValueError``) naming the problem;
 the filter, the step index and the last time are left as they were, only the
 count of rejected inputs grows. :meth:`Tracker.feed` does the same for one
-JSON line ``{"t": .., "x": .., "y": .., "snr": ..}`` — the format of the
+JSON line ``{"t": .., "x": .., "y": .., "snr": .., "z": ..}`` (``z`` optional) — the format of the
 ``gmfloc radio track`` command, which is a thin loop over it.
 """
 
@@ -61,18 +76,22 @@ from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
 from gmfloc.files import finite_or_none, floats
-from gmfloc.filters import filter_step, is_deterministic, make_filter
+from gmfloc.filters import is_deterministic, make_filter
+from gmfloc.filters.run import filter_step
 from gmfloc.models.offset import DEFAULT_OFFSET_STD, WithOffset
 from gmfloc.models.radio import RadioSNR
+from gmfloc.radio.guard import Guard, Recovery
 from gmfloc.radio.localize import (
     MAX_ABS_POSITION_M,
     MAX_ABS_SNR_DB,
     PRIOR_STD_M,
+    check_area,
     check_prior,
     check_prior_std,
     position_prior,
     validate_setup,
 )
+from gmfloc.radio.tempering import Tempering, snr_range
 
 __all__ = [
     "DEFAULT_MAX_GAP_S",
@@ -111,6 +130,7 @@ class TrackEstimate:
     k: int
     measured: bool
     offset_db: float | None = None
+    recovered: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able: ``{"t", "k", "estimate": [x, y], "cov": [[..], [..]],
@@ -127,6 +147,8 @@ class TrackEstimate:
         }
         if self.offset_db is not None:
             out["offset_db"] = finite_or_none(self.offset_db)
+        if self.recovered:
+            out["recovered"] = True
         return out
 
 
@@ -182,11 +204,12 @@ def _reading(value: object) -> float | None:
 
 
 def parse_line(line: str) -> dict[str, Any] | None:
-    """One JSON line → ``{"t", "x", "y", "snr"}`` (raw values, checked by :meth:`Tracker.step`).
+    """One JSON line → ``{"t", "x", "y", "snr", "z"}`` (raw values, checked by
+    :meth:`Tracker.step`).
 
     ``None`` for a blank line; :class:`TrackInputError` when it is not a JSON
-    object with ``t``, ``x`` and ``y``. ``snr`` absent means no reading; other
-    keys are ignored.
+    object with ``t``, ``x`` and ``y``. ``snr`` absent means no reading, ``z`` absent
+    no height; other keys are ignored.
     """
     text = line.strip()
     if not text:
@@ -201,7 +224,8 @@ def parse_line(line: str) -> dict[str, Any] | None:
     missing = [key for key in ("t", "x", "y") if key not in obj]
     if missing:
         raise TrackInputError(f"missing key(s) {', '.join(map(repr, missing))}")
-    return {"t": obj["t"], "x": obj["x"], "y": obj["y"], "snr": obj.get("snr")}
+    return {"t": obj["t"], "x": obj["x"], "y": obj["y"], "snr": obj.get("snr"),
+            "z": obj.get("z")}
 
 
 def read_line(
@@ -242,6 +266,8 @@ class Tracker:
     :class:`~gmfloc.errors.GmflocError` here, before any input. ``warm_up`` runs one
     throwaway step on a separate copy of the filter first (it never touches ``rng``),
     so that the first real iteration time is not that of loading compiled kernels.
+    ``area``, ``recovery``, ``tempering``: the module docstring (``True``/``False`` or a
+    :class:`~gmfloc.radio.guard.Recovery` / :class:`~gmfloc.radio.tempering.Tempering`).
     """
 
     def __init__(
@@ -256,6 +282,9 @@ class Tracker:
         estimate_offset: bool = False,
         offset_std: float = DEFAULT_OFFSET_STD,
         max_gap_s: float | None = DEFAULT_MAX_GAP_S,
+        area: ArrayLike | None = None,
+        recovery: bool | Recovery = True,
+        tempering: bool | Tempering = True,
         **options: Any,
     ) -> None:
         self.model = model if model is not None else RadioSNR()
@@ -287,11 +316,14 @@ class Tracker:
             rng = np.random.default_rng()
         self.filter = make_filter(filter, self.model, n_particles=int(n_particles), rng=rng,
                                   **self.options)
+        self.area = None if area is None else check_area(area)
+        self.guard = Guard(self.filter, self.area,
+                           (Recovery() if recovery is True else recovery) or None,
+                           (Tempering() if tempering is True else tempering) or None)
         if warm_up:
             self._warm_up(n_particles)
-        if prior is not None:
-            self.filter.initialize(*self._with_offset(*prior))
-        self._initialized = prior is not None
+        self._prior = None if prior is None else self._with_offset(*prior)
+        self._initialized = False
         self.k = 0
         self.last_t: float | None = None
         self.last: TrackEstimate | None = None
@@ -299,6 +331,8 @@ class Tracker:
         self.readings = 0
         self._time_measured = 0.0
         self._components = 0
+        self.recoveries = 0
+        self.out_of_range = 0
 
     def _with_offset(self, mean: ArrayLike, cov: ArrayLike) -> tuple[NDArray, NDArray]:
         """The position prior, extended with the offset's when it is estimated."""
@@ -314,8 +348,10 @@ class Tracker:
         filt.initialize(*self._with_offset(np.zeros(2), np.eye(2)))
         filter_step(filt, 1, 30.0, np.array([5.0, 0.0]))
 
-    def step(self, t: float, x: float, y: float, snr: float | None = None) -> TrackEstimate:
-        """One input: the robot at ``(x, y)`` m at time ``t`` s, with SNR ``snr`` dB or ``None``.
+    def step(self, t: float, x: float, y: float, snr: float | None = None,
+             z: float | None = None) -> TrackEstimate:
+        """One input: the robot at ``(x, y)`` m (height ``z`` m, or ``None``) at time ``t``
+        s, with SNR ``snr`` dB or ``None`` (outside the valid range: no reading).
 
         Returns the estimate after it; raises :class:`TrackInputError` (state
         unchanged) for a refused input. An error of the filter itself on an
@@ -325,7 +361,8 @@ class Tracker:
         try:
             tv = _real("t", t, MAX_ABS_TIME_S)
             xv, yv = _real("x", x, MAX_ABS_POSITION_M), _real("y", y, MAX_ABS_POSITION_M)
-            z = _reading(snr)
+            reading = _reading(snr)
+            zv = None if z is None else _real("z", z, MAX_ABS_POSITION_M)
             if self.last_t is not None and tv < self.last_t:
                 raise TrackInputError(
                     f"t: time going backwards ({tv!r} is before the last accepted {self.last_t!r})"
@@ -339,13 +376,20 @@ class Tracker:
         except TrackInputError:
             self.rejected += 1
             raise
-        p = np.array([xv, yv])
+        lo, hi = snr_range()
+        if reading is not None and not lo <= reading <= hi:
+            reading = None
+            self.out_of_range += 1
+        z = reading
+        p = np.array([xv, yv] if zv is None else [xv, yv, zv])
         if not self._initialized:
-            self.filter.initialize(*self._with_offset(*position_prior(p, self.prior_std)))
+            prior = self._prior or self._with_offset(*position_prior(p[:2], self.prior_std))
+            self.guard.start(prior, p)
             self._initialized = True
         k = self.k + 1
-        s = filter_step(self.filter, k, z, context=p)
-        mean, cov, dt, n = s.mean, s.cov, s.seconds, s.n_components
+        mean, cov, dt, recovered, _ = self.guard.step(k, tv, z, p)
+        n = int(self.filter.n_components)
+        self.recoveries += int(recovered)
         self.k, self.last_t = k, tv
         if z is not None:
             self.readings += 1
@@ -355,7 +399,7 @@ class Tracker:
         mean, cov = np.array(mean[:2], dtype=float), np.array(cov[:2, :2], dtype=float)
         mean.setflags(write=False)
         cov.setflags(write=False)
-        self.last = TrackEstimate(tv, mean, cov, n, dt, k, z is not None, offset)
+        self.last = TrackEstimate(tv, mean, cov, n, dt, k, z is not None, offset, recovered)
         return self.last
 
     def refuse(self, problem: str) -> TrackInputError:
@@ -373,12 +417,14 @@ class Tracker:
             raise
         if row is None:
             return None
-        return self.step(row["t"], row["x"], row["y"], row["snr"])
+        return self.step(row["t"], row["x"], row["y"], row["snr"], row["z"])
 
     def summary(self) -> dict[str, Any]:
         """JSON-able: ``{"filter", "inputs", "steps", "readings", "rejected",
         "iteration_time_s"`` (mean over the steps with a reading, ``None`` if none),
-        ``"mean_mixtures", "last"`` (the last :meth:`TrackEstimate.to_dict` or ``None``)``}``."""
+        ``"mean_mixtures", "recoveries", "out_of_range", "area"`` (the search area now,
+        ``[xmin, ymin, xmax, ymax]``), ``"last"`` (the last :meth:`TrackEstimate.to_dict`
+        or ``None``)``}``."""
         return {
             "filter": self.filter_name,
             "inputs": self.k + self.rejected,
@@ -389,5 +435,8 @@ class Tracker:
                 finite_or_none(self._time_measured / self.readings) if self.readings else None
             ),
             "mean_mixtures": self._components / self.k if self.k else None,
+            "recoveries": self.recoveries,
+            "out_of_range": self.out_of_range,
+            "area": None if self.guard.area is None else floats(self.guard.area),
             "last": None if self.last is None else self.last.to_dict(),
         }

@@ -1,0 +1,198 @@
+"""Rate-independent updates: how much one SNR reading is worth.
+
+A robot that logs at 10 Hz while standing still does not make ten independent
+measurements a second: the shadowing part of a reading's error is spatial (it is the
+same at the same place), and the fading part is correlated over a short time. A
+filter that takes every reading as independent grows certain of the shadowing's
+bias — and the more readings, the more certain. Each reading ``j`` is therefore
+*tempered*: its noise ``R_j`` is multiplied by ``r_scale_j = 1/α_j ≥ 1``, so that it
+counts for ``α_j ∈ (0, 1]`` of an independent reading.
+
+**The rule** (:class:`Tempering`, online; :func:`reading_scales`, a whole track).
+Readings fall into square *cells* of side ``cell_m`` (default 2 m, about the
+shadowing's decorrelation distance). Within a cell, readings share a fraction
+``rho`` (default 0.5) of their variance, so ``n`` equally spaced readings carry the
+information of
+
+    I(n) = n / (1 + (n − 1) ρ) = 1 / (ρ + (1 − ρ)/n)
+
+independent ones — at most ``1/ρ`` however many are taken. Time decorrelation: a
+reading adds ``Δn = min(1, Δt / tau_s)`` to its cell's count ``n`` (``Δt`` the time
+since the cell's previous reading, the first reading in a cell adds 1; default
+``tau_s = 1 s``), so that ten readings within a second count as one. ``rho = 0``
+makes every used reading worth one. The reading's
+weight is what it adds,
+
+    α_j = I(n_j) − I(n_j − Δn_j),   r_scale_j = 1 / α_j,
+
+so a cell's readings together are worth ``I(n)`` independent ones whatever the
+logging rate: at 1 Hz ``Δn = 1`` (each reading one step of ``I``), at 10 Hz
+``Δn = 0.1`` (ten tenths of a step). A 60 s pause at one place adds at most ``1/ρ``
+readings' worth.
+``r_scale`` is capped at :data:`MAX_R_SCALE` (a reading is never worth less than
+``1e-6`` of an independent one, which keeps ``R`` finite).
+
+**Aggregation window.** Weights alone do not make a filter rate independent: ten
+times the rows are ten times the predict steps (the random walk's ``Q`` per row) and
+the resampling events, which wear out a mixture's diversity. So the filter is stepped
+at most once per ``window_s`` (default 0.9 s, :data:`DEFAULT_WINDOW_S`, just under one
+second so that a jittered 1 Hz log keeps every row): a reading less than ``window_s``
+after the last reading used, in the same cell, is *merged* into it (``r_scale = ∞``:
+no predict, no update; the estimate is held), and so is a row without a reading less
+than ``window_s`` after the filter's last step. A 10 Hz log is thus stepped like the
+same walk logged at about 1 Hz; a reading in a new cell is always used. ``window_s = 0``
+switches the merging off.
+
+The scale reaches the model in the reading's context,
+``RadioContext(position, r_scale)`` (:func:`radio_context`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gmfloc.errors import GmflocError
+from gmfloc.models import radio as _radio_model
+
+__all__ = [
+    "DEFAULT_CELL_M",
+    "DEFAULT_RHO",
+    "DEFAULT_TAU_S",
+    "DEFAULT_WINDOW_S",
+    "MAX_R_SCALE",
+    "Tempering",
+    "information",
+    "radio_context",
+    "reading_scales",
+    "snr_range",
+]
+
+#: the side (m) of a shadowing cell
+DEFAULT_CELL_M = 2.0
+#: the fraction of a reading's variance shared by the readings of one cell
+DEFAULT_RHO = 0.5
+#: the time (s) after which a reading at the same place is a whole new one
+DEFAULT_TAU_S = 1.0
+#: the aggregation window (s): at most one filter step per window
+DEFAULT_WINDOW_S = 0.75
+#: the largest ``r_scale`` given to a reading
+MAX_R_SCALE = 1e6
+
+
+def information(n: ArrayLike, rho: float) -> NDArray:
+    """``I(n) = n / (1 + (n − 1) ρ)`` (independent readings' worth of ``n`` correlated
+    ones; ``I(0) = 0``)."""
+    n = np.asarray(n, dtype=float)
+    return n / (1.0 + (n - 1.0) * rho) if rho > 0 else n
+
+
+def _check(name: str, v: object, lo: float, hi: float) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not (
+        math.isfinite(v) and lo <= v <= hi
+    ):
+        raise GmflocError(f"{name}: expected a number in [{lo:g}, {hi:g}], got {v!r}")
+    return float(v)
+
+
+@dataclass
+class Tempering:
+    """The online rule of the module docstring: :meth:`scale` gives each reading its
+    ``r_scale`` in the order they arrive (times non-decreasing)."""
+
+    cell_m: float = DEFAULT_CELL_M
+    rho: float = DEFAULT_RHO
+    tau_s: float = DEFAULT_TAU_S
+    window_s: float = DEFAULT_WINDOW_S
+    _cells: dict[tuple[int, int], list[float]] = field(default_factory=dict, repr=False)
+    _last: tuple[float, tuple[int, int]] | None = field(default=None, repr=False)
+    _stepped: float | None = field(default=None, repr=False)
+    merged: int = 0
+
+    def __post_init__(self) -> None:
+        self.cell_m = _check("cell_m", self.cell_m, 1e-3, 1e7)
+        self.rho = _check("rho", self.rho, 0.0, 1.0 - 1e-9)
+        self.tau_s = _check("tau_s", self.tau_s, 0.0, 1e7)
+        self.window_s = _check("window_s", self.window_s, 0.0, 1e7)
+
+    def hold(self, t: float) -> bool:
+        """Whether a row without a reading at time ``t`` (s) is merged (less than
+        ``window_s`` after the filter's last step); if not, it counts as a step."""
+        if self._stepped is not None and float(t) - self._stepped < self.window_s:
+            self.merged += 1
+            return True
+        self._stepped = float(t)
+        return False
+
+    def scale(self, t: float, position: ArrayLike) -> float:
+        """``r_scale ≥ 1`` of a reading at time ``t`` (s) and robot ``position`` (m);
+        ``math.inf`` when it is merged into the last reading used (module docstring)."""
+        p = np.asarray(position, dtype=float)
+        key = (math.floor(p[0] / self.cell_m), math.floor(p[1] / self.cell_m))
+        t = float(t)
+        if self._last is not None and key == self._last[1] and t - self._last[0] < self.window_s:
+            self.merged += 1
+            return math.inf
+        self._last = (t, key)
+        self._stepped = t
+        cell = self._cells.get(key)
+        if cell is None:
+            dn, n0 = 1.0, 0.0
+            cell = self._cells[key] = [0.0, float(t)]
+        else:
+            n0 = cell[0]
+            dt = max(float(t) - cell[1], 0.0)
+            dn = 1.0 if self.tau_s == 0 else min(1.0, dt / self.tau_s)
+        n1 = n0 + dn
+        cell[0], cell[1] = n1, float(t)
+        alpha = float(information(n1, self.rho) - information(n0, self.rho))
+        return 1.0 / alpha if alpha > 1.0 / MAX_R_SCALE else MAX_R_SCALE
+
+    def state(self) -> dict[str, Any]:
+        """JSON-able: the settings and the number of cells visited."""
+        return {"cell_m": self.cell_m, "rho": self.rho, "tau_s": self.tau_s,
+                "window_s": self.window_s, "cells": len(self._cells), "merged": self.merged}
+
+
+def reading_scales(
+    t: ArrayLike, xy: ArrayLike, measured: ArrayLike | None = None,
+    cell_m: float = DEFAULT_CELL_M, rho: float = DEFAULT_RHO, tau_s: float = DEFAULT_TAU_S,
+    window_s: float = DEFAULT_WINDOW_S,
+) -> NDArray:
+    """The per-row ``r_scale`` ``(K,)`` of a track: times ``t`` (K,) s, positions ``xy``
+    (K, 2) m, ``measured`` (K,) bool (rows without a reading get 1 and count for
+    nothing; default: all measured) — :class:`Tempering` over the rows in order
+    (``inf``: a merged reading)."""
+    t = np.asarray(t, dtype=float).reshape(-1)
+    xy = np.asarray(xy, dtype=float).reshape(t.shape[0], -1)
+    ok = np.ones(t.shape[0], bool) if measured is None else np.asarray(measured, bool)
+    temp = Tempering(cell_m, rho, tau_s, window_s)
+    out = np.ones(t.shape[0])
+    for i in np.flatnonzero(ok):
+        out[i] = temp.scale(t[i], xy[i])
+    return out
+
+
+# --- the model's reading context ---------------------------------------------------
+# to be simplified when the radio model's RadioContext and SNR_RANGE land: until then a
+# plain position is passed (the scale and a height are then ignored) and the readings'
+# range is the tracker's old sanity bound
+def radio_context(position: Sequence[float] | NDArray, r_scale: float = 1.0) -> Any:
+    """The measurement context of one reading: ``RadioContext(position, r_scale)``
+    (``position`` ``(x, y)`` or ``(x, y, z)`` m)."""
+    ctx = getattr(_radio_model, "RadioContext", None)
+    p = np.asarray(position, dtype=float)
+    if ctx is None:
+        return p[:2]
+    return ctx(p, float(r_scale))
+
+
+def snr_range() -> tuple[float, float]:
+    """The valid SNR range (dB) of a reading: the radio model's ``SNR_RANGE``."""
+    lo, hi = getattr(_radio_model, "SNR_RANGE", (-1e3, 1e3))
+    return float(lo), float(hi)
