@@ -13,9 +13,9 @@ from gmfloc.errors import GmflocError
 from gmfloc.filters import filter_step, make_filter, run_filter
 from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.localize import (
-    default_area,
     DEFAULT_OPTIONS,
     PRIOR_STD_M,
+    default_area,
     localize_track,
     position_prior,
     prior_for,
@@ -159,7 +159,7 @@ def test_summarize_localization_counts_and_errors(track):
 
 def test_write_estimates_is_the_localize_command_s_file(tmp_path, capsys):
     """The CLI's estimates.csv, byte for byte (but for the timing column), from
-    localize_track with track_rng(seed, robot) and prior_for."""
+    localize_track with track_rng(seed, robot), prior_for and area_for."""
     run = tmp_path / "run.csv"
     assert main(["radio", "simulate", "--scenario", "los", "--seed", "2", "--out",
                  str(run)]) == 0
@@ -172,7 +172,8 @@ def test_write_estimates_is_the_localize_command_s_file(tmp_path, capsys):
     for robot in log.robots():
         tr = log.track(robot)
         results.append((tr, localize_track(tr, "pf", 50, track_rng(4, robot),
-                                           prior_for(log, tr), None, opts)))
+                                           prior_for(log, tr), None, opts,
+                                           area=area_for(log, tr))))
     path = write_estimates(tmp_path / "mine.csv", results)
 
     def untimed(p):

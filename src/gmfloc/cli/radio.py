@@ -4,13 +4,14 @@
 
     gmfloc radio simulate --scenario nlos --seed 1 --out run.csv
     gmfloc radio localize run.csv --filter gmf --particles 3000 --out DIR [--json] \\
-        [--model FILE] [--estimate-offset] [--option KEY=VALUE]
+        [--model FILE] [--estimate-offset | --estimate-slope] [--option KEY=VALUE] \\
+        [--area XMIN,YMIN,XMAX,YMAX] [--source-height M] [--no-recovery] [--no-tempering]
     gmfloc radio calibrate run.csv [--truth TRUTH.json] --out model.json
     gmfloc radio evaluate danis-ble-tracks [--protocol loo|generic] [--estimate-offset] \\
         [--out DIR] [--json]                                              # real data
     gmfloc radio bench --scenario both --runs 20 --particles 3000 \\
         --filters gmf,pgm-ds,pgm-du,pf --out DIR [--json]
-    gmfloc radio track --filter gmf [--model FILE] < lines.jsonl     # online, JSON lines
+    gmfloc radio track --filter gmf [--model FILE] [--area ...] < lines.jsonl  # online
     gmfloc demo [--out DIR]
 
 ``bench`` and ``demo`` (:mod:`gmfloc.cli.radio_study`) checkpoint every finished run
@@ -44,14 +45,17 @@ from gmfloc.cli.common import (
     write_text,
 )
 from gmfloc.cli.radio_inputs import (
+    add_area_arguments,
     add_log_arguments,
     add_offset_arguments,
     add_study_arguments,
     load_model,
     offset_std,
+    parse_area,
     prior_mean,
     read_radio_log,
     robot_list,
+    with_slope,
 )
 from gmfloc.cli.radio_study import run_bench_action
 from gmfloc.errors import GmflocError
@@ -103,6 +107,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
 
     from gmfloc.models.offset import WithOffset
     from gmfloc.radio.localize import (
+        area_for,
         check_prior_std,
         check_track,
         localize_track,
@@ -116,7 +121,10 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     require_positive("particles", args.particles)
     out = Path(args.out)
     check_out_dir(out)
-    model, _ = load_model(args.model)
+    model, _ = load_model(args.model, args.source_height)
+    area = parse_area(args.area)
+    if args.estimate_slope:
+        model = with_slope(model, args)
     options = filter_options_from_cli(args.option, default_filter=args.filter)
     robots = robot_list(args.robot)
     try:
@@ -129,6 +137,9 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
                 raise GmflocError(f"{args.log}: robot {tr.robot!r} has no readings at all")
             check_track(tr)
         priors = [prior_for(log, tr, args.prior_std) for tr in tracks]
+        areas = [area_for(log, tr, area) for tr in tracks]
+        if args.estimate_slope:
+            priors = [model.prior(m, P) for m, P in priors]
         if args.estimate_offset:  # state (x, y, b): the source's SNR offset b (dB)
             model = WithOffset(model)
             std = offset_std(args)
@@ -137,12 +148,13 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         raise UsageError(str(exc)) from None
     per: dict[str, Any] = {}
     results = []
-    for tr, prior in zip(tracks, priors, strict=True):
+    for tr, prior, box in zip(tracks, priors, areas, strict=True):
         # each robot's seed depends on its id only, not on which other robots are selected
         rng = track_rng(args.seed, tr.robot)
         try:
             res = localize_track(tr, args.filter, args.particles, rng, prior, model,
-                                 opts[args.filter])
+                                 opts[args.filter], area=box, recovery=not args.no_recovery,
+                                 tempering=not args.no_tempering)
         except GmflocError as exc:  # nothing is written: bad input after all
             raise UsageError(f"{args.log}: robot {tr.robot!r}: {exc}") from None
         per[tr.robot] = {"filter": args.filter, **summarize_localization(res)}
@@ -165,7 +177,8 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
             fe = "unknown" if s["final_error_m"] is None else f"{s['final_error_m']:.2f} m"
             print(f"{r}: {args.filter} N={args.particles}, {s['steps']} steps, mean error {e}, "
                   f"final error {fe}, {1e3 * s['iteration_time_s']:.3f} ms/iteration, "
-                  f"final estimate ({s['final_estimate'][0]:.2f}, {s['final_estimate'][1]:.2f})")
+                  f"final estimate ({s['final_estimate'][0]:.2f}, {s['final_estimate'][1]:.2f}), "
+                  f"{s['recoveries']} recoveries")
     return 0
 
 
@@ -230,6 +243,7 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
     sources = robot_list(args.sources, "--sources", "source ids")
     runs = robot_list(args.runs, "--runs", "run names")
     options = filter_options_from_cli(args.option)
+    area = parse_area(args.area)
     progress = None
     if not (args.json or args.no_progress):
         def progress(sid: str) -> None:
@@ -249,7 +263,8 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
         report = evaluate_dataset(
             ds, filters, args.particles, seed=args.seed, protocol=args.protocol,
             estimate_offset=args.estimate_offset, options=options, sources=sources, runs=runs,
-            keep_tracks=out is not None and not args.no_figures, progress=progress)
+            keep_tracks=out is not None and not args.no_figures, progress=progress,
+            **({} if area is None else {"area": area}))
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     tracks = report.pop("tracks", None)
@@ -301,7 +316,10 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.radio.tracking import MAX_LINE_BYTES, Tracker, TrackInputError, read_line
 
     require_positive("particles", args.particles)
-    model, _ = load_model(args.model)
+    model, _ = load_model(args.model, args.source_height)
+    area = parse_area(args.area)
+    if args.estimate_slope:
+        with_slope(model, args)  # refused here, as for localize; the tracker wraps it
     options = filter_options_from_cli(args.option, default_filter=args.filter)[args.filter]
     mean = prior_mean(args.prior_mean)
     max_gap = None if args.max_gap == float("inf") else args.max_gap
@@ -311,7 +329,9 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
             if args.estimate_offset else {}
         tracker = Tracker(args.filter, args.particles, model=model,
                           rng=np.random.default_rng(args.seed), prior=prior,
-                          prior_std=args.prior_std, max_gap_s=max_gap, **offset, **options)
+                          prior_std=args.prior_std, max_gap_s=max_gap, area=area,
+                          recovery=not args.no_recovery, tempering=not args.no_tempering,
+                          estimate_slope=args.estimate_slope, **offset, **options)
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     binary = getattr(sys.stdin, "buffer", None)  # bytes: a line that is not UTF-8 is just bad
@@ -374,6 +394,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     loc.add_argument("--prior-std", type=float, default=30.0,
                      help="prior std (m) around the first position when the log has no prior")
     add_offset_arguments(loc)
+    add_area_arguments(loc)
     loc.add_argument("--out", required=True, help="output directory")
     loc.add_argument("--json", action="store_true", help="print the JSON summary")
     loc.set_defaults(_radio=_localize)
@@ -415,6 +436,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     ev.add_argument("--no-figures", action="store_true", help="no figures in --out")
     ev.add_argument("--json", action="store_true", help="print the JSON report")
     ev.add_argument("--no-progress", action="store_true", help="no progress lines")
+    add_area_arguments(ev, robust=False)
     ev.set_defaults(_radio=_evaluate)
     b = sub.add_parser("bench", help="the paper's Tables V/VI on simulated scenarios")
     b.add_argument("--scenario", default="both", help="los, nlos, both, or a scenario file")
@@ -435,6 +457,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
                     help="refuse an input more than this far ahead of the last accepted "
                          "one (inf: no limit; default: one day)")
     add_offset_arguments(tr)
+    add_area_arguments(tr)
     tr.set_defaults(_radio=_track)
 
 

@@ -18,14 +18,17 @@ from gmfloc.cli.common import UsageError, nonneg_int, split_names
 from gmfloc.errors import GmflocError
 
 __all__ = [
+    "add_area_arguments",
     "add_log_arguments",
     "add_offset_arguments",
     "add_study_arguments",
     "load_model",
     "offset_std",
+    "parse_area",
     "prior_mean",
     "read_radio_log",
     "robot_list",
+    "with_slope",
 ]
 
 
@@ -49,6 +52,39 @@ def add_offset_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--offset-std", type=float, default=None,
                    help="prior std (dB) of the offset (default: the model file's "
                         "calibration.offset_std_db, else 10)")
+
+
+def add_area_arguments(p: argparse.ArgumentParser, robust: bool = True) -> None:
+    """``--area``; with ``robust`` also ``--source-height``, ``--estimate-slope``,
+    ``--no-recovery`` and ``--no-tempering`` (see :func:`parse_area`)."""
+    p.add_argument("--area", default=None, metavar="XMIN,YMIN,XMAX,YMAX",
+                   help="the search area (m): the estimate never leaves it (default: the "
+                        "log's or scenario's, else the walked path grown by max(20 m, 50 %% "
+                        "of its diagonal))")
+    if not robust:
+        return
+    p.add_argument("--source-height", type=float, default=None, metavar="METRES",
+                   help="the source's height (m): 3-D distances to robot heights (z)")
+    p.add_argument("--estimate-slope", action="store_true",
+                   help="estimate the path-loss slope factor online (a state entry)")
+    p.add_argument("--no-recovery", action="store_true",
+                   help="no divergence detection and recovery")
+    p.add_argument("--no-tempering", action="store_true",
+                   help="take every reading as independent (rate-dependent results)")
+
+
+def parse_area(text: str | None) -> list[float] | None:
+    """``--area XMIN,YMIN,XMAX,YMAX`` as four floats (``None`` when not given), checked by
+    :func:`gmfloc.radio.localize.check_area`; :class:`UsageError` otherwise."""
+    from gmfloc.radio.localize import check_area
+
+    if text is None:
+        return None
+    try:
+        return [float(v) for v in check_area([float(v) for v in text.split(",")])]
+    except ValueError as exc:  # GmflocError is a ValueError
+        raise UsageError(f"--area: expected XMIN,YMIN,XMAX,YMAX (m, XMIN < XMAX, YMIN < "
+                         f"YMAX), got {text!r}: {exc}") from None
 
 
 def add_study_arguments(p: argparse.ArgumentParser, runs: int, out: str | None) -> None:
@@ -81,19 +117,26 @@ def add_study_arguments(p: argparse.ArgumentParser, runs: int, out: str | None) 
     p.set_defaults(_study_parser=p)
 
 
-def load_model(path: str | None) -> tuple[Any, dict[str, Any]]:
+def load_model(path: str | None, source_height: float | None = None
+               ) -> tuple[Any, dict[str, Any]]:
     """``(RadioSNR model, its parameters)`` of the ``--model`` file ``path`` (a model
     file of ``gmfloc radio calibrate`` or a JSON object of parameters; ``None``: the
-    default model, ``{}``). Raises :class:`UsageError`."""
+    default model, ``{}``), with ``source_height`` (m) when given. Raises
+    :class:`UsageError`."""
     from gmfloc.models.radio import RadioSNR
 
+    extra = {} if source_height is None else {"source_height": source_height}
     if path is None:
-        return RadioSNR(), {}
+        try:
+            return RadioSNR(**extra), dict(extra)
+        except (GmflocError, TypeError) as exc:
+            raise UsageError(f"--source-height: {exc}") from None
     params = _read_json(path)
     if isinstance(params, dict) and isinstance(params.get("model"), dict):
         params = params["model"]
     if not isinstance(params, dict):
         raise UsageError(f"--model: {path!r}: expected a JSON object of model parameters")
+    params = {**params, **extra}
     try:
         model = RadioSNR(**params)
     except (GmflocError, TypeError) as exc:
@@ -205,3 +248,16 @@ def robot_list(text: str | None, option: str = "--robot", what: str = "robot ids
     if not names:
         raise UsageError(f"{option}: expected comma-separated {what}, got {text!r}")
     return names
+
+
+def with_slope(model: Any, args: argparse.Namespace) -> Any:
+    """``--estimate-slope``: ``WithSlope(model)`` (the path-loss slope factor as a state
+    entry); :class:`UsageError` with ``--estimate-offset`` too (one extra state at a time)."""
+    from gmfloc import models
+
+    if args.estimate_offset:
+        raise UsageError("--estimate-slope and --estimate-offset: give one of them")
+    cls = getattr(models, "WithSlope", None)
+    if cls is None:
+        raise UsageError("--estimate-slope: this gmfloc has no WithSlope model")
+    return cls(model)

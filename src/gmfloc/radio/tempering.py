@@ -35,12 +35,14 @@ readings' worth.
 **Aggregation window.** Weights alone do not make a filter rate independent: ten
 times the rows are ten times the predict steps (the random walk's ``Q`` per row) and
 the resampling events, which wear out a mixture's diversity. So the filter is stepped
-at most once per ``window_s`` (default 0.9 s, :data:`DEFAULT_WINDOW_S`, just under one
-second so that a jittered 1 Hz log keeps every row): a reading less than ``window_s``
-after the last reading used, in the same cell, is *merged* into it (``r_scale = ∞``:
-no predict, no update; the estimate is held), and so is a row without a reading less
-than ``window_s`` after the filter's last step. A 10 Hz log is thus stepped like the
-same walk logged at about 1 Hz; a reading in a new cell is always used. ``window_s = 0``
+at most once per ``window_s`` (default 0.95 s, :data:`DEFAULT_WINDOW_S`, just under
+one second so that a 1 Hz log with up to 5 % jitter keeps every row): a reading less
+than ``window_s`` after the last reading used and less than ``cell_m`` away from it is
+*merged* into it (``r_scale = ∞``: no predict, no update; the estimate is held), and so
+is a row without a reading less than ``window_s`` after the filter's last step. A 10
+Hz log is thus stepped like the same walk logged at 1 Hz; a robot faster than
+``cell_m / window_s`` (2.1 m/s) has its readings used more often, as it brings new
+places. ``window_s = 0``
 switches the merging off.
 
 The scale reaches the model in the reading's context,
@@ -80,7 +82,7 @@ DEFAULT_RHO = 0.5
 #: the time (s) after which a reading at the same place is a whole new one
 DEFAULT_TAU_S = 1.0
 #: the aggregation window (s): at most one filter step per window
-DEFAULT_WINDOW_S = 0.75
+DEFAULT_WINDOW_S = 0.95
 #: the largest ``r_scale`` given to a reading
 MAX_R_SCALE = 1e6
 
@@ -110,7 +112,7 @@ class Tempering:
     tau_s: float = DEFAULT_TAU_S
     window_s: float = DEFAULT_WINDOW_S
     _cells: dict[tuple[int, int], list[float]] = field(default_factory=dict, repr=False)
-    _last: tuple[float, tuple[int, int]] | None = field(default=None, repr=False)
+    _last: tuple[float, NDArray] | None = field(default=None, repr=False)
     _stepped: float | None = field(default=None, repr=False)
     merged: int = 0
 
@@ -135,10 +137,11 @@ class Tempering:
         p = np.asarray(position, dtype=float)
         key = (math.floor(p[0] / self.cell_m), math.floor(p[1] / self.cell_m))
         t = float(t)
-        if self._last is not None and key == self._last[1] and t - self._last[0] < self.window_s:
+        if self._last is not None and t - self._last[0] < self.window_s and float(
+                np.hypot(*(p[:2] - self._last[1]))) < self.cell_m:
             self.merged += 1
             return math.inf
-        self._last = (t, key)
+        self._last = (t, p[:2].copy())
         self._stepped = t
         cell = self._cells.get(key)
         if cell is None:

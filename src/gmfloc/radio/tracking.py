@@ -266,7 +266,9 @@ class Tracker:
     :class:`~gmfloc.errors.GmflocError` here, before any input. ``warm_up`` runs one
     throwaway step on a separate copy of the filter first (it never touches ``rng``),
     so that the first real iteration time is not that of loading compiled kernels.
-    ``area``, ``recovery``, ``tempering``: the module docstring (``True``/``False`` or a
+    ``estimate_slope`` adds the path-loss slope factor to the state (``WithSlope``;
+    not with ``estimate_offset``). ``area``, ``recovery``, ``tempering``: the module
+    docstring (``True``/``False`` or a
     :class:`~gmfloc.radio.guard.Recovery` / :class:`~gmfloc.radio.tempering.Tempering`).
     """
 
@@ -285,6 +287,7 @@ class Tracker:
         area: ArrayLike | None = None,
         recovery: bool | Recovery = True,
         tempering: bool | Tempering = True,
+        estimate_slope: bool = False,
         **options: Any,
     ) -> None:
         self.model = model if model is not None else RadioSNR()
@@ -299,6 +302,15 @@ class Tracker:
         if dim != 2:
             raise GmflocError(f"model: expected a 2-D model (positions x, y), got n={dim!r}")
         self.offset_std = float(offset_std) if estimate_offset else None
+        if estimate_offset and estimate_slope:
+            raise GmflocError("estimate_offset and estimate_slope: give one of them")
+        self.estimate_slope = bool(estimate_slope)
+        if estimate_slope:
+            from gmfloc import models
+
+            if not hasattr(models, "WithSlope"):
+                raise GmflocError("estimate_slope: this gmfloc has no WithSlope model")
+            self.model = models.WithSlope(self.model)
         if estimate_offset:
             self.model = WithOffset(self.model)
             self.model.prior(np.zeros(2), np.eye(2), 0.0, offset_std)  # checks offset_std
@@ -335,7 +347,10 @@ class Tracker:
         self.out_of_range = 0
 
     def _with_offset(self, mean: ArrayLike, cov: ArrayLike) -> tuple[NDArray, NDArray]:
-        """The position prior, extended with the offset's when it is estimated."""
+        """The position prior, extended with the offset's (or the slope's) when it is
+        estimated."""
+        if self.estimate_slope:
+            return self.model.prior(mean, cov)
         if self.offset_std is None:
             return np.asarray(mean, dtype=float), np.asarray(cov, dtype=float)
         return self.model.prior(mean, cov, 0.0, self.offset_std)
