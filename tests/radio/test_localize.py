@@ -15,6 +15,7 @@ from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.localize import (
     DEFAULT_OPTIONS,
     PRIOR_STD_M,
+    area_for,
     default_area,
     localize_track,
     position_prior,
