@@ -73,6 +73,9 @@ def _rejuvenate(filt: Filter, fraction: float, mean: NDArray, cov: NDArray) -> N
         return
     b = filt.belief
     N = len(b)
+    if not getattr(filt, "stochastic", True):  # EKF / UKF: P <- P + fraction * cov
+        b.covs[0, :2, :2] += fraction * cov
+        return
     m = max(1, round(fraction * N))
     idx = np.argsort(b.log_w)[:m]
     n = b.means.shape[1]
@@ -102,7 +105,7 @@ class Recovery:
     a_fast: float = 0.1
     a_slow: float = 0.005
     threshold: float = 1.0
-    max_fraction: float = 0.3
+    max_fraction: float = 0.5
     warmup: int = 30
     cooldown: int = 30
     fast: float = math.nan
