@@ -209,6 +209,12 @@ def test_evaluate_refuses_a_list_naming_nothing(sim_log, tmp_path, option):
     ["--estimate-offset", "--offset-std", "1e200"],
     ["--estimate-offset", "--offset-std", "0"],
     ["--option", "bandwidth=1e200"],
+    ["--area", "0,0,1"],
+    ["--area", "0,0,-1,1"],
+    ["--area", "0,0,nan,1"],
+    ["--area", "a,b,c,d"],
+    ["--area", "0,0,1e300,1"],
+    ["--estimate-slope", "--estimate-offset"],
 ])
 def test_track_refuses_absurd_settings_before_reading(monkeypatch, argv):
     monkeypatch.setattr(sys, "stdin", _NoRead())
@@ -378,3 +384,25 @@ def test_track_reading_dev_zero_stays_small_and_stops_on_ctrl_c():
     assert proc.returncode == 0, err.decode()
     assert rss_kb < 1_000_000, rss_kb  # < 1 GB: a line is never held whole
     assert json.loads(out.decode().splitlines()[-1])["summary"]["end"] == "interrupted"
+
+
+@pytest.mark.parametrize("area", ["0,0,1", "5,0,1,1", "0,0,inf,1", "x"])
+@pytest.mark.parametrize("command", ["localize", "evaluate"])
+def test_a_bad_area_is_refused(sim_log, tmp_path, command, area):
+    out = tmp_path / "out"
+    argv = (["radio", "localize", sim_log, "--out", out, *FEW] if command == "localize"
+            else ["radio", "evaluate", sim_log, "--out", out, *FEW])
+    rc, _, err = run_cli([*argv, "--area", area])
+    _one_error_line(rc, err, "--area")
+    assert not out.exists()
+
+
+def test_track_counts_readings_outside_the_valid_range_as_none(monkeypatch):
+    from gmfloc.radio.tempering import snr_range
+
+    lo, hi = snr_range()
+    if lo <= -900:
+        pytest.skip("the model's SNR_RANGE has not landed: the range is the sanity bound")
+    rc, rows, err = _track_stdin(monkeypatch, _row(0.0) + _row(1.0, snr=hi + 1.0))
+    assert rc == 0 and rows[1]["measured"] is False
+    assert rows[-1]["summary"]["out_of_range"] == 1

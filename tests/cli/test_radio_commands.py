@@ -492,3 +492,35 @@ def test_localize_duplicate_robot_is_run_once_or_rejected(sim_log, tmp_path, cap
         return
     assert rc == 0
     assert len(_estimates(out)) == len([r for r in _input_rows(sim_log) if r[1] == "r1"])
+
+
+def test_localize_with_an_area_and_without_recovery_or_tempering(sim_log, tmp_path, capsys):
+    """--area: every estimate inside it, the summary names it and counts recoveries."""
+    area = [20.0, 10.0, 45.0, 30.0]
+    s = _localize(capsys, sim_log, tmp_path / "a", "--robot", "r1", "--particles", "200",
+                  "--area", ",".join(map(str, area)))
+    assert s["area"] == area and isinstance(s["recoveries"], int)
+    for row in _estimates(tmp_path / "a"):
+        x, y = float(row[5]), float(row[6])
+        assert area[0] <= x <= area[2] and area[1] <= y <= area[3]
+    s2 = _localize(capsys, sim_log, tmp_path / "b", "--robot", "r1", "--particles", "200",
+                   "--no-recovery", "--no-tempering")
+    assert s2["recoveries"] == 0 and s2["area"] != area  # the scenario's own area
+
+
+def test_track_with_an_area_and_heights(monkeypatch, capsys):
+    """--area bounds the tracker; a "z" field is accepted (the robot's height)."""
+    import io
+    import sys
+
+    lines = "".join(json.dumps({"t": float(t), "x": 1.0 + t, "y": 2.0, "z": 0.5,
+                                "snr": 30.0}) + "\n" for t in range(5))
+    monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(lines.encode()),
+                                                       encoding="utf-8"))
+    rc = main(["radio", "track", "--particles", "50", "--area", "0,0,4,4"])
+    out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert rc == 0 and len(out) == 6
+    for est in out[:-1]:
+        assert 0 <= est["estimate"][0] <= 4 and 0 <= est["estimate"][1] <= 4
+    assert out[-1]["summary"]["area"] == [0, 0, 4, 4]
+    assert out[-1]["summary"]["recoveries"] == 0
