@@ -403,6 +403,6 @@ def test_track_counts_readings_outside_the_valid_range_as_none(monkeypatch):
     lo, hi = snr_range()
     if lo <= -900:
         pytest.skip("the model's SNR_RANGE has not landed: the range is the sanity bound")
-    rc, rows, err = _track_stdin(monkeypatch, _row(0.0) + _row(1.0, snr=hi + 1.0))
+    rc, rows, _ = _track_stdin(monkeypatch, _row(0.0) + _row(1.0, snr=hi + 1.0))
     assert rc == 0 and rows[1]["measured"] is False
     assert rows[-1]["summary"]["out_of_range"] == 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import _standins
 import numpy as np
 import pytest
 
@@ -23,8 +24,6 @@ from gmfloc.radio.logs import RadioLog, Track
 from gmfloc.radio.sim import load_scenario, simulate
 from gmfloc.radio.tempering import Tempering, information, reading_scales
 from gmfloc.radio.tracking import Tracker
-
-import _standins  # noqa: E402  (tests/radio on sys.path: pytest rootdir-relative import)
 
 N = 500
 
@@ -151,7 +150,8 @@ def test_information_and_the_scales_of_a_pause():
     assert used.sum() == 60 and np.all(used[::10])
     np.testing.assert_allclose(s10[used], s1)
     # moving 2 m per row (a new place): every reading used, each cell's first worth 1
-    walk = reading_scales(np.arange(10.0) / 10, np.column_stack([2.0 * np.arange(10), 0 * t10[:10]]))
+    walk = reading_scales(np.arange(10.0) / 10,
+                          np.column_stack([2.0 * np.arange(10), np.zeros(10)]))
     np.testing.assert_allclose(walk, 1.0)
     off = reading_scales(np.arange(5.0), np.zeros((5, 2)), rho=0.0, window_s=0.0)
     np.testing.assert_allclose(off, 1.0)
