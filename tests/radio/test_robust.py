@@ -264,3 +264,34 @@ def test_recovery_detector_fires_on_a_drop_only():
     assert rec.observe(math.nan, 1.0) == 0.0
     fractions = [rec.observe(-12.0, 1.0) for _ in range(20)]
     assert rec.fired >= 1 and max(fractions) == pytest.approx(0.5)
+
+
+# --- the model's new features, where they have landed ---------------------------------
+def test_source_height_and_robot_heights_reach_the_model(monkeypatch):
+    """--source-height (RadioSNR(source_height=…)) with a "z" per input: 3-D distances; a
+    robot at the source's height gives the 2-D answer."""
+    try:
+        model = RadioSNR(source_height=2.0)
+    except GmflocError:
+        pytest.skip("RadioSNR has no source_height yet")
+    from gmfloc.radio.tempering import radio_context
+
+    assert not isinstance(radio_context([1.0, 2.0, 2.0]), np.ndarray)
+    flat = Tracker("ekf", 1, model=RadioSNR(), warm_up=False, recovery=False)
+    high = Tracker("ekf", 1, model=model, warm_up=False, recovery=False)
+    for t in range(5):
+        a = flat.step(float(t), 1.0 + t, 2.0, 40.0)
+        b = high.step(float(t), 1.0 + t, 2.0, 40.0, z=2.0)
+    np.testing.assert_allclose(a.mean, b.mean)
+
+
+def test_estimate_slope_in_the_tracker():
+    from gmfloc import models
+
+    if not hasattr(models, "WithSlope"):
+        pytest.skip("no WithSlope model yet")
+    t = Tracker("gmf", 100, rng=1, warm_up=False, estimate_slope=True)
+    est = t.step(0.0, 1.0, 2.0, 40.0)
+    assert est.mean.shape == (2,) and t.filter.model.n == 3
+    with pytest.raises(GmflocError, match="one of them"):
+        Tracker("gmf", 100, rng=1, estimate_slope=True, estimate_offset=True)
