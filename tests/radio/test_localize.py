@@ -15,6 +15,8 @@ from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.localize import (
     DEFAULT_OPTIONS,
     PRIOR_STD_M,
+    area_for,
+    default_area,
     localize_track,
     position_prior,
     prior_for,
@@ -135,9 +137,10 @@ def test_filter_step_without_estimate_and_with_a_clock(track):
 def test_tracker_and_localize_track_share_the_step(track, name):
     """Same rows, prior and seed: bit-identical estimates from the online tracker."""
     opts = validate_setup([name], N)[name]
+    area = default_area(track.xy)
     ref = localize_track(track, name, N, track_rng(2, name), position_prior(track.xy[0], 12.0),
-                         None, opts)
-    tracker = Tracker(name, N, rng=track_rng(2, name), prior_std=12.0, warm_up=False)
+                         None, opts, area=area)
+    tracker = Tracker(name, N, rng=track_rng(2, name), prior_std=12.0, warm_up=False, area=area)
     for k in range(len(track)):
         z = None if np.isnan(track.snr[k]) else float(track.snr[k])
         est = tracker.step(float(track.t[k]), *track.xy[k], z)
@@ -157,7 +160,7 @@ def test_summarize_localization_counts_and_errors(track):
 
 def test_write_estimates_is_the_localize_command_s_file(tmp_path, capsys):
     """The CLI's estimates.csv, byte for byte (but for the timing column), from
-    localize_track with track_rng(seed, robot) and prior_for."""
+    localize_track with track_rng(seed, robot), prior_for and area_for."""
     run = tmp_path / "run.csv"
     assert main(["radio", "simulate", "--scenario", "los", "--seed", "2", "--out",
                  str(run)]) == 0
@@ -170,7 +173,8 @@ def test_write_estimates_is_the_localize_command_s_file(tmp_path, capsys):
     for robot in log.robots():
         tr = log.track(robot)
         results.append((tr, localize_track(tr, "pf", 50, track_rng(4, robot),
-                                           prior_for(log, tr), None, opts)))
+                                           prior_for(log, tr), None, opts,
+                                           area=area_for(log, tr))))
     path = write_estimates(tmp_path / "mine.csv", results)
 
     def untimed(p):
