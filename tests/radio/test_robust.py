@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-import _standins
 import numpy as np
 import pytest
 
@@ -29,9 +28,8 @@ N = 500
 
 
 @pytest.fixture
-def radio_context(monkeypatch):
-    """The model's RadioContext (a stand-in until it lands: tests/radio/_standins.py)."""
-    _standins.install(monkeypatch)
+def radio_context():
+    """The model's RadioContext (gmfloc.models.radio), which tempering passes."""
 
 
 @pytest.fixture(scope="module")
@@ -266,14 +264,11 @@ def test_recovery_detector_fires_on_a_drop_only():
     assert rec.fired >= 1 and max(fractions) == pytest.approx(0.5)
 
 
-# --- the model's new features, where they have landed ---------------------------------
+# --- the model's features through the application -------------------------------------
 def test_source_height_and_robot_heights_reach_the_model(monkeypatch):
     """--source-height (RadioSNR(source_height=…)) with a "z" per input: 3-D distances; a
     robot at the source's height gives the 2-D answer."""
-    try:
-        model = RadioSNR(source_height=2.0)
-    except GmflocError:
-        pytest.skip("RadioSNR has no source_height yet")
+    model = RadioSNR(source_height=2.0)
     from gmfloc.radio.tempering import radio_context
 
     assert not isinstance(radio_context([1.0, 2.0, 2.0]), np.ndarray)
@@ -286,10 +281,6 @@ def test_source_height_and_robot_heights_reach_the_model(monkeypatch):
 
 
 def test_estimate_slope_in_the_tracker():
-    from gmfloc import models
-
-    if not hasattr(models, "WithSlope"):
-        pytest.skip("no WithSlope model yet")
     t = Tracker("gmf", 100, rng=1, warm_up=False, estimate_slope=True)
     est = t.step(0.0, 1.0, 2.0, 40.0)
     assert est.mean.shape == (2,) and t.filter.model.n == 3

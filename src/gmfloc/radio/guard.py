@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gmfloc.filters.base import Filter
+from gmfloc.filters import Filter, filter_step
 from gmfloc.radio.tempering import Tempering, radio_context
 
 __all__ = ["AREA_MARGIN_FRACTION", "AREA_MARGIN_M", "Guard", "Recovery", "area_prior",
@@ -41,57 +41,17 @@ def area_prior(area: ArrayLike) -> tuple[NDArray, NDArray]:
     return 0.5 * (a[:2] + a[2:]), np.diag(half**2)
 
 
-# to be simplified when the filters' set_bounds / rejuvenate / log_evidence land: until
-# then the belief arrays are bounded and re-drawn here, and the evidence is the
-# weighted likelihood at the component means
-def _set_bounds(filt: Filter, lo: NDArray, hi: NDArray) -> None:
-    if hasattr(filt, "set_bounds"):
-        filt.set_bounds(lo, hi)
-    else:
-        filt.__dict__["_area_bounds"] = (lo, hi)
-
-
-def _project(filt: Filter) -> None:
-    bounds = filt.__dict__.get("_area_bounds")
-    if bounds is not None:
-        means = filt.belief.means
-        means[:] = np.clip(means, bounds[0], bounds[1])
-
-
-def _predictive(filt: Filter, k: int, z: float, context: object) -> float:
-    if hasattr(filt, "log_evidence"):
-        return math.nan
-    b = filt.belief
-    lw = b.log_w - np.logaddexp.reduce(b.log_w)
-    ll = filt.model.log_likelihood(np.array([z]), b.means, k, context)
-    return float(np.logaddexp.reduce(lw + ll))
-
-
-def _rejuvenate(filt: Filter, fraction: float, mean: NDArray, cov: NDArray) -> None:
-    if hasattr(filt, "rejuvenate"):
-        filt.rejuvenate(fraction, mean, cov)
-        return
-    b = filt.belief
-    N = len(b)
-    if not getattr(filt, "stochastic", True):  # EKF / UKF: P <- P + fraction * cov
-        b.covs[0, :2, :2] += fraction * cov
-        return
-    m = max(1, round(fraction * N))
-    idx = np.argsort(b.log_w)[:m]
-    n = b.means.shape[1]
-    full_mean = np.concatenate([mean, b.moments()[0][2:]])
-    full_cov = np.zeros((n, n))
-    full_cov[:2, :2] = cov
-    if n > 2:
-        full_cov[2:, 2:] = b.moments()[1][2:, 2:]
-    draws = filt.rng.multivariate_normal(full_mean, full_cov, size=m)
-    b.means[idx] = draws
-    if b.covs is not None:
-        b.covs[idx] = getattr(filt, "h", 1.0) ** 2 * full_cov
-    lw = b.log_w - np.logaddexp.reduce(b.log_w)
-    lw[idx] = -math.log(N)
-    b.log_w[:] = lw - np.logaddexp.reduce(lw)
-    _project(filt)
+def _full_prior(filt: Filter, area: NDArray) -> tuple[NDArray, NDArray]:
+    """The area prior for the whole state: the area's (2-D) position prior, and the
+    current estimate's mean and covariance for the other states (offset, slope)."""
+    mean2, cov2 = area_prior(area)
+    n = filt.model.n
+    if n == 2:
+        return mean2, cov2
+    m, P = filt.estimate()
+    mean, cov = m.copy(), np.zeros((n, n))
+    mean[:2], cov[:2, :2], cov[2:, 2:] = mean2, cov2, P[2:, 2:]
+    return mean, cov
 
 
 @dataclass
@@ -158,7 +118,7 @@ class Guard:
         lo = np.full(self.filt.model.n, -np.inf)
         hi = np.full(self.filt.model.n, np.inf)
         lo[:2], hi[:2] = self.area[:2], self.area[2:]
-        _set_bounds(self.filt, lo, hi)
+        self.filt.set_bounds(lo, hi)
 
     def _see(self, xy: NDArray) -> None:
         if self.fixed:
@@ -178,7 +138,6 @@ class Guard:
             self._bound()
         self._see(np.asarray(xy, dtype=float)[:2])
         self.filt.initialize(*prior)
-        _project(self.filt)
 
     def step(self, k: int, t: float, z: float | None, position: ArrayLike
              ) -> tuple[NDArray, NDArray, float, bool, float]:
@@ -197,21 +156,14 @@ class Guard:
         if scale == math.inf and self._last is not None:  # merged: the estimate is held
             mean, cov = self._last
             return mean, cov, time.perf_counter() - t0, False, scale
-        filt.predict(k)
-        if z is not None:
-            ctx = radio_context(p, scale)
-            zz = np.array([z])
-            ell = _predictive(filt, k, z, ctx)
-            filt.update(k, zz, ctx)
-            if hasattr(filt, "log_evidence"):
-                ell = float(filt.log_evidence)
-            if self.recovery is not None:
-                R = float(filt.model.R(k, zz, ctx)[0, 0])
-                frac = self.recovery.observe(ell, R)
-                if frac > 0:
-                    _rejuvenate(filt, frac, *area_prior(self.area))
-                    recovered = True
-        _project(filt)
+        ctx = radio_context(p, scale)
+        res = filter_step(filt, k, None if z is None else np.array([z]), ctx, estimate=False)
+        if z is not None and self.recovery is not None:
+            R = float(filt.model.R(k, np.array([z]), ctx)[0, 0])
+            frac = self.recovery.observe(res.log_evidence, R)
+            if frac > 0:
+                filt.rejuvenate(frac, *_full_prior(filt, self.area))
+                recovered = True
         mean, cov = filt.estimate()
         self._last = (mean, cov)
         return mean, cov, time.perf_counter() - t0, recovered, scale

@@ -60,7 +60,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.models import radio as _radio_model
+from gmfloc.models.radio import SNR_RANGE, RadioContext
 
 __all__ = [
     "DEFAULT_CELL_M",
@@ -182,20 +182,13 @@ def reading_scales(
 
 
 # --- the model's reading context ---------------------------------------------------
-# to be simplified when the radio model's RadioContext and SNR_RANGE land: until then a
-# plain position is passed (the scale and a height are then ignored) and the readings'
-# range is the tracker's old sanity bound
-def radio_context(position: Sequence[float] | NDArray, r_scale: float = 1.0) -> Any:
+def radio_context(position: Sequence[float] | NDArray, r_scale: float = 1.0) -> RadioContext:
     """The measurement context of one reading: ``RadioContext(position, r_scale)``
     (``position`` ``(x, y)`` or ``(x, y, z)`` m)."""
-    ctx = getattr(_radio_model, "RadioContext", None)
-    p = np.asarray(position, dtype=float)
-    if ctx is None:
-        return p[:2]
-    return ctx(p, float(r_scale))
+    return RadioContext(np.asarray(position, dtype=float), float(r_scale))
 
 
 def snr_range() -> tuple[float, float]:
     """The valid SNR range (dB) of a reading: the radio model's ``SNR_RANGE``."""
-    lo, hi = getattr(_radio_model, "SNR_RANGE", (-1e3, 1e3))
+    lo, hi = SNR_RANGE
     return float(lo), float(hi)

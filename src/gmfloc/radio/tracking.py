@@ -80,6 +80,7 @@ from gmfloc.filters import is_deterministic, make_filter
 from gmfloc.filters.run import filter_step
 from gmfloc.models.offset import DEFAULT_OFFSET_STD, WithOffset
 from gmfloc.models.radio import RadioSNR
+from gmfloc.models.slope import WithSlope
 from gmfloc.radio.guard import Guard, Recovery
 from gmfloc.radio.localize import (
     MAX_ABS_POSITION_M,
@@ -306,11 +307,7 @@ class Tracker:
             raise GmflocError("estimate_offset and estimate_slope: give one of them")
         self.estimate_slope = bool(estimate_slope)
         if estimate_slope:
-            from gmfloc import models
-
-            if not hasattr(models, "WithSlope"):
-                raise GmflocError("estimate_slope: this gmfloc has no WithSlope model")
-            self.model = models.WithSlope(self.model)
+            self.model = WithSlope(self.model)
         if estimate_offset:
             self.model = WithOffset(self.model)
             self.model.prior(np.zeros(2), np.eye(2), 0.0, offset_std)  # checks offset_std
