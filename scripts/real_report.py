@@ -24,7 +24,7 @@ PROTOCOLS = {
     "generic-offset": "generic model + estimated offset",
 }
 HEADLINE = "loo-offset"
-LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU",
+LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU", "ekf": "EKF",
          "baseline-strongest": "strongest reading (baseline)",
          "batch-ls": "batch LS (oracle-ish)"}
 
@@ -56,6 +56,13 @@ def _method_table(reports: dict[str, dict[str, dict]], header: str, cell) -> str
 def headline_table(reports: dict[str, dict[str, dict]]) -> str:
     return _method_table(reports, "{ds} mean / final (m)",
                          lambda s: f"{_f(s['mean_error_m'])} / {_f(s['final_error_m'])}")
+
+
+def honesty_table(reports: dict[str, dict[str, dict]]) -> str:
+    """Coverage of the 95 % ellipse and mean NEES per filter and data set (``–`` for the
+    references, which have no covariance, and for results written before these keys)."""
+    return _method_table(reports, "{ds} coverage95 / mean NEES",
+                         lambda s: f"{_f(s.get('coverage95'))} / {_f(s.get('mean_nees'), 1)}")
 
 
 def ratio_table(reports: dict[str, dict[str, dict]]) -> str:
@@ -110,6 +117,12 @@ def write(results: Path) -> None:
              "Where each method stands against the batch fit (time-averaged error divided by "
              "batch LS's; below 1 is better than the oracle-ish reference):\n",
              ratio_table(reports), "",
+             "## Honest uncertainty\n",
+             "How often the truth lies inside the filter's 95 % ellipse (`coverage95`, the "
+             "fraction of steps with NEES ≤ χ²₂(0.95) = 5.991; 0.95 for a consistent filter) "
+             "and the mean normalised estimation error squared (`mean_nees`, 2 for a "
+             "consistent filter), mean over sources:\n",
+             honesty_table(reports), "",
              "## The three protocols (time-averaged error, m)\n", protocol_table(reports), "",
              PROTOCOL_NOTES,
              "## Time\n",

@@ -21,7 +21,8 @@ ALLOWED = {
     "bench": {"common"},
     "tricyclist": {"common"},
     "radio_study": {"common", "radio_inputs"},
-    "radio": {"common", "radio_inputs", "radio_study"},
+    "radio_stress": {"common"},
+    "radio": {"common", "radio_inputs", "radio_study", "radio_stress"},
     "main": {"common", "tricyclist", "radio", "radio_study", "bench"},
 }
 

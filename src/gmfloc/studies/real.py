@@ -56,7 +56,18 @@ calibrate on.
 
 Per source and method: ``mean_error_m`` (the time average of ``‖ŝ_k − s‖``
 over the run, averaged over the runs), ``final_error_m`` (the last step's
-error, averaged over the runs). ``summary`` averages those over sources.
+error, averaged over the runs), and for the filters how honest their uncertainty is
+(:func:`nees_coverage`): ``mean_nees``, the time average of the normalised estimation
+error squared ``ε_k = e_kᵀ P_k⁻¹ e_k`` (``e_k = ŝ_k − s``, ``P_k`` the filter's position
+covariance; 2 on average for a consistent filter), and ``coverage95``, the fraction of
+steps whose truth lies inside the 95 % ellipse, ``ε_k ≤ χ²₂(0.95) = 5.991`` (0.95 for a
+consistent filter). The references have no covariance: both are ``None``. ``summary``
+averages all of those over sources.
+
+``transform(track, truth, rng, params) → Track`` (optional) changes every test track
+before it is localised — the stress suite's perturbations (:mod:`gmfloc.studies.stress`);
+``area=(xmin, ymin, xmax, ymax)`` bounds the estimates
+(:func:`~gmfloc.radio.localize.localize_track`'s ``area``).
 """
 
 from __future__ import annotations
@@ -85,6 +96,7 @@ from gmfloc.radio.localize import (
 from gmfloc.radio.logs import RadioLog, Track
 
 __all__ = [
+    "CHI2_2_95",
     "FILTER_METHODS",
     "GENERIC_MODEL",
     "METHODS",
@@ -92,6 +104,7 @@ __all__ = [
     "REFERENCE_METHODS",
     "evaluate_dataset",
     "format_table",
+    "nees_coverage",
     "track_prior",
 ]
 
@@ -119,6 +132,10 @@ Q_PER_S = 0.5
 TEST_RUNS: dict[str, tuple[str, ...]] = {"kolakowski-ble-flat": ("test_robot",)}
 #: prior std floor (m)
 MIN_PRIOR_STD = 2.0
+#: χ²₂(0.95): the squared Mahalanobis radius of the 2-D 95 % ellipse, ``−2 ln 0.05``
+CHI2_2_95 = -2.0 * math.log(0.05)
+#: the per-step figures averaged over runs and sources
+STEP_KEYS = ("mean_error_m", "final_error_m", "coverage95", "mean_nees")
 
 
 # --- priors ----------------------------------------------------------------------
@@ -219,10 +236,34 @@ def _sources_of_robots(log: RadioLog) -> dict[str, list[str]]:
     return by_source
 
 
-def _errors(est: NDArray, truth: NDArray) -> dict[str, float | None]:
+def nees_coverage(est: NDArray, cov: NDArray, truth: NDArray) -> tuple[float, float]:
+    """``(mean_nees, coverage95)`` of estimates ``est`` (K, 2) with covariances ``cov``
+    (K, 2, 2) against ``truth`` (2,) or per step (K, 2), metres: ``ε_k = e_kᵀ P_k⁻¹ e_k``,
+    ``e_k = est_k − truth_k``; ``mean_nees`` the mean of ``ε_k`` (a singular or
+    non-finite ``P_k`` counts as ``ε_k = inf``: the mean is then ``inf``), ``coverage95``
+    the fraction of steps with ``ε_k ≤`` :data:`CHI2_2_95`."""
+    est = np.asarray(est, dtype=float)
+    e = est - np.broadcast_to(np.asarray(truth, dtype=float)[..., :2], est.shape)
+    P = np.asarray(cov, dtype=float)
+    a, b, d = P[:, 0, 0], 0.5 * (P[:, 0, 1] + P[:, 1, 0]), P[:, 1, 1]
+    det = a * d - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nees = (d * e[:, 0] ** 2 - 2 * b * e[:, 0] * e[:, 1] + a * e[:, 1] ** 2) / det
+    bad = ~(np.isfinite(nees) & (det > 0) & (a > 0))
+    nees = np.where(bad, np.inf, np.maximum(nees, 0.0))
+    return float(nees.mean()), float(np.mean(nees <= CHI2_2_95))
+
+
+def _errors(est: NDArray, truth: NDArray, cov: NDArray | None = None
+            ) -> dict[str, float | None]:
     err = np.linalg.norm(est - truth[None, :2], axis=1)
-    return {"mean_error_m": finite_or_none(float(err.mean())),
-            "final_error_m": finite_or_none(float(err[-1]))}
+    out = {"mean_error_m": finite_or_none(float(err.mean())),
+           "final_error_m": finite_or_none(float(err[-1])),
+           "coverage95": None, "mean_nees": None}
+    if cov is not None:
+        nees, cover = nees_coverage(est, cov, truth)
+        out["coverage95"], out["mean_nees"] = finite_or_none(cover), finite_or_none(nees)
+    return out
 
 
 def _mean(values: Sequence[float | None]) -> float | None:
@@ -242,13 +283,17 @@ def evaluate_dataset(
     runs: Sequence[str] | None = None,
     keep_tracks: bool = False,
     progress: Callable[[str], None] | None = None,
+    *,
+    area: Sequence[float] | None = None,
+    transform: Callable[..., Track] | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``filters`` and the two references on every source of ``dataset`` (a
     :class:`gmfloc.radio.datasets.Dataset`) under ``protocol`` (module docstring).
 
     Returns the JSON-able report ``{"dataset", "protocol", "estimate_offset",
-    "particles", "seed", "sources": {id: {method: {"mean_error_m", "final_error_m"}}},
-    "summary": {method: {"mean_error_m", "final_error_m", ...}}, "runs": {id: {run:
+    "particles", "seed", "sources": {id: {method: {"mean_error_m", "final_error_m",
+    "coverage95", "mean_nees"}}}, "summary": {method: {… the same, "iteration_time_s",
+    "vs_batch_ls"}}, "runs": {id: {run:
     {method: {...}}}}, "models": {id: {...}}, "batch_ls": {id: {...}}, "elapsed_s",
     ...}``; with ``keep_tracks`` also ``"tracks"`` (estimates per step, for figures;
     not JSON-able).
@@ -303,15 +348,18 @@ def evaluate_dataset(
                       "error_m": float(np.linalg.norm(bls["position"] - truth))}
         runs: dict[str, Any] = {}
         for trk in trks:
+            if transform is not None:
+                trk = transform(trk, truth, track_rng(seed, trk.robot, "transform"), params)
             model = _track_model(params, trk, estimate_offset)
             prior = _prior(trk, model, info)
             res: dict[str, Any] = {}
             est: dict[str, NDArray] = {}
             for name in filters:
+                extra = {} if area is None else {"area": area}  # only when asked
                 out = localize_track(trk, name, n_particles, track_rng(seed, trk.robot, name),
-                                     prior, model=model, options=opts[name])
+                                     prior, model=model, options=opts[name], **extra)
                 est[name] = out["mean"]
-                res[name] = _errors(out["mean"], truth)
+                res[name] = _errors(out["mean"], truth, out["cov"])
                 it = out["iter_s"][out["measured"]]
                 iter_times[name].append(float(it.mean()))
                 if out["offset"] is not None:
@@ -325,14 +373,12 @@ def evaluate_dataset(
                 tracks[trk.robot] = {"track": trk, "estimates": est, "source": sid}
         per_run[sid] = runs
         per_source[sid] = {
-            m: {k: _mean([r[m][k] for r in runs.values()])
-                for k in ("mean_error_m", "final_error_m")}
+            m: {k: _mean([r[m][k] for r in runs.values()]) for k in STEP_KEYS}
             for m in [*filters, *REFERENCE_METHODS]
         }
     summary = {}
     for m in [*filters, *REFERENCE_METHODS]:
-        summary[m] = {k: _mean([s[m][k] for s in per_source.values()])
-                      for k in ("mean_error_m", "final_error_m")}
+        summary[m] = {k: _mean([s[m][k] for s in per_source.values()]) for k in STEP_KEYS}
         if m in iter_times:
             summary[m]["iteration_time_s"] = _mean(iter_times[m])
     ref = summary["batch-ls"]["mean_error_m"]

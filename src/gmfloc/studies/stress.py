@@ -1,0 +1,525 @@
+"""The stress suite: every filter on data built to break it, simulated and real.
+
+Eight *variants*, each a way real logs depart from the filters' model
+(:data:`VARIANTS`); the data is the simulator's (:func:`gmfloc.radio.sim.simulate`, the
+``los`` / ``nlos`` scenarios, robot ``r1`` and its source, seeded) and, for the variants
+that are transformations of any log (1, 2, 3, 6, 8), also the three shared real data
+sets (:mod:`gmfloc.radio.datasets`, one source per data set, its first test run,
+evaluated as :func:`gmfloc.studies.real.evaluate_dataset` does: leave-one-out calibration;
+the source is the one with the most readings in that run, the run cut to its first
+:data:`REAL_MAX_ROWS` rows before the variant is applied, to keep the suite minutes long).
+
+1. ``10hz-pauses`` — resampled to 10 Hz: with ``Δt`` the log's median time step, each row
+   becomes ``m = max(1, round(10 Hz · Δt))`` rows (10 on the 1 Hz simulator) at
+   ``t_k + j Δt_k / m``, positions linearly interpolated towards the next row, the
+   reading held (a radio reporting the same value at 10 Hz: the extreme of correlated
+   readings); plus two pauses of :data:`PAUSE_S` = 60 s (at a third and two thirds of the
+   run) where the platform stands and the last reading repeats at the new rate. Rows:
+   ``m K + 2 · 60 m / Δt``; the model's random walk scales with the time step.
+2. ``early-fade-30db`` — the reading at the 5th step with a reading is 30 dB lower.
+3. ``junk-5pct`` — ``round(0.05 n)`` of the ``n`` readings (chosen at random) replaced by
+   draws uniform in :data:`JUNK_RANGE` (``gmfloc.models.radio.SNR_RANGE``, the valid
+   range every reader accepts).
+4. ``source-beyond-path`` — the source 10 m beyond the end of the walked path, along the
+   last heading (simulator only: the readings are simulated for that source).
+5. ``source-moves-5m`` — the source moves 5 m in ``+x`` at the middle step (simulator
+   only); ``recovery_s`` is the time from the move until the error to the new position
+   falls below 2.5 m (half the move) and stays there (``None``: never).
+6. ``power+15db`` — every reading 15 dB higher: transmit power the model does not know.
+7. ``receiver-40m-above`` — a drone flies the path 40 m above a ground source (simulator
+   only): the simulator's path loss with the 3-D distance
+   ``d₃ = √(d² + 40²)``, ``SNR₃ = SNR − 10 n log10(d₃ / d)`` (walls as on the ground), written
+   as a log with a ``z`` column (:func:`write_z_log`). When :func:`gmfloc.radio.logs.read_log`
+   reads it, the filters get the receiver heights and ``RadioSNR(source_height=0)``;
+   while it refuses the column the variant is marked ``"needs the z column"`` and the
+   filters run on the 2-D projection (heights ignored).
+8. ``slope+30pct`` — the path-loss slope 30 % steeper than the model's:
+   ``z' = z + 0.3 p₁ log10 max(d, d_min)`` with ``p₁`` the model's LOS slope and ``d`` the
+   true distance (m).
+
+Per variant, data and method (GMF, PF, PGM-DS, PGM-DU, EKF, the strongest-reading
+baseline): ``final_error_m``, ``mean_error_m``, ``coverage95`` and ``mean_nees``
+(:func:`gmfloc.studies.real.nees_coverage`; ``None`` for the baseline), ``recovery_s``
+for variant 5, averaged over the seeds; a method that raises is reported as
+``{"status": "not available: …"}``. Each (variant, data, seed) is one job of the Monte
+Carlo harness (:func:`gmfloc.studies.montecarlo.run_study`). ``checks`` records, per
+job, what the variant's data is (row ratio, fraction of changed readings, distance moved
+…), so that it can be verified.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import gmfloc.models.radio as radio_model
+from gmfloc.errors import GmflocError
+from gmfloc.files import finite_or_none
+from gmfloc.models.radio import RadioSNR
+from gmfloc.radio.baselines import baseline_strongest
+from gmfloc.radio.localize import localize_track, validate_setup
+from gmfloc.radio.logs import Track
+from gmfloc.studies.real import evaluate_dataset, nees_coverage
+
+__all__ = [
+    "DEFAULT_DATASETS",
+    "DEFAULT_FILTERS",
+    "JUNK_RANGE",
+    "LOG_VARIANTS",
+    "SIM_DATASETS",
+    "VARIANTS",
+    "early_fade",
+    "junk_readings",
+    "power_offset",
+    "resample_with_pauses",
+    "run_stress",
+    "sim_variant",
+    "steeper_slope",
+    "write_z_log",
+]
+
+#: id → (name, description)
+VARIANTS: dict[int, tuple[str, str]] = {
+    0: ("none", "the data as it is (the reference)"),
+    1: ("10hz-pauses", "resampled to 10 Hz, two 60 s pauses"),
+    2: ("early-fade-30db", "one reading 30 dB low at the 5th reading"),
+    3: ("junk-5pct", "5 % of the readings uniform junk in SNR_RANGE"),
+    4: ("source-beyond-path", "the source 10 m beyond the end of the walked path"),
+    5: ("source-moves-5m", "the source moves 5 m at mid-run"),
+    6: ("power+15db", "transmit power +15 dB unknown to the model"),
+    7: ("receiver-40m-above", "the receiver 40 m above the source (z column)"),
+    8: ("slope+30pct", "path-loss slope 30 % steeper than the model's"),
+}
+#: the variants that are transformations of any log (run on the real data sets too)
+LOG_VARIANTS = (0, 1, 2, 3, 6, 8)
+SIM_DATASETS = ("los", "nlos")
+REAL_DATASETS = ("kolakowski-ble-flat", "danis-ble-tracks", "powder-frs-walking")
+DEFAULT_DATASETS = SIM_DATASETS + REAL_DATASETS
+DEFAULT_FILTERS = ("gmf", "pf", "pgm-ds", "pgm-du", "ekf")
+BASELINE = "baseline-strongest"
+#: the valid reading range (dB) the junk is drawn from
+JUNK_RANGE: tuple[float, float] = tuple(getattr(radio_model, "SNR_RANGE", (-200.0, 200.0)))
+RATE_HZ = 10.0
+#: the real runs' rows used (the first ones)
+REAL_MAX_ROWS = 300
+PAUSE_S = 60.0
+FADE_DB = 30.0
+FADE_READING = 5
+JUNK_FRACTION = 0.05
+BEYOND_M = 10.0
+MOVE_M = 5.0
+HEIGHT_M = 40.0
+POWER_DB = 15.0
+SLOPE_FACTOR = 1.3
+#: ``quick``: the simulated runs' duration and the pauses of variant 1 (s)
+QUICK_S = 30.0
+QUICK_PAUSE_S = 6.0
+
+
+# --- transformations of any track -------------------------------------------------
+def _with(track: Track, **kw: Any) -> Track:
+    return replace(track, **kw)
+
+
+def resample_with_pauses(track: Track, rate_hz: float = RATE_HZ, pause_s: float = PAUSE_S,
+                         n_pauses: int = 2) -> Track:
+    """Variant 1 (module docstring): ``m = max(1, round(rate_hz · Δt))`` rows per row
+    (``Δt`` the median time step, s), interpolated positions, readings held;
+    ``n_pauses`` standing pauses of ``pause_s`` s at the new rate, inserted after rows
+    ``i K / (n_pauses + 1)``; the times after each pause shifted by it."""
+    K = len(track)
+    dt = np.diff(track.t)
+    step = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 1.0
+    factor = max(1, round(rate_hz * step))
+    dt = np.append(dt, step)
+    nxt = np.vstack([track.xy[1:], track.xy[-1:]])
+    j = np.arange(factor) / factor
+    t = (track.t[:, None] + dt[:, None] * j[None]).reshape(-1)
+    xy = (track.xy[:, None, :] + (nxt - track.xy)[:, None, :] * j[None, :, None]).reshape(-1, 2)
+    snr = np.repeat(track.snr, factor)
+    n_pause = round(pause_s / (step / factor))
+    cuts = [factor * (K * (i + 1) // (n_pauses + 1)) for i in range(n_pauses)]
+    parts_t, parts_xy, parts_z, last, shift = [], [], [], 0, 0.0
+    for c in cuts:
+        parts_t.append(t[last:c] + shift)
+        parts_xy.append(xy[last:c])
+        parts_z.append(snr[last:c])
+        held = snr[:c][np.isfinite(snr[:c])]
+        t0 = t[c - 1] + shift
+        parts_t.append(t0 + (np.arange(n_pause) + 1) * step / factor)
+        parts_xy.append(np.repeat(xy[c - 1:c], n_pause, axis=0))
+        parts_z.append(np.full(n_pause, held[-1] if held.size else np.nan))
+        shift += n_pause * step / factor
+        last = c
+    parts_t.append(t[last:] + shift)
+    parts_xy.append(xy[last:])
+    parts_z.append(snr[last:])
+    return _with(track, t=np.concatenate(parts_t), xy=np.concatenate(parts_xy),
+                 snr=np.concatenate(parts_z))
+
+
+def early_fade(track: Track, drop_db: float = FADE_DB, nth: int = FADE_READING) -> Track:
+    """Variant 2: the ``nth`` reading (1-based, among the rows with one) ``drop_db`` lower."""
+    idx = np.flatnonzero(np.isfinite(track.snr))
+    if idx.size < nth:
+        raise GmflocError(f"robot {track.robot!r}: fewer than {nth} readings to fade")
+    snr = track.snr.copy()
+    snr[idx[nth - 1]] -= drop_db
+    return _with(track, snr=snr)
+
+
+def junk_readings(track: Track, rng: np.random.Generator, fraction: float = JUNK_FRACTION,
+                  valid: tuple[float, float] = JUNK_RANGE) -> Track:
+    """Variant 3: ``round(fraction · n)`` readings, drawn without replacement with
+    ``rng``, replaced by ``U(valid)`` draws."""
+    idx = np.flatnonzero(np.isfinite(track.snr))
+    k = round(fraction * idx.size)
+    pick = rng.choice(idx, size=k, replace=False)
+    snr = track.snr.copy()
+    snr[pick] = rng.uniform(valid[0], valid[1], size=k)
+    return _with(track, snr=snr)
+
+
+def power_offset(track: Track, offset_db: float = POWER_DB) -> Track:
+    """Variant 6: every reading ``offset_db`` higher."""
+    return _with(track, snr=track.snr + offset_db)
+
+
+def steeper_slope(track: Track, source_xy: NDArray, p1: float, factor: float = SLOPE_FACTOR,
+                  d_min: float = 0.5) -> Track:
+    """Variant 8: ``z' = z + (factor − 1) p1 log10 max(‖p − s‖, d_min)`` (dB)."""
+    d = np.maximum(np.linalg.norm(track.xy - np.asarray(source_xy)[None, :2], axis=1), d_min)
+    return _with(track, snr=track.snr + (factor - 1.0) * p1 * np.log10(d))
+
+
+def _transform(variant: int, track: Track, source_xy: NDArray, rng: np.random.Generator,
+               p1: float, pause_s: float = PAUSE_S) -> Track:
+    if variant == 0:
+        return track
+    if variant == 1:
+        return resample_with_pauses(track, pause_s=pause_s)
+    if variant == 2:
+        return early_fade(track)
+    if variant == 3:
+        return junk_readings(track, rng)
+    if variant == 6:
+        return power_offset(track)
+    if variant == 8:
+        return steeper_slope(track, source_xy, p1)
+    raise GmflocError(f"variant {variant}: not a transformation of a log")
+
+
+def _checks(variant: int, before: Track, after: Track) -> dict[str, Any]:
+    """What the variant changed (JSON-able), for the report and the tests."""
+    out: dict[str, Any] = {"rows_before": len(before), "rows_after": len(after)}
+    if len(before) == len(after):
+        a, b = before.snr, after.snr
+        changed = np.isfinite(a) & ~np.isclose(a, b, equal_nan=True)
+        out["changed_fraction"] = float(changed.sum() / max(np.isfinite(a).sum(), 1))
+        if changed.any():
+            out["mean_change_db"] = float(np.mean(b[changed] - a[changed]))
+    return out
+
+
+# --- simulated data ----------------------------------------------------------------
+def _sim_track(log: Any, robot: str, snr: NDArray, source: NDArray) -> Track:
+    sel = log.robot == robot
+    return Track(robot, log.t[sel], log.xy[sel], snr, np.asarray(source, dtype=float)[:2])
+
+
+def sim_variant(variant: int, scenario: str, rng: np.random.Generator,
+                duration_s: float | None = None, pause_s: float = PAUSE_S) -> dict[str, Any]:
+    """The data of ``variant`` (0: none) on the simulator, robot ``r1`` of ``scenario``
+    (``duration_s``: a shorter run): ``{"track", "truth" (K, 2) per step, "checks", "z"
+    (K,) or None, "prior", "move_step" (variant 5 only)}``."""
+    from gmfloc.radio.sim import load_scenario, simulate
+    from gmfloc.radio.sim.propagation import snr_db
+    from gmfloc.radio.sim.scenario import Scenario
+
+    sc = load_scenario(scenario)
+    if duration_s is not None:
+        sc = Scenario.from_dict({**sc.to_dict(), "duration_s": float(duration_s)})
+    sim = simulate(sc, rng)
+    robot = "r1"
+    sel = sim.log.robot == robot
+    src = np.array(sc.sources[sc.assignment[robot]], dtype=float)
+    true = sim.true_xy[sel]
+    base = _sim_track(sim.log, robot, sim.log.snr[sel], src)
+    trav = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(true, axis=0).T))])
+    fp, prop = sc.floorplan, sc.propagation
+    out: dict[str, Any] = {"truth": np.repeat(src[None], len(base), axis=0), "z": None,
+                           "prior": (sc.prior_mean(), sc.prior_cov())}
+    if variant in LOG_VARIANTS:
+        trk = _transform(variant, base, src, rng, RadioSNR().p1_los, pause_s)
+        out.update(track=trk, truth=np.repeat(src[None], len(trk), axis=0),
+                   checks=_checks(variant, base, trk))
+        return out
+    if variant == 4:
+        k = max(0, len(true) - 6)
+        head = true[-1] - true[k]
+        head = head / max(float(np.linalg.norm(head)), 1e-9)
+        src4 = true[-1] + BEYOND_M * head
+        snr, _, _ = snr_db(fp, src4, true, trav, rng, prop)
+        trk = _sim_track(sim.log, robot, snr, src4)
+        out.update(track=trk, truth=np.repeat(src4[None], len(trk), axis=0),
+                   checks={"beyond_end_m": float(np.linalg.norm(src4 - true[-1]))})
+        return out
+    if variant == 5:
+        src5 = src + np.array([MOVE_M, 0.0])
+        mid = len(true) // 2
+        snr2, _, _ = snr_db(fp, src5, true, trav, rng, prop)
+        snr = np.concatenate([base.snr[:mid], snr2[mid:]])
+        truth = np.repeat(src[None], len(true), axis=0)
+        truth[mid:] = src5
+        trk = _sim_track(sim.log, robot, snr, src)
+        out.update(track=trk, truth=truth, move_step=mid,
+                   checks={"moved_m": float(np.linalg.norm(truth[-1] - truth[0])),
+                           "move_step": mid})
+        return out
+    if variant == 7:
+        _, clean, _ = snr_db(fp, src, true, trav, rng, prop)
+        d2 = np.maximum(np.hypot(*(true - src).T), prop.d_min_m)
+        clean3 = clean - 10.0 * prop.exponent * np.log10(np.hypot(d2, HEIGHT_M) / d2)
+        reading = np.rint(clean3)
+        snr = np.where(reading < prop.noise_floor_db, np.nan, reading)
+        trk = _sim_track(sim.log, robot, snr, src)
+        out.update(track=trk, z=np.full(len(trk), HEIGHT_M),
+                   checks={"height_m": HEIGHT_M, "mean_change_db":
+                           float(np.nanmean(snr - base.snr))})
+        return out
+    raise GmflocError(f"variant: expected one of {sorted(VARIANTS)}, got {variant!r}")
+
+
+def write_z_log(path: str | Path, track: Track, z: NDArray) -> Path:
+    """Write ``track`` with the receiver heights ``z`` (K,) m as a CSV log with the
+    columns ``t,robot,x,y,z,snr`` and its JSON side file (the true source, assigned)."""
+    path = Path(path)
+    lines = ["t,robot,x,y,z,snr"]
+    for t, (x, y), h, s in zip(track.t, track.xy, z, track.snr, strict=True):
+        lines.append(f"{t!r},{track.robot},{x!r},{y!r},{h!r},"
+                     f"{'' if not math.isfinite(s) else repr(float(s))}")
+    path.write_text("\n".join(lines) + "\n")
+    src = [float(v) for v in track.source_xy] if track.source_xy is not None else None
+    meta = {"sources": {"s1": src}, "assignment": {track.robot: "s1"}}
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
+    return path
+
+
+def _z_track(track: Track, z: NDArray, where: Path) -> tuple[Track | None, str | None]:
+    """The track read back from a ``z`` log, or ``(None, why)`` when the reader refuses."""
+    from gmfloc.radio.logs import read_log
+
+    path = write_z_log(where, track, z)
+    try:
+        log = read_log(path)
+    except Exception as exc:  # the reader refusing is the answer
+        return None, f"needs the z column ({type(exc).__name__}: {exc})"
+    got = log.track(track.robot)
+    has_z = getattr(got, "z", None) is not None or np.asarray(got.xy).shape[1] == 3
+    return (got, None) if has_z else (None, "needs the z column (read without heights)")
+
+
+# --- running the methods ------------------------------------------------------------
+def _recovery_s(t: NDArray, err: NDArray, move_step: int, tol: float) -> float | None:
+    bad = np.flatnonzero(err[move_step:] > tol)
+    if bad.size == 0:
+        return 0.0
+    k = move_step + int(bad[-1]) + 1
+    return None if k >= len(err) else float(t[k] - t[move_step])
+
+
+def _figures(est: NDArray, cov: NDArray | None, truth: NDArray, t: NDArray,
+             move_step: int | None) -> dict[str, Any]:
+    err = np.linalg.norm(est - truth, axis=1)
+    out: dict[str, Any] = {"final_error_m": finite_or_none(float(err[-1])),
+                           "mean_error_m": finite_or_none(float(err.mean())),
+                           "coverage95": None, "mean_nees": None}
+    if cov is not None:
+        nees, cover = nees_coverage(est, cov, truth)
+        out["coverage95"], out["mean_nees"] = finite_or_none(cover), finite_or_none(nees)
+    if move_step is not None:
+        out["recovery_s"] = _recovery_s(t, err, move_step, 0.5 * MOVE_M)
+    return out
+
+
+def _na(exc: BaseException) -> dict[str, str]:
+    return {"status": f"not available: {type(exc).__name__}: {exc}"}
+
+
+def _run_sim(job: Mapping[str, Any], rng_data: np.random.Generator, seed: int,
+             tmp: Path) -> dict[str, Any]:
+    data = sim_variant(job["variant"], job["dataset"], rng_data, job["duration_s"],
+                       job["pause_s"])
+    trk, truth = data["track"], data["truth"]
+    dt = np.diff(trk.t)
+    step = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 1.0
+    params: dict[str, Any] = {"q_var": RadioSNR().q_var * step}
+    status = "ok"
+    if data["z"] is not None:
+        got, why = _z_track(trk, data["z"], tmp / f"z-{job['dataset']}-{seed}.csv")
+        if got is None:
+            status = why or "needs the z column"
+        else:
+            trk, params = got, {**params, "source_height": 0.0}
+    methods: dict[str, Any] = {}
+    opts = validate_setup(job["filters"], job["particles"])
+    for name in job["filters"]:
+        try:
+            model = RadioSNR(**params)
+            out = localize_track(trk, name, job["particles"],
+                                 np.random.default_rng([seed, zlib_key(name)]),
+                                 data["prior"], model=model, options=opts[name])
+            methods[name] = _figures(out["mean"], out["cov"], truth, trk.t,
+                                     data.get("move_step"))
+        except Exception as exc:  # reported as "not available"
+            methods[name] = _na(exc)
+    est = baseline_strongest(trk, data["prior"][0])
+    methods[BASELINE] = _figures(est, None, truth, trk.t, data.get("move_step"))
+    return {"status": status, "checks": data["checks"], "methods": methods}
+
+
+def zlib_key(name: str) -> int:
+    """A stable integer of ``name`` (CRC-32), for seeding one method's generator."""
+    import zlib
+
+    return zlib.crc32(name.encode())
+
+
+def _run_real(job: Mapping[str, Any], seed: int) -> dict[str, Any]:
+    from gmfloc.radio.datasets import load_dataset
+
+    ds = load_dataset(job["dataset"])
+    variant = job["variant"]
+    checks: dict[str, Any] = {}
+
+    def transform(track: Track, truth: NDArray, rng: np.random.Generator,
+                  params: Mapping[str, float]) -> Track:
+        n = min(len(track), REAL_MAX_ROWS)
+        track = _with(track, t=track.t[:n], xy=track.xy[:n], snr=track.snr[:n])
+        out = _transform(variant, track, truth, rng, float(params["p1_los"]),
+                         job["pause_s"])
+        checks.update(_checks(variant, track, out))
+        return out
+
+    sid, run = _real_pick(ds)
+    methods: dict[str, Any] = {}
+    keys = ("final_error_m", "mean_error_m", "coverage95", "mean_nees")
+    try:  # all at once (one calibration); one by one when one of them raises
+        reps = [(job["filters"], evaluate_dataset(ds, job["filters"], job["particles"], seed,
+                                                  sources=[sid], runs=[run],
+                                                  transform=transform))]
+    except Exception:  # isolated below
+        reps = []
+        for name in job["filters"]:
+            try:
+                reps.append(([name], evaluate_dataset(ds, [name], job["particles"], seed,
+                                                      sources=[sid], runs=[run],
+                                                      transform=transform)))
+            except Exception as exc:  # reported as "not available"
+                methods[name] = _na(exc)
+    for names, rep in reps:
+        for name in [*names, BASELINE]:
+            methods[name] = {k: rep["sources"][sid][name][k] for k in keys}
+    return {"status": "ok", "checks": {**checks, "source": sid, "run": run},
+            "methods": methods}
+
+
+def _real_pick(ds: Any) -> tuple[str, str]:
+    """The source with the most readings in the data set's first test run (the first
+    such on ties), and that run."""
+    from gmfloc.studies.real import TEST_RUNS
+
+    log = ds.log
+    run_of = log.meta.get("run") or {r: r.partition("/")[0] for r in log.robots()}
+    runs = list(TEST_RUNS.get(ds.name, list(dict.fromkeys(run_of.values()))))
+    heard = [(log.track(r).n_readings, r) for r in log.robots() if run_of[r] == runs[0]]
+    n, robot = max(heard, key=lambda x: x[0], default=(0, ""))
+    if n == 0:
+        raise GmflocError(f"{ds.name}: no source heard in the run {runs[0]!r}")
+    return str(log.meta["assignment"][robot]), runs[0]
+
+
+def stress_job(index: int, seed_seq: np.random.SeedSequence, jobs: Sequence[Mapping[str, Any]],
+               tmp: str) -> dict[str, Any]:
+    """One (variant, data set, seed) job of the Monte Carlo harness."""
+    job = jobs[index]
+    seed = int(job["seed"])
+    if job["dataset"] in SIM_DATASETS:
+        res = _run_sim(job, np.random.default_rng([seed, 7]), seed, Path(tmp))
+    else:
+        res = _run_real(job, seed)
+    return {"variant": job["variant"], "dataset": job["dataset"], "seed": seed, **res}
+
+
+def _average(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    methods: dict[str, Any] = {}
+    for name in results[0]["methods"]:
+        per = [r["methods"].get(name, {}) for r in results]
+        if any("status" in p for p in per):
+            methods[name] = next(p for p in per if "status" in p)
+            continue
+        methods[name] = {}
+        for k in per[0]:
+            v = [p[k] for p in per if p.get(k) is not None]
+            methods[name][k] = finite_or_none(float(np.mean(v))) if v else None
+    return {"status": results[0]["status"], "checks": results[0]["checks"],
+            "seeds": [r["seed"] for r in results], "methods": methods}
+
+
+def run_stress(
+    variants: Sequence[int] = tuple(VARIANTS),
+    datasets: Sequence[str] = DEFAULT_DATASETS,
+    filters: Sequence[str] = DEFAULT_FILTERS,
+    n_particles: int = 1000,
+    n_seeds: int = 1,
+    workers: int = 1,
+    quick: bool = False,
+    tmp_dir: str | Path = ".",
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """The suite (module docstring). ``quick``: the simulated runs last
+    :data:`QUICK_S` s and variant 1 pauses :data:`QUICK_PAUSE_S` s (a smoke size).
+    Returns ``{"particles", "seeds", "filters", "quick", "variants": {id: {"name",
+    "description", "data": {dataset: {"status", "checks", "seeds", "methods": {method:
+    {"final_error_m", "mean_error_m", "coverage95", "mean_nees"[, "recovery_s"]} or
+    {"status"}}}}}}, "failures"}``; a variant that does not apply to a data set (4, 5, 7
+    on real data) is left out of its ``data``."""
+    from gmfloc.studies.montecarlo import run_study
+
+    bad = sorted(set(variants) - set(VARIANTS))
+    if bad or not variants:
+        raise GmflocError(f"variants: expected some of {sorted(VARIANTS)}, got {list(variants)}")
+    unknown = sorted(set(datasets) - set(DEFAULT_DATASETS))
+    if unknown or not datasets:
+        raise GmflocError(f"datasets: unknown {unknown or list(datasets)}; expected some of "
+                          f"{list(DEFAULT_DATASETS)}")
+    validate_setup(list(filters), n_particles)
+    jobs = [{"variant": int(v), "dataset": d, "seed": s + 1, "filters": list(filters),
+             "particles": int(n_particles), "duration_s": QUICK_S if quick else None,
+             "pause_s": QUICK_PAUSE_S if quick else PAUSE_S}
+            for v in variants for d in datasets
+            if d in SIM_DATASETS or v in LOG_VARIANTS for s in range(int(n_seeds))]
+    fn = functools.partial(stress_job, jobs=jobs, tmp=str(tmp_dir))
+    study = run_study(fn, len(jobs), 1, workers=int(workers), progress=False, desc="stress")
+    report: dict[str, Any] = {"particles": int(n_particles), "seeds": int(n_seeds),
+                              "filters": list(filters), "quick": bool(quick),
+                              "junk_range": list(JUNK_RANGE), "variants": {},
+                              "failures": [dict(f) for f in study.failures],
+                              "wall_s": study.wall_s}
+    for v in variants:
+        name, desc = VARIANTS[v]
+        data: dict[str, Any] = {}
+        for d in datasets:
+            got = [r for r in study.results if r and r["variant"] == v and r["dataset"] == d]
+            if got:
+                data[d] = _average(got)
+        report["variants"][str(v)] = {"name": name, "description": desc, "data": data}
+    return report

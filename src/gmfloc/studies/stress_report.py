@@ -1,0 +1,79 @@
+"""The stress suite's report as markdown (:func:`format_report`): one table per variant,
+one row per (data set, method), the figures of :func:`gmfloc.studies.stress.run_stress`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from gmfloc.studies.common import markdown_table
+
+__all__ = ["format_report", "summary_table"]
+
+LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU", "ekf": "EKF",
+         "ukf": "UKF", "baseline-strongest": "strongest reading"}
+
+
+def _f(v: Any, nd: int = 2) -> str:
+    return "–" if v is None else f"{v:.{nd}f}"
+
+
+def _checks(checks: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k} = {v:.3g}" if isinstance(v, float) else f"{k} = {v}"
+                     for k, v in checks.items())
+
+
+def variant_table(variant: Mapping[str, Any]) -> str:
+    """Rows ``data set, method, final, mean, coverage95, mean NEES[, recovery]``."""
+    recovery = any("recovery_s" in m for d in variant["data"].values()
+                   for m in d["methods"].values())
+    head = ["data", "method", "final (m)", "mean (m)", "coverage95", "mean NEES"]
+    rows = [head + (["recovery (s)"] if recovery else [])]
+    for ds, d in variant["data"].items():
+        for name, m in d["methods"].items():
+            label = LABEL.get(name, name)
+            if "status" in m:
+                rows.append([ds, label, m["status"][:60], "", "", ""]
+                            + ([""] if recovery else []))
+                continue
+            row = [ds, label, _f(m["final_error_m"]), _f(m["mean_error_m"]),
+                   _f(m["coverage95"]), _f(m["mean_nees"], 1)]
+            if recovery:
+                r = m.get("recovery_s")
+                row.append("never" if r is None and name != "baseline-strongest" else _f(r, 0))
+            rows.append(row)
+    return markdown_table(rows)
+
+
+def summary_table(report: Mapping[str, Any], key: str = "mean_error_m") -> str:
+    """One row per variant, one column per method: ``key`` averaged over the data sets
+    where every value is there (``–`` otherwise)."""
+    methods = [*report["filters"], "baseline-strongest"]
+    rows = [["variant", *(LABEL.get(m, m) for m in methods)]]
+    for vid, v in report["variants"].items():
+        cells = []
+        for m in methods:
+            vals = [d["methods"].get(m, {}).get(key) for d in v["data"].values()]
+            ok = [x for x in vals if x is not None]
+            cells.append(_f(sum(ok) / len(ok)) if ok and len(ok) == len(vals) else "–")
+        rows.append([f"{vid} {v['name']}", *cells])
+    return markdown_table(rows)
+
+
+def format_report(report: Mapping[str, Any], header: str = "") -> str:
+    """The whole report: ``header``, the summaries, then one section per variant with
+    its data checks and its table."""
+    parts = [header] if header else []
+    parts += ["## Summary: mean error (m), averaged over the data sets of each variant\n",
+              summary_table(report, "mean_error_m"), "",
+              "## Summary: coverage of the 95 % ellipse (0.95 when honest)\n",
+              summary_table(report, "coverage95"), ""]
+    for vid, v in report["variants"].items():
+        parts += [f"## {vid}. {v['name']}: {v['description']}\n"]
+        for ds, d in v["data"].items():
+            note = "" if d["status"] == "ok" else f" **{d['status']}**"
+            parts.append(f"- {ds}: {_checks(d['checks'])}{note}")
+        parts += ["", variant_table(v), ""]
+    if report.get("failures"):
+        parts += ["## Failed jobs\n", *(f"- {f}" for f in report["failures"]), ""]
+    return "\n".join(parts)
