@@ -22,7 +22,9 @@ from gmfloc.radio.logs import RadioLog, Track, write_log
 from gmfloc.studies.real import (
     METHODS,
     evaluate_dataset,
+    CHI2_2_95,
     format_table,
+    nees_coverage,
     track_prior,
 )
 from support import run_cli
@@ -150,9 +152,15 @@ def test_evaluate_report_has_the_issue_keys(danis_report):
     assert list(r["sources"]) == ["sensor10", "sensor20", "sensor21"]
     for res in r["sources"].values():
         assert set(res) == {"gmf", "pf", "baseline-strongest", "batch-ls"}
-        for v in res.values():
-            assert set(v) == {"mean_error_m", "final_error_m"}
+        for m, v in res.items():
+            assert set(v) == {"mean_error_m", "final_error_m", "coverage95", "mean_nees"}
             assert 0 <= v["mean_error_m"] < 30
+            if m in ("gmf", "pf"):  # the filters' honesty; the references have no covariance
+                assert 0 <= v["coverage95"] <= 1 and v["mean_nees"] >= 0
+            else:
+                assert v["coverage95"] is None and v["mean_nees"] is None
+    for m in ("gmf", "pf"):
+        assert 0 <= r["summary"][m]["coverage95"] <= 1 and r["summary"][m]["mean_nees"] > 0
     assert set(r["summary"]) <= set(METHODS)
     # leave-one-out: the model of a source was calibrated on the others only
     for sid, info in r["models"].items():
@@ -278,3 +286,44 @@ def test_cli_evaluate_a_csv_log_of_ones_own(tmp_path):
     (tmp_path / "run.json").unlink()
     rc, out, err = run_cli(["radio", "evaluate", str(tmp_path / "run.csv")])
     assert rc == 2 and "truth" in err
+
+
+def test_nees_and_coverage_numbers():
+    assert CHI2_2_95 == pytest.approx(5.991464547)
+    cov = np.array([[[4.0, 0.0], [0.0, 1.0]]] * 4)
+    est = np.array([[2.0, 0.0], [0.0, 3.0], [0.0, 0.0], [4.0, 1.0]])
+    nees, cover = nees_coverage(est, cov, np.zeros(2))  # ε = 1, 9, 0, 5
+    assert nees == pytest.approx(15 / 4) and cover == pytest.approx(0.75)
+    # per-step truth, and a singular covariance counts as outside (ε = inf)
+    nees, cover = nees_coverage(est[:2], np.array([np.eye(2), np.zeros((2, 2))]),
+                                np.array([[2.0, 0.0], [0.0, 0.0]]))
+    assert nees == np.inf and cover == 0.5
+    # a consistent Gaussian: mean ε ≈ 2, coverage ≈ 0.95
+    rng = np.random.default_rng(4)
+    P = np.array([[3.0, 1.0], [1.0, 2.0]])
+    e = rng.multivariate_normal(np.zeros(2), P, size=20000)
+    nees, cover = nees_coverage(e, np.repeat(P[None], len(e), axis=0), np.zeros(2))
+    assert nees == pytest.approx(2.0, abs=0.05) and cover == pytest.approx(0.95, abs=0.005)
+
+
+def test_evaluate_coverage_on_a_small_evaluation_and_the_transform_hook():
+    ds = load_dataset("danis-ble-tracks")
+    seen = []
+
+    def shift(track, truth, rng, params):
+        seen.append((track.robot, tuple(truth), "p1_los" in params))
+        return Track(track.robot, track.t, track.xy, track.snr + 15.0, track.source_xy)
+
+    base = evaluate_dataset(ds, ["gmf", "pf"], 200, seed=2, sources=["sensor10", "sensor20"])
+    moved = evaluate_dataset(ds, ["gmf", "pf"], 200, seed=2, sources=["sensor10", "sensor20"],
+                             transform=shift)
+    assert len(seen) == sum(len(r) for r in base["runs"].values()) == 6
+    assert all(ok for _, _, ok in seen)
+    for rep in (base, moved):
+        for m in ("gmf", "pf"):
+            s = rep["summary"][m]
+            assert 0 <= s["coverage95"] <= 1 and s["mean_nees"] > 0
+        assert rep["summary"]["batch-ls"]["coverage95"] is None
+    # +15 dB unknown to the model: the filters' error grows (the batch fit is unchanged)
+    assert moved["summary"]["batch-ls"] == base["summary"]["batch-ls"]
+    assert moved["summary"]["gmf"]["mean_error_m"] != base["summary"]["gmf"]["mean_error_m"]

@@ -303,9 +303,10 @@ def write_z_log(path: str | Path, track: Track, z: NDArray) -> Path:
     columns ``t,robot,x,y,z,snr`` and its JSON side file (the true source, assigned)."""
     path = Path(path)
     lines = ["t,robot,x,y,z,snr"]
-    for t, (x, y), h, s in zip(track.t, track.xy, z, track.snr, strict=True):
+    for t, (x, y), h, s in zip(track.t.tolist(), track.xy.tolist(), np.asarray(z).tolist(),
+                               track.snr.tolist(), strict=True):
         lines.append(f"{t!r},{track.robot},{x!r},{y!r},{h!r},"
-                     f"{'' if not math.isfinite(s) else repr(float(s))}")
+                     f"{'' if not math.isfinite(s) else repr(s)}")
     path.write_text("\n".join(lines) + "\n")
     src = [float(v) for v in track.source_xy] if track.source_xy is not None else None
     meta = {"sources": {"s1": src}, "assignment": {track.robot: "s1"}}

@@ -77,3 +77,20 @@ def format_report(report: Mapping[str, Any], header: str = "") -> str:
     if report.get("failures"):
         parts += ["## Failed jobs\n", *(f"- {f}" for f in report["failures"]), ""]
     return "\n".join(parts)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m gmfloc.studies.stress_report STRESS_JSON OUT_MD [INTRO_MD]``: write
+    ``OUT_MD`` = the text of ``INTRO_MD`` (if given) + :func:`format_report`."""
+    import json
+    import sys
+    from pathlib import Path
+
+    args = sys.argv[1:] if argv is None else argv
+    report = json.loads(Path(args[0]).read_text(encoding="utf-8"))
+    intro = Path(args[2]).read_text(encoding="utf-8") if len(args) > 2 else ""
+    Path(args[1]).write_text(format_report(report, intro) + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()

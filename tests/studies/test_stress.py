@@ -1,0 +1,141 @@
+"""The stress suite: each variant's data is what it claims, and a --quick run reports
+every variant and method with the documented keys."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gmfloc.cli.common import Parser
+from gmfloc.cli.radio_stress import add_stress_action
+from gmfloc.errors import GmflocError
+from gmfloc.models.radio import RadioSNR
+from gmfloc.radio.logs import Track
+from gmfloc.studies.stress import (
+    JUNK_RANGE,
+    VARIANTS,
+    early_fade,
+    junk_readings,
+    power_offset,
+    resample_with_pauses,
+    run_stress,
+    sim_variant,
+    steeper_slope,
+    write_z_log,
+)
+
+METHOD_KEYS = {"final_error_m", "mean_error_m", "coverage95", "mean_nees"}
+
+
+def _track(K: int = 100, dt: float = 1.0) -> Track:
+    rng = np.random.default_rng(0)
+    snr = rng.integers(10, 50, K).astype(float)
+    snr[3] = np.nan
+    return Track("r1", np.arange(K) * dt, np.column_stack([np.arange(K), np.zeros(K)]) * 1.0,
+                 snr, np.array([5.0, 5.0]))
+
+
+def test_resampled_to_10hz_with_two_60s_pauses():
+    tr = _track()
+    out = resample_with_pauses(tr)
+    assert len(out) == 10 * 100 + 2 * 600  # 10× the rows and two 60 s pauses at 10 Hz
+    dt = np.diff(out.t)
+    assert np.allclose(dt, 0.1) and out.t[-1] == pytest.approx(99.9 + 120)
+    assert np.isfinite(out.snr).sum() == 10 * 99 + 1200  # held readings; NaN row stays NaN
+    # a pause: 600 rows standing at one place, the last reading repeated
+    still = np.flatnonzero(np.all(np.diff(out.xy, axis=0) == 0, axis=1))
+    assert len(still) >= 2 * 600 - 2
+    assert len(resample_with_pauses(_track(dt=0.5))) == 5 * 100 + 2 * 600  # 2 Hz → 10 Hz
+    assert len(resample_with_pauses(_track(dt=4.0), pause_s=6.0)) == 40 * 100 + 2 * 60
+
+
+def test_fade_junk_power_and_slope_change_what_they_claim():
+    tr = _track()
+    faded = early_fade(tr)
+    diff = np.nan_to_num(faded.snr - tr.snr)
+    assert np.flatnonzero(diff).tolist() == [5] and diff[5] == -30.0  # 5th reading (row 3 NaN)
+    junk = junk_readings(tr, np.random.default_rng(1))
+    changed = np.isfinite(tr.snr) & (junk.snr != tr.snr)
+    assert changed.sum() == round(0.05 * 99) == 5
+    assert np.all((junk.snr[changed] >= JUNK_RANGE[0]) & (junk.snr[changed] <= JUNK_RANGE[1]))
+    assert np.array_equal(np.isnan(junk.snr), np.isnan(tr.snr))
+    assert np.allclose(np.nan_to_num(power_offset(tr).snr - tr.snr), np.where(
+        np.isfinite(tr.snr), 15.0, 0.0))
+    p1 = RadioSNR().p1_los
+    steep = steeper_slope(tr, tr.source_xy, p1)
+    d = np.linalg.norm(tr.xy - tr.source_xy, axis=1)
+    assert np.allclose((steep.snr - tr.snr)[np.isfinite(tr.snr)],
+                       (0.3 * p1 * np.log10(d))[np.isfinite(tr.snr)])
+    with pytest.raises(GmflocError, match="fewer than 5"):
+        early_fade(Track("r", np.arange(3.0), np.zeros((3, 2)), np.ones(3)))
+
+
+def test_simulated_source_variants_move_it_where_they_say():
+    beyond = sim_variant(4, "los", np.random.default_rng(2), duration_s=30)
+    tr = beyond["track"]
+    assert beyond["checks"]["beyond_end_m"] == pytest.approx(10.0)
+    assert np.linalg.norm(tr.source_xy - tr.xy[-1]) == pytest.approx(10.0, abs=1.0)  # pose noise
+    moved = sim_variant(5, "los", np.random.default_rng(2), duration_s=30)
+    truth, k = moved["truth"], moved["move_step"]
+    assert k == 15 and np.allclose(truth[:k], truth[0]) and np.allclose(truth[k:], truth[-1])
+    assert np.linalg.norm(truth[-1] - truth[0]) == pytest.approx(5.0)
+    high = sim_variant(7, "los", np.random.default_rng(2), duration_s=30)
+    base = sim_variant(0, "los", np.random.default_rng(2), duration_s=30)
+    assert np.all(high["z"] == 40.0)
+    both = np.isfinite(high["track"].snr) & np.isfinite(base["track"].snr)
+    assert np.all(high["track"].snr[both] < base["track"].snr[both])  # ≥ 40 m away now
+
+
+def test_the_z_log_has_a_z_column(tmp_path):
+    data = sim_variant(7, "los", np.random.default_rng(3), duration_s=10)
+    path = write_z_log(tmp_path / "z.csv", data["track"], data["z"])
+    lines = path.read_text().splitlines()
+    assert lines[0] == "t,robot,x,y,z,snr" and len(lines) == 11
+    assert all(line.split(",")[4] == "40.0" for line in lines[1:])
+    assert json.loads(path.with_suffix(".json").read_text())["assignment"] == {"r1": "s1"}
+
+
+def test_quick_cli_run_reports_every_variant_and_method(tmp_path, capsys):
+    p = Parser(prog="gmfloc radio")
+    add_stress_action(p.add_subparsers(parser_class=Parser))
+    argv = ["stress", "--out", str(tmp_path), "--quick", "--json"]
+    args = p.parse_args(argv)
+    assert args._radio(args, ["radio", *argv]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep == json.loads((tmp_path / "stress.json").read_text())
+    assert "## 5. source-moves-5m" in (tmp_path / "stress.md").read_text()
+    assert rep["particles"] == 50 and rep["quick"] and rep["failures"] == []
+    assert set(rep["variants"]) == {str(v) for v in VARIANTS}
+    for vid, v in rep["variants"].items():
+        d = v["data"]["los"]
+        assert set(d["methods"]) == {"gmf", "pf", "pgm-ds", "pgm-du", "ekf",
+                                     "baseline-strongest"}
+        for name, m in d["methods"].items():
+            if "status" in m:
+                assert m["status"].startswith("not available")
+                continue
+            extra = {"recovery_s"} if vid == "5" else set()
+            assert set(m) == METHOD_KEYS | extra
+            assert m["final_error_m"] >= 0 and m["mean_error_m"] >= 0
+            assert (m["coverage95"] is None) == (name == "baseline-strongest")
+        if vid == "7":
+            assert d["status"] == "ok" or d["status"].startswith("needs the z column")
+    checks = {k: v["data"]["los"]["checks"] for k, v in rep["variants"].items()}
+    assert checks["1"]["rows_after"] == 10 * checks["1"]["rows_before"] + 2 * 60
+    assert checks["2"]["mean_change_db"] == -30.0
+    assert checks["3"]["changed_fraction"] == pytest.approx(0.05, abs=0.02)
+    assert checks["4"]["beyond_end_m"] == pytest.approx(10.0)
+    assert checks["5"]["moved_m"] == pytest.approx(5.0)
+    assert checks["6"]["mean_change_db"] == 15.0 and checks["6"]["changed_fraction"] == 1.0
+    assert checks["7"]["height_m"] == 40.0
+
+
+def test_bad_input():
+    with pytest.raises(GmflocError, match="variants"):
+        run_stress([9], ["los"])
+    with pytest.raises(GmflocError, match="datasets"):
+        run_stress([1], ["mars"])
+    with pytest.raises(GmflocError):
+        run_stress([1], ["los"], ["nope"])
