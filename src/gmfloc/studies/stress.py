@@ -24,7 +24,8 @@ the source is the one with the most readings in that run, the run cut to its fir
    last heading (simulator only: the readings are simulated for that source).
 5. ``source-moves-5m`` — the source moves 5 m in ``+x`` at the middle step (simulator
    only); ``recovery_s`` is the time from the move until the error to the new position
-   falls below 2.5 m (half the move) and stays there (``None``: never).
+   is back within the error before it (the mean over the 30 steps before the move, at
+   least 2.5 m, half the move) and stays there (``None``: never).
 6. ``power+15db`` — every reading 15 dB higher: transmit power the model does not know.
 7. ``receiver-40m-above`` — a drone flies the path 40 m above a ground source (simulator
    only): the simulator's path loss with the 3-D distance
@@ -119,6 +120,8 @@ MOVE_M = 5.0
 HEIGHT_M = 40.0
 POWER_DB = 15.0
 SLOPE_FACTOR = 1.3
+#: steps before the move whose mean error is the recovery's tolerance (variant 5)
+RECOVERY_WINDOW = 30
 #: ``quick``: the simulated runs' duration and the pauses of variant 1 (s)
 QUICK_S = 30.0
 QUICK_PAUSE_S = 6.0
@@ -322,14 +325,18 @@ def _z_track(track: Track, z: NDArray, where: Path) -> tuple[Track | None, str |
     try:
         log = read_log(path)
     except Exception as exc:  # the reader refusing is the answer
-        return None, f"needs the z column ({type(exc).__name__}: {exc})"
+        return None, f"needs the z column (read_log: {type(exc).__name__})"
     got = log.track(track.robot)
     has_z = getattr(got, "z", None) is not None or np.asarray(got.xy).shape[1] == 3
     return (got, None) if has_z else (None, "needs the z column (read without heights)")
 
 
 # --- running the methods ------------------------------------------------------------
-def _recovery_s(t: NDArray, err: NDArray, move_step: int, tol: float) -> float | None:
+def _recovery_s(t: NDArray, err: NDArray, move_step: int) -> float | None:
+    """Seconds from the move until the error to the new position is back within
+    ``max(MOVE_M / 2, mean error over the RECOVERY_WINDOW steps before the move)`` and
+    stays there; 0 if it never left, ``None`` if it never gets back."""
+    tol = max(0.5 * MOVE_M, float(np.mean(err[max(0, move_step - RECOVERY_WINDOW):move_step])))
     bad = np.flatnonzero(err[move_step:] > tol)
     if bad.size == 0:
         return 0.0
@@ -347,7 +354,7 @@ def _figures(est: NDArray, cov: NDArray | None, truth: NDArray, t: NDArray,
         nees, cover = nees_coverage(est, cov, truth)
         out["coverage95"], out["mean_nees"] = finite_or_none(cover), finite_or_none(nees)
     if move_step is not None:
-        out["recovery_s"] = _recovery_s(t, err, move_step, 0.5 * MOVE_M)
+        out["recovery_s"] = _recovery_s(t, err, move_step)
     return out
 
 

@@ -45,17 +45,20 @@ def variant_table(variant: Mapping[str, Any]) -> str:
     return markdown_table(rows)
 
 
-def summary_table(report: Mapping[str, Any], key: str = "mean_error_m") -> str:
-    """One row per variant, one column per method: ``key`` averaged over the data sets
-    where every value is there (``–`` otherwise)."""
+def summary_table(report: Mapping[str, Any], dataset: str) -> str:
+    """One row per variant run on ``dataset``, one column per method: ``mean error (m) /
+    coverage95`` (``–`` where there is none)."""
     methods = [*report["filters"], "baseline-strongest"]
     rows = [["variant", *(LABEL.get(m, m) for m in methods)]]
     for vid, v in report["variants"].items():
+        d = v["data"].get(dataset)
+        if d is None:
+            continue
         cells = []
         for m in methods:
-            vals = [d["methods"].get(m, {}).get(key) for d in v["data"].values()]
-            ok = [x for x in vals if x is not None]
-            cells.append(_f(sum(ok) / len(ok)) if ok and len(ok) == len(vals) else "–")
+            r = d["methods"].get(m, {})
+            cells.append("n/a" if "status" in r else
+                         f"{_f(r.get('mean_error_m'))} / {_f(r.get('coverage95'))}")
         rows.append([f"{vid} {v['name']}", *cells])
     return markdown_table(rows)
 
@@ -64,10 +67,10 @@ def format_report(report: Mapping[str, Any], header: str = "") -> str:
     """The whole report: ``header``, the summaries, then one section per variant with
     its data checks and its table."""
     parts = [header] if header else []
-    parts += ["## Summary: mean error (m), averaged over the data sets of each variant\n",
-              summary_table(report, "mean_error_m"), "",
-              "## Summary: coverage of the 95 % ellipse (0.95 when honest)\n",
-              summary_table(report, "coverage95"), ""]
+    datasets = list(dict.fromkeys(ds for v in report["variants"].values() for ds in v["data"]))
+    for ds in datasets:
+        parts += [f"## Summary on {ds}: mean error (m) / coverage95\n",
+                  summary_table(report, ds), ""]
     for vid, v in report["variants"].items():
         parts += [f"## {vid}. {v['name']}: {v['description']}\n"]
         for ds, d in v["data"].items():
