@@ -20,9 +20,9 @@ from gmfloc.radio.calibrate import (
 from gmfloc.radio.datasets import load_dataset
 from gmfloc.radio.logs import RadioLog, Track, write_log
 from gmfloc.studies.real import (
+    CHI2_2_95,
     METHODS,
     evaluate_dataset,
-    CHI2_2_95,
     format_table,
     nees_coverage,
     track_prior,

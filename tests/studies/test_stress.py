@@ -139,3 +139,22 @@ def test_bad_input():
         run_stress([1], ["mars"])
     with pytest.raises(GmflocError):
         run_stress([1], ["los"], ["nope"])
+
+
+def test_committed_robustness_page_quotes_its_results():
+    """docs/results/robustness.md holds the summary tables of the committed run
+    docs/results/robustness/stress.json, every variant on every data set it applies to."""
+    from pathlib import Path
+
+    from gmfloc.studies.stress_report import summary_table
+
+    root = Path(__file__).resolve().parents[2] / "docs" / "results"
+    report = json.loads((root / "robustness" / "stress.json").read_text())
+    doc = (root / "robustness.md").read_text()
+    assert report["particles"] == 1000 and not report["quick"] and report["failures"] == []
+    assert report["command"] in doc
+    assert set(report["variants"]) == {str(v) for v in VARIANTS}
+    for v in report["variants"].values():
+        assert set(v["data"]) >= {"los", "nlos"}
+    for ds in ("los", "nlos", "kolakowski-ble-flat", "danis-ble-tracks", "powder-frs-walking"):
+        assert summary_table(report, ds) in doc, ds
