@@ -1,0 +1,99 @@
+"""The stress suite's report as markdown (:func:`format_report`): one table per variant,
+one row per (data set, method), the figures of :func:`gmfloc.studies.stress.run_stress`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from gmfloc.studies.common import markdown_table
+
+__all__ = ["format_report", "summary_table"]
+
+LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU", "ekf": "EKF",
+         "ukf": "UKF", "baseline-strongest": "strongest reading"}
+
+
+def _f(v: Any, nd: int = 2) -> str:
+    return "–" if v is None else f"{v:.{nd}f}"
+
+
+def _checks(checks: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k} = {v:.3g}" if isinstance(v, float) else f"{k} = {v}"
+                     for k, v in checks.items())
+
+
+def variant_table(variant: Mapping[str, Any]) -> str:
+    """Rows ``data set, method, final, mean, coverage95, mean NEES[, recovery]``."""
+    recovery = any("recovery_s" in m for d in variant["data"].values()
+                   for m in d["methods"].values())
+    head = ["data", "method", "final (m)", "mean (m)", "coverage95", "mean NEES"]
+    rows = [head + (["recovery (s)"] if recovery else [])]
+    for ds, d in variant["data"].items():
+        for name, m in d["methods"].items():
+            label = LABEL.get(name, name)
+            if "status" in m:
+                rows.append([ds, label, m["status"][:60], "", "", ""]
+                            + ([""] if recovery else []))
+                continue
+            row = [ds, label, _f(m["final_error_m"]), _f(m["mean_error_m"]),
+                   _f(m["coverage95"]), _f(m["mean_nees"], 1)]
+            if recovery:
+                r = m.get("recovery_s")
+                row.append("never" if r is None and name != "baseline-strongest" else _f(r, 0))
+            rows.append(row)
+    return markdown_table(rows)
+
+
+def summary_table(report: Mapping[str, Any], dataset: str) -> str:
+    """One row per variant run on ``dataset``, one column per method: ``mean error (m) /
+    coverage95`` (``–`` where there is none)."""
+    methods = [*report["filters"], "baseline-strongest"]
+    rows = [["variant", *(LABEL.get(m, m) for m in methods)]]
+    for vid, v in report["variants"].items():
+        d = v["data"].get(dataset)
+        if d is None:
+            continue
+        cells = []
+        for m in methods:
+            r = d["methods"].get(m, {})
+            cells.append("n/a" if "status" in r else
+                         f"{_f(r.get('mean_error_m'))} / {_f(r.get('coverage95'))}")
+        rows.append([f"{vid} {v['name']}", *cells])
+    return markdown_table(rows)
+
+
+def format_report(report: Mapping[str, Any], header: str = "") -> str:
+    """The whole report: ``header``, the summaries, then one section per variant with
+    its data checks and its table."""
+    parts = [header] if header else []
+    datasets = list(dict.fromkeys(ds for v in report["variants"].values() for ds in v["data"]))
+    for ds in datasets:
+        parts += [f"## Summary on {ds}: mean error (m) / coverage95\n",
+                  summary_table(report, ds), ""]
+    for vid, v in report["variants"].items():
+        parts += [f"## {vid}. {v['name']}: {v['description']}\n"]
+        for ds, d in v["data"].items():
+            note = "" if d["status"] == "ok" else f" **{d['status']}**"
+            parts.append(f"- {ds}: {_checks(d['checks'])}{note}")
+        parts += ["", variant_table(v), ""]
+    if report.get("failures"):
+        parts += ["## Failed jobs\n", *(f"- {f}" for f in report["failures"]), ""]
+    return "\n".join(parts)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m gmfloc.studies.stress_report STRESS_JSON OUT_MD [INTRO_MD]``: write
+    ``OUT_MD`` = the text of ``INTRO_MD`` (if given) + :func:`format_report`."""
+    import json
+    import sys
+    from pathlib import Path
+
+    args = sys.argv[1:] if argv is None else argv
+    report = json.loads(Path(args[0]).read_text(encoding="utf-8"))
+    intro = Path(args[2]).read_text(encoding="utf-8") if len(args) > 2 else ""
+    Path(args[1]).write_text(format_report(report, intro) + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
