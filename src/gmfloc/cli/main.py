@@ -70,7 +70,7 @@ SUBCOMMANDS: list[Subcommand] = [
     ),
     Subcommand(
         "radio",
-        "radio source localisation: simulate, localize, calibrate, evaluate, bench, track",
+        "radio source localisation: simulate, localize, calibrate, evaluate, bench, track, stress",
         add_radio_arguments,
         run_radio,
     ),

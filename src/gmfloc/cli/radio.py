@@ -57,6 +57,7 @@ from gmfloc.cli.radio_inputs import (
     robot_list,
     with_slope,
 )
+from gmfloc.cli.radio_stress import add_stress_action
 from gmfloc.cli.radio_study import run_bench_action
 from gmfloc.errors import GmflocError
 
@@ -459,12 +460,14 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     add_offset_arguments(tr)
     add_area_arguments(tr)
     tr.set_defaults(_radio=_track)
+    add_stress_action(sub)
 
 
 def run_radio(args: argparse.Namespace, argv: list[str]) -> int:
     """Run the ``radio`` action ``args`` names; return the exit status."""
     if getattr(args, "_radio", None) is None:
         raise UsageError(
-            "radio: expected an action: simulate, localize, calibrate, evaluate, bench or track"
+            "radio: expected an action: simulate, localize, calibrate, evaluate, bench, track "
+            "or stress"
         )
     return args._radio(args, argv)
