@@ -137,7 +137,7 @@ def test_cli_out_refuses_a_non_regular_file(tmp_path, kind):
     target = make(tmp_path / "model.json")
     before = _snapshot(target)
     rc, _, err = run_cli(["radio", "calibrate", run, "--out", target])
-    assert rc != 0 and len(err.strip().splitlines()) == 1, err
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
     assert err.startswith("gmfloc: error:") and str(target) in err and what in err
     assert _snapshot(target) == before
     # simulate: both the CSV and its side file are checked before anything is written

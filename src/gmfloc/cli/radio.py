@@ -169,7 +169,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     except OSError as exc:
         print_error(f"cannot write results to {str(out)!r}: {exc}")
-        return 1
+        return 2
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -212,7 +212,7 @@ def _calibrate(args: argparse.Namespace, argv: list[str]) -> int:
         write_text(out, json.dumps(doc, indent=2) + "\n")
     except OSError as exc:
         print_error(f"cannot write {str(out)!r}: {exc}")
-        return 1
+        return 2
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0
@@ -282,7 +282,7 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
                 plot_dataset({**report, "tracks": tracks}, ds, out)
         except OSError as exc:
             print_error(f"cannot write results to {str(out)!r}: {exc}")
-            return 1
+            return 2
     if args.json:
         print(text, end="")
         return 0
