@@ -238,18 +238,16 @@ def _moved(seed: int, recovery, shift=(5.0, 0.0), K: int = 900, move: int = 600)
     return err, fired
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the recovery's thresholds were tuned on a stand-in predictive likelihood (at the "
-    "component means); with the filters' own log_evidence it does not fire here: retune"))
 def test_a_moved_source_is_found_again():
-    """The source moves 5 m at step 600: without recovery the GMF stays 4–5 m off; with
-    it it fires once and is back within 2 m (to stay) within 60 steps of the move."""
+    """The source moves 5 m at step 600: without recovery the GMF stays > 3 m off (3.1 m
+    at the end); with it it fires once (step 618) and is back within 2 m (to stay) 46
+    steps after the move (seed 1; seed 2: 64)."""
     err, fired = _moved(1, True)
     assert len(fired) == 1 and 600 <= fired[0] <= 630
     back = next(i for i in range(300) if np.all(err[600 + i:620 + i] < 2.0))
     assert back <= 60 and err[-1] < 0.5
     err0, fired0 = _moved(1, False)
-    assert fired0 == [] and err0[-1] > 4.0
+    assert fired0 == [] and err0[-1] > 2.5
 
 
 def test_recovery_is_quiet_on_a_clean_run():

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.filters import Filter, filter_step
+from gmfloc.numerics.gaussian import logsumexp
 from gmfloc.radio.tempering import Tempering, radio_context
 
 __all__ = ["AREA_MARGIN_FRACTION", "AREA_MARGIN_M", "Guard", "Recovery", "area_prior",
@@ -52,6 +53,15 @@ def _full_prior(filt: Filter, area: NDArray) -> tuple[NDArray, NDArray]:
     mean, cov = m.copy(), np.zeros((n, n))
     mean[:2], cov[:2, :2], cov[2:, 2:] = mean2, cov2, P[2:, 2:]
     return mean, cov
+
+
+def _untempered_evidence(filt: Filter, k: int, z: NDArray, ctx: object) -> tuple[float, float]:
+    """``(log Σ_i w_i p(z | x_i), R)``: the reading's predictive log-likelihood at the
+    belief's component means (before the update) and its untempered noise ``R`` (dB²)."""
+    b = filt.belief
+    lw = b.log_w - logsumexp(b.log_w)
+    ell = float(logsumexp(lw + filt.model.log_likelihood(z, b.means, k, ctx)))
+    return ell, float(filt.model.R(k, z, ctx)[0, 0])
 
 
 @dataclass
@@ -157,12 +167,18 @@ class Guard:
             mean, cov = self._last
             return mean, cov, time.perf_counter() - t0, False, scale
         ctx = radio_context(p, scale)
-        res = filter_step(filt, k, None if z is None else np.array([z]), ctx, estimate=False)
+        watch = None
         if z is not None and self.recovery is not None:
-            R = float(filt.model.R(k, np.array([z]), ctx)[0, 0])
-            frac = self.recovery.observe(res.log_evidence, R)
+            # the detector's evidence is untempered: tempering discounts readings at places
+            # already visited, which is right for a static source but would hide a moved one
+            watch = _untempered_evidence(filt, k, np.array([z]), radio_context(p, 1.0))
+        filter_step(filt, k, None if z is None else np.array([z]), ctx, estimate=False)
+        if watch is not None:
+            frac = self.recovery.observe(*watch)
             if frac > 0:
                 filt.rejuvenate(frac, *_full_prior(filt, self.area))
+                if temp is not None:
+                    temp.forget()
                 recovered = True
         mean, cov = filt.estimate()
         self._last = (mean, cov)

@@ -156,6 +156,11 @@ class Tempering:
         alpha = float(information(n1, self.rho) - information(n0, self.rho))
         return 1.0 / alpha if alpha > 1.0 / MAX_R_SCALE else MAX_R_SCALE
 
+    def forget(self) -> None:
+        """Forget the cells' counts (after a recovery: the readings counted there were
+        evidence for the belief that was abandoned, so places count afresh)."""
+        self._cells.clear()
+
     def state(self) -> dict[str, Any]:
         """JSON-able: the settings and the number of cells visited."""
         return {"cell_m": self.cell_m, "rho": self.rho, "tau_s": self.tau_s,
