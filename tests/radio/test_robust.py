@@ -240,8 +240,8 @@ def _moved(seed: int, recovery, shift=(5.0, 0.0), K: int = 900, move: int = 600)
 
 def test_a_moved_source_is_found_again():
     """The source moves 5 m at step 600: without recovery the GMF stays > 3 m off (3.1 m
-    at the end); with it it fires once (step 618) and is back within 2 m (to stay) 46
-    steps after the move (seed 1; seed 2: 64)."""
+    at the end); with it it fires once (step 619) and is back within 2 m (to stay) 21
+    steps after the move (seed 1; seeds 2–4: 91, 50, 165)."""
     err, fired = _moved(1, True)
     assert len(fired) == 1 and 600 <= fired[0] <= 630
     back = next(i for i in range(300) if np.all(err[600 + i:620 + i] < 2.0))

@@ -20,6 +20,10 @@ from gmfloc.radio.tempering import Tempering, radio_context
 __all__ = ["AREA_MARGIN_FRACTION", "AREA_MARGIN_M", "Guard", "Recovery", "area_prior",
            "default_area"]
 
+#: the detector's evidence is tempered at most this much (module docstring of
+#: :mod:`gmfloc.radio.localize`): a reading at a place visited many times still counts
+DETECTOR_MAX_R_SCALE = 2.0
+
 #: the smallest margin (m) :func:`default_area` adds around the walked path
 AREA_MARGIN_M = 20.0
 #: the margin as a fraction of the path's bounding-box diagonal (the larger one is used)
@@ -171,7 +175,8 @@ class Guard:
         if z is not None and self.recovery is not None:
             # the detector's evidence is untempered: tempering discounts readings at places
             # already visited, which is right for a static source but would hide a moved one
-            watch = _untempered_evidence(filt, k, np.array([z]), radio_context(p, 1.0))
+            watch = _untempered_evidence(filt, k, np.array([z]),
+                                         radio_context(p, min(scale, DETECTOR_MAX_R_SCALE)))
         filter_step(filt, k, None if z is None else np.array([z]), ctx, estimate=False)
         if watch is not None:
             frac = self.recovery.observe(*watch)
