@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.models.protocol import Branch, Model
+from gmfloc.models.protocol import Branch, Model, block_augment
 from gmfloc.numerics.gaussian import log_gaussian
 
 __all__ = ["DEFAULT_OFFSET_Q", "DEFAULT_OFFSET_STD", "OFFSET_SLACK_DB", "OFFSET_STD_RANGE",
@@ -60,20 +60,6 @@ _MAX_OFFSET_DB = 1e3
 
 def _real(v: object) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
-
-
-def _block(A: NDArray, N: int | None, corner: float) -> NDArray:
-    """``[[A, 0], [0, corner]]`` for a shared (n, r) or per-row (N, n, r) matrix ``A``."""
-    A = np.asarray(A, dtype=float)
-    if A.ndim == 2:
-        out = np.zeros((A.shape[0] + 1, A.shape[1] + 1))
-        out[:-1, :-1] = A
-        out[-1, -1] = corner
-        return out
-    out = np.zeros((A.shape[0], A.shape[1] + 1, A.shape[2] + 1))
-    out[:, :-1, :-1] = A
-    out[:, -1, -1] = corner
-    return out
 
 
 def _append_ones(H: NDArray) -> NDArray:
@@ -140,7 +126,7 @@ class WithOffset(Model):
             )
         if not self._fixed_slack:
             self.offset_slack_db = max(self.offset_slack_db, abs(offset) + 3.0 * offset_std)
-        return np.append(mean, offset), _block(cov, None, offset_std**2)
+        return np.append(mean, offset), block_augment(cov, None, offset_std**2)
 
     # --- dynamics --------------------------------------------------------------
     def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
@@ -150,13 +136,13 @@ class WithOffset(Model):
         return np.concatenate([xb, b], axis=1)
 
     def F(self, x: NDArray, k: int) -> NDArray:
-        return _block(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
+        return block_augment(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
 
     def Gamma(self, x: NDArray, k: int) -> NDArray:
-        return _block(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
+        return block_augment(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
 
     def Q(self, k: int) -> NDArray:
-        return _block(self.base.Q(k), None, self.q_offset)
+        return block_augment(self.base.Q(k), None, self.q_offset)
 
     # --- measurement -----------------------------------------------------------
     def channels(self, k: int, context: object = None) -> NDArray:

@@ -59,6 +59,7 @@ __all__ = [
     "Branch",
     "MeasurementTerms",
     "Model",
+    "block_augment",
     "check_model",
     "generic_measurement_terms",
     "measurement_terms",
@@ -217,3 +218,20 @@ def check_model(
     expect("R", model.R(k, z, context), (m_k, m_k))
     expect("residual", model.residual(z, zhat), (N, m_k))
     expect("log_likelihood", model.log_likelihood(z, x, k, context), (N,))
+
+
+def block_augment(A: NDArray, N: int | None, corner: float) -> NDArray:
+    """``[[A, 0], [0, corner]]`` for a shared (n, r) or per-row (N, n, r) matrix ``A``: a
+    model's ``F``, ``Γ`` or ``Q`` with one random-walk state appended (the augmented
+    models :class:`~gmfloc.models.offset.WithOffset` and
+    :class:`~gmfloc.models.slope.WithSlope`)."""
+    A = np.asarray(A, dtype=float)
+    if A.ndim == 2:
+        out = np.zeros((A.shape[0] + 1, A.shape[1] + 1))
+        out[:-1, :-1] = A
+        out[-1, -1] = corner
+        return out
+    out = np.zeros((A.shape[0], A.shape[1] + 1, A.shape[2] + 1))
+    out[:, :-1, :-1] = A
+    out[:, -1, -1] = corner
+    return out

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.models.protocol import Branch, Model
+from gmfloc.models.protocol import Branch, Model, block_augment
 from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import log_gaussian
 
@@ -60,20 +60,6 @@ _MAX_SLOPE = 10.0
 def _real(v: object) -> bool:
     return (isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
             and math.isfinite(float(v)))
-
-
-def _block(A: NDArray, N: int | None, corner: float) -> NDArray:
-    """``[[A, 0], [0, corner]]`` for a shared (n, r) or per-row (N, n, r) matrix ``A``."""
-    A = np.asarray(A, dtype=float)
-    if A.ndim == 2:
-        out = np.zeros((A.shape[0] + 1, A.shape[1] + 1))
-        out[:-1, :-1] = A
-        out[-1, -1] = corner
-        return out
-    out = np.zeros((A.shape[0], A.shape[1] + 1, A.shape[2] + 1))
-    out[:, :-1, :-1] = A
-    out[:, -1, -1] = corner
-    return out
 
 
 class WithSlope(Model):
@@ -126,7 +112,7 @@ class WithSlope(Model):
         if mean.shape != (n0,) or cov.shape != (n0, n0):
             raise GmflocError(
                 f"prior: expected mean ({n0},) and cov ({n0}, {n0}), got {mean.shape}, {cov.shape}")
-        return np.append(mean, float(slope)), _block(cov, None, float(std) ** 2)
+        return np.append(mean, float(slope)), block_augment(cov, None, float(std) ** 2)
 
     # --- dynamics --------------------------------------------------------------
     def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
@@ -136,13 +122,13 @@ class WithSlope(Model):
         return np.concatenate([xb, a], axis=1)
 
     def F(self, x: NDArray, k: int) -> NDArray:
-        return _block(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
+        return block_augment(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
 
     def Gamma(self, x: NDArray, k: int) -> NDArray:
-        return _block(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
+        return block_augment(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
 
     def Q(self, k: int) -> NDArray:
-        return _block(self.base.Q(k), None, self.q_slope)
+        return block_augment(self.base.Q(k), None, self.q_slope)
 
     # --- measurement -----------------------------------------------------------
     def channels(self, k: int, context: object = None) -> NDArray:
