@@ -267,3 +267,27 @@ def test_rejuvenate_bad_input(linear2d):
             filt.rejuvenate(bad, MU0, P0)
     with pytest.raises(GmflocError):
         filt.rejuvenate(0.1, MU0, -np.eye(2))
+
+
+def test_the_studies_record_the_total_log_evidence():
+    """The tricyclist run and its summary, and a localisation's summary, carry
+    ``Σ_k log p(z_k | z_{1:k−1})``: on the EKF it is the sum of the per-step evidences."""
+    import gmfloc.studies.tricyclist as tri
+    from gmfloc.radio.localize import localize_track, summarize_localization
+    from gmfloc.radio.logs import Track
+    from gmfloc.studies.montecarlo import run_seed
+
+    run = tri.tricyclist_run(0, run_seed(3, 0), filters=("ekf",), n_particles=10,
+                             options=tri.resolve_options(["ekf"]))
+    ev = run["filters"]["ekf"]["log_evidence"]
+    assert np.isfinite(ev) and ev < 0
+    assert tri.summarize([run])["filters"]["ekf"]["log_evidence"] == pytest.approx(ev)
+    t = np.arange(20.0)
+    xy = np.column_stack([t, np.zeros(20)])
+    snr = np.where(t % 4 == 3, np.nan, 40.0 - t)
+    res = localize_track(Track("r", t, xy, snr, None), "ekf", 1, None,
+                         (np.array([5.0, 5.0]), 100.0 * np.eye(2)))
+    per_step = res["log_evidence"]
+    assert np.isnan(per_step[~np.isfinite(snr)]).all()
+    assert np.isfinite(per_step[np.isfinite(snr)]).all()
+    assert summarize_localization(res)["log_evidence"] == pytest.approx(np.nansum(per_step))

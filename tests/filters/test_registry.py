@@ -310,3 +310,18 @@ def test_docs_options_table_is_the_generated_one():
     assert len(rows) == sum(max(len(filter_options(n)), 1) for n in available_filters())
     assert '| `gmf` | `mi_bound` | `"replace"` | one of "replace", "project", "off" |' in (
         options_table())
+
+
+def test_repr_names_the_filter_its_model_size_step_and_changed_options():
+    import gmfloc
+    from gmfloc.models import LinearGaussian
+
+    model = LinearGaussian(F=np.eye(2), Q=np.eye(2), H=np.eye(2), R=np.eye(2))
+    f = gmfloc.make_filter("gmf", model, n_particles=10, rng=0, mi_bound="off")
+    assert repr(f) == "GMF(model=LinearGaussian(n=2), n_particles=10, k=None, " \
+                      "options={'mi_bound': 'off'})"
+    f.initialize(np.zeros(2), np.eye(2))
+    f.predict(1)
+    assert repr(f) == "GMF(model=LinearGaussian(n=2), n_particles=10, k=1, " \
+                      "options={'mi_bound': 'off'})"
+    assert repr(gmfloc.make_filter("ekf", model)) == "EKF(model=LinearGaussian(n=2), k=None)"

@@ -250,3 +250,41 @@ def test_the_offset_prior_widens_the_outlier_bound():
     assert fixed.offset_slack_db == 5.0
     with pytest.raises(GmflocError, match="offset_slack_db"):
         WithOffset(RadioSNR(), offset_slack_db=-1.0)
+
+
+class _NoGate(RadioSNR):
+    """The radio model without the protocol's outlier hook: full updates (the old way)."""
+
+    def outlier_terms(self, z, k=0, context=None):
+        return None
+
+
+# (the UKF's sigma points spread P_zz so wide here that the reading is not an outlier
+# to it; PGM-DS re-draws its cloud from the clusters at every update, which moves the
+# estimate by metres with or without the reading: neither is a test of the gating)
+@pytest.mark.parametrize("name", ["gmf", "ekf", "pgm-du"])
+def test_an_in_range_junk_reading_moves_no_component_far(name):
+    """After 60 los steps, one reading 35 dB above what the truth gives — inside the
+    valid range and explainable by *some* source position, so the global outlier bound
+    does not catch it. The per-component gating (the protocol's ``outlier_terms``) leaves
+    the estimate (nearly) where it was; full Kalman updates move it by metres."""
+    log, tr = _track_with(None, K=60)
+    src = tr.source_xy[:2]
+    moved = {}
+    for model in (RadioSNR(), _NoGate()):
+        filt = make_filter(name, model, n_particles=500, rng=np.random.default_rng(4),
+                           **(DEFAULT_OPTIONS.get(name) or {}))
+        filt.initialize(*prior_for(log, tr))
+        for k in range(60):
+            filt.predict(k + 1)
+            if np.isfinite(tr.snr[k]):
+                filt.update(k + 1, tr.snr[k:k + 1], context=RadioContext(tr.xy[k]))
+        before = filt.estimate()[0]
+        p = tr.xy[59] + np.array([1.0, 0.0])
+        zbad = model.h(src[None], 61, RadioContext(p))[0] + 35.0
+        filt.predict(61)
+        filt.update(61, zbad, context=RadioContext(p))
+        moved[type(model) is RadioSNR] = float(np.linalg.norm(filt.estimate()[0] - before))
+    # measured: GMF 2.0 m without the gating, 2e-10 m with it; EKF 6.4 m / 4e-6 m;
+    # PGM-DU 4.4 m / 0.24 m (its cloud is re-drawn from the clusters at every update)
+    assert moved[False] > 1.0 and moved[True] < 0.1 * moved[False], moved

@@ -86,3 +86,22 @@ def test_dense_tricyclist_like_cloud(method):
 def test_all_noise():
     x = np.arange(10.0)[:, None] * 10
     assert np.all(grid_dbscan(x, 1.0, 3) == -1)
+
+
+def test_auto_chooses_by_predicted_cost():
+    """Dense 2-D clouds (few neighbouring cells) take the grid, sparse ones the pairs,
+    7-D clouds with many neighbouring cells scikit-learn's, never the grid."""
+    from gmfloc.numerics.dbscan import choose_method, neighbouring_cells, predicted_costs
+
+    rng = np.random.default_rng(1)
+    dense = rng.normal(0.0, 0.5, (3000, 2))
+    sparse = rng.normal(0.0, 16.0, (3000, 2))
+    seven = rng.normal(0.0, 1.0, (3000, 7)) * np.array([1, 1, 0.3, 0.5, 0.5, 0.05, 0.05]) * 4
+    assert choose_method(dense, 1.0) == "grid"
+    assert choose_method(sparse, 1.0) == "pairs"
+    assert choose_method(seven, 5.0) == "sklearn"
+    _, Q = neighbouring_cells(seven, 5.0)
+    assert Q > 1e5 and predicted_costs(seven, 5.0)["grid"] > 10 * predicted_costs(
+        seven, 5.0)["sklearn"]
+    for x, eps in ((dense, 1.0), (sparse, 1.0)):  # exact whatever the choice
+        np.testing.assert_array_equal(dbscan(x, eps, 4), grid_dbscan(x, eps, 4))

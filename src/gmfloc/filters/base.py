@@ -34,6 +34,7 @@ beyond ``1e100`` (:data:`MAX_ABS_ENTRY`: their squares stay finite); an
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -57,6 +58,8 @@ __all__ = [
 
 #: the largest magnitude of a prior mean or covariance entry a filter accepts
 MAX_ABS_ENTRY = 1e100
+#: the largest time step ``predict(k, dt)`` accepts (s): a year
+MAX_DT_S = 3.2e7
 
 
 @dataclass(frozen=True)
@@ -158,6 +161,17 @@ class Filter:
         self.log_evidence: float = float("nan")
         self._bounds: tuple[NDArray, NDArray] | None = None
 
+    def __repr__(self) -> str:
+        """``GMF(model=RadioModel(n=2), n_particles=3000, k=12, options={…})``: the filter's
+        name, model, size, last step (``None`` before ``initialize``) and the options that
+        differ from their defaults."""
+        defaults = type(self).Options().as_dict()
+        changed = {k: v for k, v in self.options.as_dict().items() if defaults.get(k) != v}
+        size = f", n_particles={self.N}" if self.stochastic else ""
+        extra = f", options={changed!r}" if changed else ""
+        return (f"{type(self).__name__}(model={type(self.model).__name__}(n={self.model.n})"
+                f"{size}, k={self.k}{extra})")
+
     # --- public interface ------------------------------------------------------
     def initialize(self, mean: ArrayLike, cov: ArrayLike) -> None:
         """Start from the prior ``N(mean, cov)``; ``cov`` must be SPD ``(n, n)``."""
@@ -190,10 +204,26 @@ class Filter:
         if self._bounds is not None:
             self._apply_bounds()
 
-    def predict(self, k: int) -> None:
-        """Time update from step ``k−1`` to ``k`` (the model's transition of step ``k``)."""
+    def predict(self, k: int, dt: float | None = None) -> None:
+        """Time update from step ``k−1`` to ``k`` (the model's transition of step ``k``).
+
+        ``dt`` (s, optional): the time since the last step, for a variable-rate stream — the
+        transition of ``model.for_time_step(dt)`` is used for this step only (for the random
+        walks of the radio models: ``Q = q · dt``). A model with a fixed step refuses it
+        (:class:`~gmfloc.errors.GmflocError`, nothing changed)."""
         self._require_ready()
-        self._predict(int(k))
+        if dt is None:
+            self._predict(int(k))
+        else:
+            if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating | np.integer) \
+                    or not (math.isfinite(dt) and 0 < dt <= MAX_DT_S):
+                raise GmflocError(f"dt: expected a time step in (0, {MAX_DT_S:g}] s, got {dt!r}")
+            model = self.model
+            self.model = model.for_time_step(float(dt))
+            try:
+                self._predict(int(k))
+            finally:
+                self.model = model
         self.k = int(k)
         self.log_evidence = float("nan")
         if self._bounds is not None:

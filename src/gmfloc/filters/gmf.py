@@ -27,7 +27,13 @@ the steps below say which option switches what.
    likelihood at the predicted mean (for a Gaussian model ``log N(ν_i; 0, R)``,
    the paper's literal form) or ``log N(ν_i; 0, S_i)`` (``weight_cov``, the
    Gaussian-sum textbook form; for a model with several likelihood branches,
-   ``log Σ_b π_b N(ν_ib; 0, S_ib)`` with each branch's innovation variance).
+   ``log Σ_b π_b N(ν_ib; 0, S_ib)`` with each branch's innovation variance). For a
+   model with an outlier component (``(1 − ε) p + ε U``, the model protocol's
+   ``outlier_terms``), each component's update is weighed by the reading's posterior
+   probability of being clean for it and its S-weight includes ``ε U``
+   (:func:`gmfloc.numerics.kalman.outlier_gated`): a reading one component cannot
+   explain leaves that component where it was, instead of dragging every component
+   by a full Kalman gain.
    Beyond the paper, ``branches`` can split every component into one child per
    likelihood branch (the radio model's LOS and NLOS), each updated with its own
    branch's ``ẑ_b, H_b`` and weighted by ``π_b N(ν_ib; 0, S_ib)``; resampling
@@ -60,7 +66,7 @@ from numpy.typing import NDArray
 from gmfloc.filters.base import Filter, Mixture, replace_lowest, uniform_log_w
 from gmfloc.filters.options import FilterOptions, Range, Scheme, option
 from gmfloc.filters.registry import register
-from gmfloc.models.protocol import Model, measurement_terms
+from gmfloc.models.protocol import Model, measurement_terms, outlier_terms
 from gmfloc.numerics.gaussian import (
     cholesky,
     congruence,
@@ -69,7 +75,7 @@ from gmfloc.numerics.gaussian import (
     propagate_cov,
     sample_gaussian,
 )
-from gmfloc.numerics.kalman import ekf_update, innovation_covariance
+from gmfloc.numerics.kalman import ekf_update, innovation_covariance, outlier_gated
 from gmfloc.numerics.mi_bound import mi_project, mi_replace, scaled_sample_covariance
 from gmfloc.numerics.resampling import (
     normalize_log_weights,
@@ -190,6 +196,11 @@ class GMF(Filter):
                 log_pred = log_gaussian(nu, S)
         else:
             log_lik = log_pred = _log_likelihood_of_branches(model, z, P, terms.branches, R)
+        outlier = outlier_terms(model, z, k, context)
+        if outlier is not None:  # each component's update weighed by how clean z is for it
+            x_new, P_new, log_pred = outlier_gated(x, P, x_new, P_new, log_pred, outlier)
+            if not by_r:
+                log_lik = log_pred
         evidence = logsumexp(self._log_w + log_pred)
         self._log_w, W, n_eff = normalize_with_ess(self._log_w + log_lik)
         self._x, self._P = x_new, P_new

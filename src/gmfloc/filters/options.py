@@ -20,11 +20,14 @@ import types
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal, Self, TypeAlias
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, TypeAlias
 
 import numpy as np
 
 from gmfloc.errors import OptionError
+
+if TYPE_CHECKING:  # typing.Self is Python 3.11+; annotations only (postponed)
+    from typing import Self
 
 __all__ = [
     "FilterOptions",

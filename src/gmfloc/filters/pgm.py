@@ -41,7 +41,11 @@ first); ``particles`` the current particle cloud. ``n_components`` is the
 number of clusters of the last update.
 
 Evidence: ``log p(z_k | z_{1:k−1}) ≈ log Σ_c π_c N(ν_c; 0, P_zz,c)`` (the clusters'
-weights before the update). Bounds project the particles and the component means.
+weights before the update). A model with an outlier component (the protocol's
+``outlier_terms``) has each cluster's update weighed by the reading's posterior
+probability of being clean for it, and ``(1 − ε) N + ε U`` in its weight and the evidence
+(:func:`gmfloc.numerics.kalman.outlier_gated`). Bounds project the particles and the
+component means.
 ``rejuvenate``: a random ``fraction`` of the (equally weighted) particles, chosen with
 the filter's generator, is redrawn from the given Gaussian, and the belief becomes
 ``(1 − f) · mixture + f · N(mean, cov)``.
@@ -58,13 +62,11 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import chdtri
-from sklearn.cluster import KMeans
 
 from gmfloc.filters.base import Filter, Mixture, uniform_log_w
 from gmfloc.filters.options import FilterOptions, Range, Scheme, option
 from gmfloc.filters.registry import register
-from gmfloc.models.protocol import Model
+from gmfloc.models.protocol import Model, outlier_terms
 from gmfloc.numerics.dbscan import dbscan
 from gmfloc.numerics.gaussian import (
     cholesky,
@@ -79,6 +81,7 @@ from gmfloc.numerics.gaussian import (
 from gmfloc.numerics.kalman import (
     check_ut_params,
     gain_update,
+    outlier_gated,
     sigma_points,
     unscented_measurement,
 )
@@ -227,6 +230,8 @@ class _PGM(Filter):
     ) -> None:
         super().__init__(model, n_particles, rng, **options)
         mt = self.options.merge_threshold
+        from scipy.special import chdtri
+
         self.merge_threshold = float(chdtri(model.n, 0.95)) if mt is None else mt  # χ²⁻¹(0.05, n)
 
     # --- belief ------------------------------------------------------------------
@@ -267,8 +272,13 @@ class _PGM(Filter):
         R = self.model.R(k, z, context)
         zhat, Pxz, Pzz, Sigma = self._measurement_moments(k, z, context, x, labels, C, mu, Sigma, R)
         nu = self.model.residual(z, zhat)
+        prior_mu, prior_Sigma = mu, Sigma
         mu, Sigma = gain_update(mu, Sigma, nu, Pxz, Pzz)
         log_pred = log_gaussian(nu, Pzz)
+        outlier = outlier_terms(self.model, z, k, context)
+        if outlier is not None:  # each cluster's update weighed by how clean z is for it
+            mu, Sigma, log_pred = outlier_gated(prior_mu, prior_Sigma, mu, Sigma, log_pred,
+                                                outlier)
         evidence = logsumexp(log_pi + log_pred)
         S_w = R if self.options.weight_cov == "R" else Pzz
         log_pi = normalize_log_weights(log_pi + (log_pred if S_w is Pzz else log_gaussian(nu, S_w)))
@@ -309,6 +319,7 @@ class _PGM(Filter):
 
     def _kmeans_refine(self, x: NDArray, labels: NDArray, C: int) -> tuple[NDArray, int]:
         """Keep the best-likelihood mixture among DBSCAN's and K-means with K < C."""
+        from sklearn.cluster import KMeans  # scikit-learn loads on first use (fast start)
 
         def score(lab: NDArray, c: int) -> float:
             counts, mu, Sigma = cluster_moments(x, lab, c)

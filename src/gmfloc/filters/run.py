@@ -85,13 +85,17 @@ def filter_step(
     *,
     estimate: bool = True,
     clock: Callable[[], float] = time.perf_counter,
+    predict: bool = True,
 ) -> StepResult:
     """Step ``k`` of ``filt``: ``predict(k)``; ``update(k, z, context)`` unless ``z`` is
     ``None``; ``estimate()`` if ``estimate``. ``seconds`` is ``clock()`` around those
     calls; ``n_components`` is read after them (untimed). ``z`` with no values (an
-    empty array: no channel measured) is passed on and counts as not measured."""
+    empty array: no channel measured) is passed on and counts as not measured.
+    ``predict=False`` leaves the prediction out: a further reading of the same step
+    (sequential updates, :mod:`gmfloc.radio.fusion`)."""
     t0 = clock()
-    filt.predict(k)
+    if predict:
+        filt.predict(k)
     if z is not None:
         filt.update(k, z, context)
     mean, cov = filt.estimate() if estimate else (None, None)

@@ -6,7 +6,10 @@ One Gaussian ``N(x, P)``. Predict: sigma points of the *augmented* state
 speed noise) is treated exactly as the model states it. Update: sigma points
 of ``N(x, P)`` through ``h``, ``P_zz = Σ Wc δz δzᵀ + R``,
 ``K = P_xz P_zz⁻¹`` (:mod:`gmfloc.numerics.kalman`). On a linear-Gaussian model this is
-the exact Kalman filter. Evidence: ``log N(ν; 0, P_zz)``. Bounds clip the mean;
+the exact Kalman filter. Evidence: ``log N(ν; 0, P_zz)`` (a model with an outlier
+component: the update weighed by the reading's posterior probability of being clean,
+:func:`gmfloc.numerics.kalman.outlier_gated`, and ``log((1 − ε) N(ν; 0, P_zz) + ε U)``).
+Bounds clip the mean;
 ``rejuvenate`` widens ``P`` by ``fraction · cov``. An update that would make the state
 NaN or inf (a model returning NaN) raises :class:`~gmfloc.errors.GmflocError`, the state unchanged.
 
@@ -24,10 +27,12 @@ from numpy.typing import NDArray
 from gmfloc.filters.base import SingleGaussian, check_finite_estimate
 from gmfloc.filters.options import FilterOptions, option
 from gmfloc.filters.registry import register
+from gmfloc.models.protocol import outlier_terms
 from gmfloc.numerics.gaussian import log_gaussian
 from gmfloc.numerics.kalman import (
     check_ut_params,
     gain_update,
+    outlier_gated,
     sigma_points,
     unscented_measurement,
 )
@@ -86,5 +91,10 @@ class UKF(SingleGaussian):
         nu = model.residual(z, zhat)
         x_new, P_new = gain_update(self._x, self._P, nu, Pxz, Pzz)
         check_finite_estimate(self.name, k, x_new, P_new)  # state unchanged when not
+        log_pred = log_gaussian(nu, Pzz)  # log N(ν; 0, P_zz)
+        outlier = outlier_terms(model, z, k, context)
+        if outlier is not None:  # the update weighed by how clean z is (outlier_gated)
+            x_new, P_new, log_pred = outlier_gated(self._x, self._P, x_new, P_new, log_pred,
+                                                   outlier)
         self._x, self._P = x_new, P_new
-        return float(log_gaussian(nu, Pzz)[0])  # log N(ν; 0, P_zz)
+        return float(log_pred[0])

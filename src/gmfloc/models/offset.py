@@ -27,13 +27,14 @@ readings themselves.
 
 from __future__ import annotations
 
+import copy
 import numbers
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.models.protocol import Branch, Model, block_augment
+from gmfloc.models.protocol import Branch, Model, block_augment, outlier_terms
 from gmfloc.numerics.gaussian import log_gaussian
 
 __all__ = ["DEFAULT_OFFSET_Q", "DEFAULT_OFFSET_STD", "OFFSET_SLACK_DB", "OFFSET_STD_RANGE",
@@ -144,6 +145,13 @@ class WithOffset(Model):
     def Q(self, k: int) -> NDArray:
         return block_augment(self.base.Q(k), None, self.q_offset)
 
+    def for_time_step(self, dt: float) -> WithOffset:
+        """The base over ``dt`` s and the offset's walk ``q_offset · dt`` (per 1-s step)."""
+        out = copy.copy(self)
+        out.base = self.base.for_time_step(dt)
+        out.q_offset = self.q_offset * float(dt)
+        return out
+
     # --- measurement -----------------------------------------------------------
     def channels(self, k: int, context: object = None) -> NDArray:
         return self.base.channels(k, context)
@@ -188,6 +196,12 @@ class WithOffset(Model):
             for br in self.branches(x, k, context)
         ]
         return np.logaddexp.reduce(np.stack(terms), axis=0)
+
+    def outlier_terms(self, z: NDArray, k: int, context: object = None
+                      ) -> tuple[float, float] | None:
+        """The base model's outlier terms (the protocol's optional hook): the
+        offset state shifts the clean part only."""
+        return outlier_terms(self.base, z, k, context)
 
     def residual(self, z: NDArray, zhat: NDArray) -> NDArray:
         return self.base.residual(z, zhat)

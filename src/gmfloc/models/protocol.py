@@ -34,6 +34,14 @@ radio model's random walk) may return one shared ``(n, n)`` / ``(n, q)``
 matrix: the filters then propagate all covariances with two large matrix
 products instead of ``N`` small ones.
 
+**Outliers** (optional): a model whose likelihood is ``(1 − ε) p(z | x) + ε U(z)`` —
+a clean part and a broad outlier density — says so with ``outlier_terms(z, k,
+context)`` returning ``(log(1 − ε), log(ε U(z)))`` (or ``None`` where it has none):
+:func:`outlier_terms`. The Kalman-type filters then weigh each component's update
+by the reading's posterior probability of being clean for that component
+(:func:`gmfloc.numerics.kalman.outlier_gated`), so a reading that one component's
+prediction cannot explain moves that component no more than it moves the PF.
+
 ``context`` is whatever the step needs beyond the state and is passed through
 by the filters unchanged (for the radio model: the robot position ``(2,)``);
 models that need none ignore it.
@@ -63,6 +71,7 @@ __all__ = [
     "check_model",
     "generic_measurement_terms",
     "measurement_terms",
+    "outlier_terms",
     "wrap_angle",
 ]
 
@@ -116,6 +125,14 @@ def measurement_terms(
     return fused(x, k, context, z, branches)
 
 
+def outlier_terms(model: Model, z: NDArray, k: int, context: object = None
+                  ) -> tuple[float, float] | None:
+    """``(log(1 − ε), log(ε U(z)))`` of a model with an outlier component (its optional
+    ``outlier_terms`` method, module docstring), else ``None``."""
+    fn = getattr(model, "outlier_terms", None)
+    return None if fn is None else fn(z, k, context)
+
+
 def wrap_angle(a: NDArray) -> NDArray:
     """Wrap angles (rad) to ``(−π, π]``."""
     w = np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
@@ -144,6 +161,15 @@ class Model:
 
     def Q(self, k: int) -> NDArray:
         raise NotImplementedError
+
+    def for_time_step(self, dt: float) -> Model:
+        """The model whose transition spans ``dt`` seconds instead of one step
+        (``Filter.predict(k, dt=dt)``, for variable-rate streams). The default refuses: a
+        model with a fixed step (e.g. the tricyclist's sampled dynamics) says so."""
+        from gmfloc.errors import GmflocError
+
+        raise GmflocError(f"{type(self).__name__}: a fixed time step; predict(k, dt=...) "
+                          "needs a model whose transition takes a time step (for_time_step)")
 
     # --- measurement -----------------------------------------------------------
     def channels(self, k: int, context: object = None) -> NDArray:

@@ -253,6 +253,11 @@ class RadioSNR(Model):
     def Q(self, k: int) -> NDArray:
         return self.q_var * np.eye(self.n)
 
+    def for_time_step(self, dt: float) -> RadioSNR:
+        """The random walk over ``dt`` s: ``Q = q_var · dt · I`` (``q_var`` is the variance
+        of one 1-s step, m²; a random walk's variance grows linearly in time)."""
+        return RadioSNR(dim=self.n, **{**self.params, "q_var": self.q_var * float(dt)})
+
     # --- measurement (eq. 17, two branches) -------------------------------------
     def _robot(self, context: object) -> tuple[NDArray, float]:
         """The receiver position ``(n,)`` (or ``(3,)`` for a 2-D state: a height) and the
@@ -471,6 +476,16 @@ class RadioSNR(Model):
         outlier bound (what :class:`~gmfloc.models.offset.WithOffset` and
         :class:`~gmfloc.models.slope.WithSlope` use: their state shifts the line)."""
         return self._R(z, context, float(slack_db))
+
+    def outlier_terms(self, z: NDArray, k: int = 0, context: object = None
+                      ) -> tuple[float, float] | None:
+        """``(log(1 − ε), log(ε U(z)))`` (the model protocol's outlier hook); ``None``
+        when ``ε = 0`` or ``z`` lies outside :data:`SNR_RANGE` (``U = 0``)."""
+        eps = self.outlier_prob
+        u = self.outlier_density(z) if eps > 0.0 else 0.0
+        if u == 0.0:
+            return None
+        return math.log1p(-eps), math.log(eps * u)
 
     def mix_outlier(self, ll: NDArray, z: NDArray) -> NDArray:
         """``log((1 − ε) p + ε U(z))`` (N,) from the clean ``log p`` (N,) (``ε =

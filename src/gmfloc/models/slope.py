@@ -34,6 +34,7 @@ Ranges (anything else is a :class:`~gmfloc.errors.GmflocError` naming it):
 
 from __future__ import annotations
 
+import copy
 import math
 import numbers
 
@@ -41,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.models.protocol import Branch, Model, block_augment
+from gmfloc.models.protocol import Branch, Model, block_augment, outlier_terms
 from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import log_gaussian
 
@@ -130,6 +131,13 @@ class WithSlope(Model):
     def Q(self, k: int) -> NDArray:
         return block_augment(self.base.Q(k), None, self.q_slope)
 
+    def for_time_step(self, dt: float) -> WithSlope:
+        """The base over ``dt`` s and the slope's walk ``q_slope · dt`` (per 1-s step)."""
+        out = copy.copy(self)
+        out.base = self.base.for_time_step(dt)
+        out.q_slope = self.q_slope * float(dt)
+        return out
+
     # --- measurement -----------------------------------------------------------
     def channels(self, k: int, context: object = None) -> NDArray:
         return self.base.channels(k, context)
@@ -177,6 +185,12 @@ class WithSlope(Model):
         reach = max(abs(b.p1_los), abs(b.p1_nlos)) * max(abs(math.log10(b.d_min)),
                                                           abs(math.log10(b.d_th)))
         return b.robust_R(k, z, context, slack_db + 3.0 * self.slope_std * reach)
+
+    def outlier_terms(self, z: NDArray, k: int, context: object = None
+                      ) -> tuple[float, float] | None:
+        """The base model's outlier terms (the protocol's optional hook): the
+        slope state shifts the clean part only."""
+        return outlier_terms(self.base, z, k, context)
 
     def residual(self, z: NDArray, zhat: NDArray) -> NDArray:
         return self.base.residual(z, zhat)

@@ -26,26 +26,52 @@ order-dependent; here they go to the nearest core point.
 ``eps`` from a KD-tree, core points by counts, the components of the core–core
 pairs. :func:`dbscan` ``"auto"`` chooses it when few pairs are expected (the
 common case, several times faster than both others), the grid variant for
-dense clouds and scikit-learn's otherwise.
+dense clouds and scikit-learn's otherwise — by the predicted cost of each
+(:func:`predicted_costs`, a model whose constants were measured on a sweep of cloud
+spreads in 2-D and 7-D: :data:`COSTS`).
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
-from scipy.spatial.distance import cdist
-from sklearn.cluster import DBSCAN
 
-__all__ = ["MAX_PAIRS", "dbscan", "expected_pairs", "grid_dbscan", "pairs_dbscan"]
+if TYPE_CHECKING:  # SciPy and scikit-learn load on first use: ``import gmfloc`` stays fast
+    from scipy.spatial import cKDTree
 
-#: :func:`dbscan` uses the grid variant when the occupied cells hold at least
-#: this many points on average (dense clouds). Below it scikit-learn is faster:
-#: on 7-D tricyclist clouds of 7000 particles the two cross near 6.5 points per
-#: cell (grid 2× slower at 3, 4–18× faster at 9–22).
-DENSE_POINTS_PER_CELL = 6.5
+__all__ = [
+    "COSTS",
+    "MARGIN",
+    "MAX_PAIRS",
+    "choose_method",
+    "dbscan",
+    "expected_pairs",
+    "grid_dbscan",
+    "neighbouring_cells",
+    "pairs_dbscan",
+    "predicted_costs",
+]
+
+#: The cost model of :func:`predicted_costs` (seconds): with ``N`` points in ``d``
+#: dimensions, ``P`` point pairs within ``eps`` (:func:`expected_pairs`) and ``Q`` pairs of
+#: occupied grid cells close enough to be compared (:func:`neighbouring_cells`),
+#:
+#: - grid:    ``grid_q · Q + grid_n · N`` (a Python-level loop over cell pairs),
+#: - pairs:   ``(pairs_p + pairs_pd · d) · P + pairs_n · N``,
+#: - sklearn: ``sk_p · (1 + (d − 2) / 2.5) · P + sk_n · (d / 2) · N`` (fitted from below:
+#:   an underestimate of scikit-learn's cost only makes ``"auto"`` choose it more often).
+#:
+#: Fitted to timings of the three on Gaussian clouds (2-D, N = 3000, eps = 1, σ = 0.5 … 16;
+#: 7-D, N = 7000, eps = 5, σ = 0.5 … 4): the sweep of the closing note of this change.
+COSTS = {"grid_q": 2e-5, "grid_n": 1e-6, "pairs_p": 3e-7, "pairs_pd": 9e-8, "pairs_n": 2e-6,
+         "sk_p": 9e-8, "sk_n": 1e-5}
+
+#: :func:`dbscan` ``"auto"`` takes the grid or the pairs variant only when its predicted
+#: cost is at most this fraction of scikit-learn's (a margin for the model's error: the
+#: choice must never be much slower than scikit-learn)
+MARGIN = 0.67
 
 
 #: :func:`dbscan` ``"auto"`` uses :func:`pairs_dbscan` when at most this many point pairs
@@ -89,6 +115,9 @@ def grid_dbscan(x: NDArray, eps: float, min_pts: int) -> NDArray:
     See the module docstring. Loops run over occupied *cells* (and pairs of
     neighbouring cells), never over points.
     """
+    from scipy.spatial import cKDTree
+    from scipy.spatial.distance import cdist
+
     N, d = x.shape
     cells, cell_of, counts = _cells(x, eps)
     core = counts[cell_of] >= min_pts
@@ -149,6 +178,10 @@ def pairs_dbscan(
     (:func:`scipy.sparse.csgraph.connected_components`), border points to their nearest
     core point (as :func:`grid_dbscan`). Memory and time grow with the number of pairs:
     :func:`dbscan` uses it only where few are expected (:data:`MAX_PAIRS`)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
     N = x.shape[0]
     tree = cKDTree(x) if tree is None else tree
     pairs = tree.query_pairs(eps, output_type="ndarray")
@@ -188,6 +221,8 @@ def expected_pairs(x: NDArray, eps: float, tree: cKDTree | None = None) -> float
     """Estimated number of point pairs within ``eps``: ``N/2`` times the mean neighbour
     count of an evenly strided subset of at most 256 points (deterministic, no random
     numbers drawn), by KD-tree radius counts."""
+    from scipy.spatial import cKDTree
+
     N = x.shape[0]
     tree = cKDTree(x) if tree is None else tree
     sub = x[:: max(1, N // 256)]
@@ -195,26 +230,63 @@ def expected_pairs(x: NDArray, eps: float, tree: cKDTree | None = None) -> float
     return 0.5 * N * (float(np.mean(n_near)) - 1.0)
 
 
+def neighbouring_cells(x: NDArray, eps: float) -> tuple[int, float]:
+    """``(C, Q)``: the number of occupied grid cells of :func:`grid_dbscan` and an estimate
+    of the pairs of them it compares (cells whose boxes may hold points within ``eps``):
+    ``C/2`` times the mean neighbour count of an evenly strided subset of at most 256
+    cells (deterministic, as :func:`expected_pairs`)."""
+    from scipy.spatial import cKDTree
+
+    cells, _, counts = _cells(x, eps)
+    C, d = counts.size, x.shape[1]
+    sub = cells[:: max(1, C // 256)]
+    n_near = cKDTree(cells).query_ball_point(sub, 2.0 * np.sqrt(d) + 1e-9, return_length=True)
+    return C, 0.5 * C * (float(np.mean(n_near)) - 1.0)
+
+
+def predicted_costs(x: NDArray, eps: float, tree=None) -> dict[str, float]:
+    """Predicted seconds of ``"grid"``, ``"pairs"`` (``inf`` beyond :data:`MAX_PAIRS`) and
+    ``"sklearn"`` on ``x`` (the model of :data:`COSTS`)."""
+    N, d = x.shape
+    P = expected_pairs(x, eps, tree)
+    _, Q = neighbouring_cells(x, eps)
+    c = COSTS
+    return {
+        "grid": c["grid_q"] * Q + c["grid_n"] * N,
+        "pairs": (c["pairs_p"] + c["pairs_pd"] * d) * P + c["pairs_n"] * N
+        if P <= MAX_PAIRS else float("inf"),
+        "sklearn": c["sk_p"] * (1 + (d - 2) / 2.5) * P + c["sk_n"] * (d / 2) * N,
+    }
+
+
+def choose_method(x: NDArray, eps: float, tree=None) -> str:
+    """The variant :func:`dbscan` ``"auto"`` runs on ``x``: the cheapest by
+    :func:`predicted_costs`, the grid or pairs variant only when at most :data:`MARGIN`
+    times scikit-learn's cost."""
+    cost = predicted_costs(x, eps, tree)
+    best = min(("grid", "pairs"), key=lambda m: cost[m])
+    return best if cost[best] <= MARGIN * cost["sklearn"] else "sklearn"
+
+
 def dbscan(x: NDArray, eps: float, min_pts: int, method: str = "auto") -> NDArray:
     """DBSCAN labels (−1 = noise): ``method`` ``"pairs"``, ``"grid"``, ``"sklearn"`` or
     ``"auto"``.
 
-    ``"auto"`` takes the grid variant when the cloud is dense (at least
-    :data:`DENSE_POINTS_PER_CELL` points per occupied cell on average: its union–find
-    then joins whole cells at once, where pair lists grow as ``O(N²)``), else
-    :func:`pairs_dbscan` when at most :data:`MAX_PAIRS` pairs within ``eps`` are
-    expected (:func:`expected_pairs`), else scikit-learn's DBSCAN. (On the radio
-    PGM-DS clouds, dense first is 2× faster than pairs first; on the tricyclist's the
-    same.)
+    ``"auto"`` runs :func:`choose_method`'s variant: the one with the lowest predicted
+    cost (:func:`predicted_costs`) — the grid variant for dense clouds with few
+    neighbouring cells (its union–find joins whole cells at once, where pair lists grow
+    as ``O(N²)``), :func:`pairs_dbscan` where few pairs are expected, scikit-learn's
+    elsewhere, and scikit-learn's unless another is predicted clearly faster
+    (:data:`MARGIN`). Grid and pairs give identical labels; scikit-learn's differ only in
+    the border points reachable from two clusters.
     """
+    from scipy.spatial import cKDTree
+    from sklearn.cluster import DBSCAN
+
     tree = None
     if method == "auto":
-        _, _, counts = _cells(x, eps)
-        if x.shape[0] / counts.size >= DENSE_POINTS_PER_CELL:
-            method = "grid"
-        else:
-            tree = cKDTree(x)
-            method = "pairs" if expected_pairs(x, eps, tree) <= MAX_PAIRS else "sklearn"
+        tree = cKDTree(x)
+        method = choose_method(x, eps, tree)
     if method == "grid":
         return grid_dbscan(x, eps, min_pts)
     if method == "pairs":

@@ -8,6 +8,8 @@ All functions are pure and batched over a leading axis of components
   to its single Gaussian.
 * :func:`gain_update` — ``K = P_xz P_zz⁻¹``, ``μ += K ν``, ``Σ −= K P_zz Kᵀ``
   from cross/auto covariances (UKF, PGM-DS, PGM-DU).
+* :func:`outlier_gated` — a batch of updates weighed by each component's posterior
+  probability that the reading is clean, for a likelihood ``(1 − ε) p + ε U``.
 * :func:`sigma_points` / :func:`unscented_measurement` — the scaled unscented
   transform (Julier 2002; Wan & van der Merwe 2000) with parameters
   ``α, β, κ``: ``λ = α²(n+κ) − n``, points ``μ`` and ``μ ± columns of
@@ -35,6 +37,7 @@ __all__ = [
     "ekf_update",
     "gain_update",
     "innovation_covariance",
+    "outlier_gated",
     "sigma_points",
     "unscented_measurement",
 ]
@@ -113,6 +116,34 @@ def _ekf_update_scalar_numpy(
     Ku = K[:, :, None] * u[:, None, :]
     P_new = P - Ku - np.swapaxes(Ku, 1, 2) + s[:, None, None] * (K[:, :, None] * K[:, None, :])
     return x_new, symmetrize(P_new), s[:, None, None]
+
+
+def outlier_gated(
+    x: NDArray, P: NDArray, x_post: NDArray, P_post: NDArray, log_clean: NDArray,
+    terms: tuple[float, float],
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Updates ``(x_post, P_post)`` of the components ``(x, P)`` weighed by how clean the
+    reading is for each, for the likelihood ``(1 − ε) p(z | x) + ε U(z)``.
+
+    ``log_clean`` (N,) is ``log p(z)`` of each component's clean predictive (e.g.
+    ``log N(ν; 0, S)``), ``terms = (log(1 − ε), log(ε U(z)))``. The posterior of
+    component ``i`` is the two-part mixture ``(1 − ρ_i) N(x_post, P_post) + ρ_i N(x, P)``
+    with ``ρ_i = ε U / ((1 − ε) p_i + ε U)`` the reading's outlier responsibility; it is
+    replaced by its moments, ``x_i' = x_post − ρ_i d_i``, ``P_i' = (1 − ρ_i) P_post +
+    ρ_i P + ρ_i (1 − ρ_i) d_i d_iᵀ`` with ``d_i = x_post − x``. Returns ``(x', P',
+    log((1 − ε) p_i + ε U))`` — the last is the component's full predictive density
+    (its weight factor). ``ρ → 0`` gives the plain update bit for bit."""
+    log_keep, log_out = terms
+    log_mixed = np.logaddexp(log_keep + log_clean, log_out)
+    rho = np.exp(log_out - log_mixed)  # (N,)
+    if not np.any(rho > 1e-12):
+        return x_post, P_post, log_mixed
+    d = x_post - x
+    r = rho[:, None]
+    x_new = x_post - r * d
+    P_new = ((1.0 - r)[:, :, None] * P_post + r[:, :, None] * P
+             + (r * (1.0 - r))[:, :, None] * (d[:, :, None] * d[:, None, :]))
+    return x_new, symmetrize(P_new), log_mixed
 
 
 def innovation_covariance(H: NDArray, P: NDArray, R: NDArray) -> NDArray:
