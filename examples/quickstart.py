@@ -1,10 +1,15 @@
 """Quick start: the six gmfloc filters on a linear-Gaussian model, against the exact Kalman filter.
 
-Run with ``python examples/quickstart.py`` (after ``make test`` or ``make demo`` have
-created ``.venv``: ``.venv/bin/python examples/quickstart.py``). On this model the
-Kalman filter is the exact Bayes posterior, so each filter's distance from it
-is its approximation error: EKF and UKF are exact, the sampling filters are
-within Monte Carlo error. Prints one line per filter.
+Run with ``.venv/bin/python examples/quickstart.py`` once ``make demo`` (or ``make test``)
+has created ``.venv`` — ``make demo`` itself runs ``gmfloc demo``, not this file. On this
+model the Kalman filter is the exact Bayes posterior, so each filter's distance from it is
+its approximation error: EKF and UKF are exact (0.0 %); the PF is within a few Monte
+Carlo standard errors; PGM-DS/DU collapse to one Gaussian here and are close; GMF's
+covariance is some 10–15 % off at N = 3000 — the known bias of its kernel step (its
+variances run high; ``docs/filters.md``, "Known bias", measured by
+``scripts/gmf_linear_bias.py``), not Monte Carlo error. Prints one line per filter: the
+largest error over the 50 steps of the mean (in Kalman posterior σ) and of the
+covariance (relative, Frobenius norm).
 """
 
 from __future__ import annotations

@@ -126,8 +126,9 @@ def write(results: Path) -> None:
              "## The three protocols (time-averaged error, m)\n", protocol_table(reports), "",
              PROTOCOL_NOTES,
              "## Time\n",
-             "Mean wall time of one predict + update + estimate on the steps with a reading, "
-             "and the whole evaluation (this 2-core machine, one process):\n",
+             "Median wall time of one predict + update + estimate on the steps with a reading, "
+             "and the whole evaluation (this 2-core machine; the headline protocol with "
+             "`--workers 2`, the others on one process):\n",
              time_table(reports), "", TIME_NOTES]
     for ds, by in reports.items():
         rep = by[HEADLINE]
@@ -177,6 +178,13 @@ Settings: N = 3000, seed 1, the radio benchmark's filter presets (GMF `resample=
 prior `N(c, σ² I)` from the run's track bounding box (centre; half-diagonal as σ), the
 source's random walk `0.5 m²/s` × the run's median time step, the offset's random walk 0.01
 dB² per step and prior `N(0, σ_b²)` with `σ_b` the spread of the other sources' intercepts.
+
+This page's headline protocol (`loo-offset`) was re-run on the code of its commit (with the
+per-component outlier gating of the Kalman-type updates, `--workers 2`) for
+`kolakowski-ble-flat` and `danis-ble-tracks`; `powder-frs-walking` (whose re-run, with
+its positions now projected by pyproj, did not finish in the session) and the `loo` and
+`generic-offset` columns of the protocol table are from the previous code and await their
+re-run.
 """
 
 PROTOCOL_NOTES = """- `loo`: calibrated on the other sources, no offset state — each radio's

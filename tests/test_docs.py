@@ -113,3 +113,20 @@ def test_committed_speed_report_is_the_one_in_performance_md():
     radio = {(r["filter"], r["N"]): r["median_s"] for r in report["results"]
              if r["model"] == "radio"}
     assert f"{1e3 * radio[('gmf', 3000)]:.3f} ms" in doc
+
+
+def test_committed_search_results_match_the_docs():
+    """The numbers in docs/results/search.md and the README are those of
+    docs/results/search/results.json (the issue's study: 20 runs, 2 robots, N = 3000)."""
+    import json
+
+    report = json.loads((ROOT / "docs/results/search/results.json").read_text())
+    c = report["config"]
+    assert (c["particles"], c["runs"], c["robots"]) == (3000, 20, 2)
+    assert c["scenarios"] == ["los", "nlos"] and c["policies"] == ["info", "greedy", "explore"]
+    doc = (ROOT / "docs/results/search.md").read_text()
+    readme = (ROOT / "README.md").read_text()
+    for s in ("los", "nlos"):
+        for p, m in report["scenarios"][s]["policies"].items():
+            row = f"| {s} | {p} | {100 * m['success_rate']:.0f} % |"
+            assert row in doc and row in readme, row

@@ -22,8 +22,13 @@ ALLOWED = {
     "tricyclist": {"common"},
     "radio_study": {"common", "radio_inputs"},
     "radio_stress": {"common"},
-    "radio": {"common", "radio_inputs", "radio_study", "radio_stress"},
-    "main": {"common", "tricyclist", "radio", "radio_study", "bench"},
+    "radio_fusion": {"common"},
+    "radio_search": {"common", "radio_inputs"},
+    "radio_mcap": {"common"},
+    "radio": {"common", "radio_inputs", "radio_study", "radio_stress", "radio_fusion",
+              "radio_search", "radio_mcap"},
+    "data": {"common"},
+    "main": {"common", "tricyclist", "radio", "radio_study", "bench", "data"},
 }
 
 

@@ -5,12 +5,14 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import shlex
 import shutil
 
 import numpy as np
 import pytest
 
+import gmfloc
 from gmfloc.cli.main import build_parser, main
 from gmfloc.radio.logs import COLUMNS, read_log
 from gmfloc.radio.sim import load_scenario
@@ -26,7 +28,7 @@ ESTIMATES_HEADER = ("t,robot,x,y,snr,est_x,est_y,cov_xx,cov_xy,cov_yy,n_componen
 LOCALIZE_KEYS = {"filter", "steps", "mean_error_m", "final_error_m", "iteration_time_s",
                  "final_estimate"}
 # the keys the issue names for one filter of one bench scenario
-BENCH_KEYS = {"mean_error_m", "std_error_m", "iteration_time_s", "iteration_time_std_s",
+BENCH_KEYS = {"mean_error_m", "std_error_m", "iteration_time_s", "iteration_time_iqr_s",
               "mean_mixtures"}
 
 
@@ -144,7 +146,7 @@ def test_localize_one_robot(sim_log, tmp_path, capsys):
 def test_localize_several_robots_and_text_output(sim_log, tmp_path, capsys):
     out = tmp_path / "loc"
     s = _localize(capsys, sim_log, out, "--particles", "100")
-    assert set(s) == {"robots"} and list(s["robots"]) == ["r1", "r2"]
+    assert set(s) == {"robots", "config"} and list(s["robots"]) == ["r1", "r2"]
     for r in s["robots"].values():
         _check_summary(r)
     rows = _estimates(out)
@@ -188,8 +190,28 @@ def test_localize_other_filter(sim_log, tmp_path, capsys):
     _check_summary(s, filt="pf")
 
 
+def test_localize_records_its_settings_and_names_no_n_for_the_ekf(sim_log, tmp_path, capsys):
+    s = _localize(capsys, sim_log, tmp_path / "loc", "--robot", "r2", "--particles", "100",
+                  "--filter", "pf", "--seed", "5")
+    c = s["config"]
+    assert (c["filter"], c["particles"], c["seed"]) == ("pf", 100, 5)
+    assert c["gmfloc_version"] == gmfloc.__version__ and isinstance(c["options"], dict)
+    assert c["command"].startswith("gmfloc radio localize ")
+    rc = main(["radio", "localize", str(sim_log), "--out", str(tmp_path / "e"), "--robot", "r1",
+               "--filter", "ekf"])
+    out = capsys.readouterr().out
+    assert rc == 0 and out.startswith("r1: ekf, ") and "N=" not in out
+    assert json.loads((tmp_path / "e" / "summary.json").read_text())["config"]["particles"] is None
+
+
+def test_simulate_into_a_missing_folder_is_bad_input(tmp_path, capsys):
+    out = tmp_path / "no" / "such"
+    rc = main(["radio", "simulate", "--out", str(out / "run.csv")])
+    _assert_usage_error(rc, capsys.readouterr(), tmp_path / "no", "does not exist")
+
+
 def _numbers(s):
-    return {k: v for k, v in s.items() if k != "iteration_time_s"}
+    return {k: v for k, v in s.items() if k not in ("iteration_time_s", "config")}
 
 
 def test_localize_model_file_changes_the_result(sim_log, tmp_path, capsys):
@@ -281,6 +303,8 @@ def test_demo(tmp_path, capsys):
     captured = capsys.readouterr()
     assert rc == 0, captured.err
     assert "scenario nlos" in captured.out
+    assert "iteration (ms): median (IQR)" in captured.out
+    assert len(re.findall(r"\| +\d+\.\d{3} \(\d+\.\d{3}\) \|", captured.out)) == len(FOUR)
     for f in FOUR:
         assert f"| {f} " in captured.out
     names = {"results.json", "table.md", "nlos_environment.png", "nlos_error.png",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -85,9 +86,13 @@ def test_table_and_json_on_stdout(tmp_path, capsys):
     rc = main(["tricyclist", "--filters", "pf,ekf", *SMOKE, "--workers", "1",
                "--out", str(tmp_path / "a")])
     assert rc == 0
-    lines = capsys.readouterr().out.strip().splitlines()
+    table, footnote = capsys.readouterr().out.strip().split("\n\n")
+    lines = table.splitlines()
     assert lines[0].startswith("| filter") and len(lines) == 4
     assert len({len(line) for line in lines}) == 1  # aligned columns
+    assert "NEES>99.99%¹" in lines[0] and "median (IQR)" in lines[0]
+    assert footnote.startswith("¹ the share of (run, step) pairs whose NEES exceeds")
+    assert re.search(r"\| +\d+\.\d{3} \(\d+\.\d{3}\) \|", lines[2])
     rc = main(["tricyclist", "--filters", "pf,ekf", *SMOKE, "--workers", "1", "--json",
                "--out", str(tmp_path / "b")])
     assert rc == 0

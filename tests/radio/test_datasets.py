@@ -1,7 +1,8 @@
 """gmfloc.radio.datasets on the three real data sets (in data_root()).
 
-The data are required: a missing folder FAILS these tests (it does not skip them), so CI
-cannot pass silently without the real data.
+Without the data these tests are skipped with the command that fetches them (``gmfloc data
+fetch``); with ``GMFLOC_REQUIRE_REAL_DATA=1`` (set by CI) they fail instead, so CI cannot
+pass silently without the real data (tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -21,16 +22,7 @@ from gmfloc.radio.datasets import DATASETS, data_root, load_dataset, lonlat_to_l
 from gmfloc.radio.logs import LogFormatError, read_log, write_log
 
 ROOT = data_root()
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _require_data():
-    missing = [n for n in DATASETS if not (ROOT / n).is_dir()]
-    if missing:
-        pytest.fail(
-            f"real data sets missing under {ROOT}: {missing} (set {datasets.ENV_VAR} or "
-            "provide the data folder beside the repository)"
-        )
+pytestmark = pytest.mark.real_data
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +113,7 @@ def test_positions_in_a_sensible_metric_range(loaded):
     src = np.array(list(p.log.meta["sources"].values()))
     assert np.linalg.norm(src, axis=1).max() < 2000.0
     np.testing.assert_allclose(src.mean(axis=0), 0.0, atol=1.0)  # origin: mean of receivers
-    assert p.frame["projection"] == "equirectangular"
+    assert p.frame["projection"] == "transverse Mercator, WGS84 (pyproj)"
     assert 40.7 < p.frame["lat0"] < 40.8 and -111.9 < p.frame["lon0"] < -111.8
 
 
@@ -196,12 +188,30 @@ def test_powder_sentinel_minus_101_dropped(tmp_path):
     assert set(ds.runs()) == {"walking", "november_walking"}
 
 
-def test_lonlat_to_local_known_distances():
-    xy = lonlat_to_local([40.0, 40.001, 40.0], [-111.0, -111.0, -110.999], 40.0, -111.0)
-    np.testing.assert_allclose(xy[0], [0.0, 0.0], atol=1e-9)
-    np.testing.assert_allclose(xy[1], [0.0, 111.195], atol=1e-3)  # 0.001° of latitude
-    np.testing.assert_allclose(xy[2], [111.195 * math.cos(math.radians(40.0)), 0.0], atol=1e-3)
-    assert lonlat_to_local(0.0, 179.9995, 0.0, -179.9995)[0, 0] == pytest.approx(-111.195, 1e-4)
+@pytest.mark.parametrize("lat0", [40.7646, -33.9, 0.0])  # POWDER's campus, others
+def test_lonlat_to_local_keeps_geodesic_distances_on_a_campus(lat0):
+    """Pairwise distances in the local frame equal the WGS84 geodesic ones to a millimetre
+    over 2 km (the equirectangular sphere erred by metres)."""
+    from pyproj import Geod
+
+    rng = np.random.default_rng(5)
+    lon0 = -111.8424
+    lat = lat0 + rng.uniform(-0.009, 0.009, 40)  # ± 1 km
+    lon = lon0 + rng.uniform(-0.012, 0.012, 40)
+    xy = lonlat_to_local(lat, lon, lat0, lon0)
+    i, j = np.triu_indices(40, 1)
+    _, _, geodesic = Geod(ellps="WGS84").inv(lon[i], lat[i], lon[j], lat[j])
+    euclid = np.hypot(*(xy[i] - xy[j]).T)
+    assert np.max(np.abs(euclid - geodesic)) < 1e-3
+    north = lonlat_to_local([lat0 + 0.01], [lon0], lat0, lon0)[0]
+    assert abs(north[0]) < 1e-6 and north[1] > 1100  # north is +y
+    east = lonlat_to_local([lat0], [lon0 + 0.01], lat0, lon0)[0]
+    assert east[0] > 800 and abs(east[1]) < 0.1  # east is +x (a parallel curves: cm)
+
+
+def test_lonlat_to_local_shapes():
+    np.testing.assert_allclose(lonlat_to_local(40.0, -111.0, 40.0, -111.0), [[0.0, 0.0]],
+                               atol=1e-9)
     assert lonlat_to_local([1.0, 2.0], [3.0, 4.0], 0, 0).shape == (2, 2)
     with pytest.raises(GmflocError, match="differ in shape"):
         lonlat_to_local([1.0, 2.0], [3.0], 0, 0)
@@ -336,3 +346,14 @@ def test_powder_bad_files(tmp_path):
     (folder / "location_coordinates.txt").write_text("{'a': (1, 2),")
     with pytest.raises(LogFormatError, match=r"location_coordinates\.txt.*not a Python literal"):
         load_dataset("powder-frs-walking", root=tmp_path)
+
+
+def test_every_track_that_hears_a_source_is_attached_to_it(loaded):
+    for name, ds in loaded.items():
+        for sid in ds.sources():
+            tracks = ds.tracks_of(sid)
+            runs = [run for run, s in ds.pairs() if s == sid]
+            assert [t.robot for t in tracks] == [f"{r}/{sid}" for r in runs], name
+            assert all(np.array_equal(t.source_xy, tracks[0].source_xy) for t in tracks)
+    assert {len(loaded["danis-ble-tracks"].tracks_of(s))
+            for s in loaded["danis-ble-tracks"].sources()} == {3}

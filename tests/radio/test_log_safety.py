@@ -342,6 +342,7 @@ def test_localize_refuses_a_csv_beside_another_runs_truth(tmp_path):
     """The D3 symptom: a new CSV beside the old side file used to give wrong errors."""
     a, b = tmp_path / "a" / "run.csv", tmp_path / "b" / "run.csv"
     for seed, out in ((1, a), (2, b)):
+        out.parent.mkdir()  # simulate writes into an existing folder only
         rc, _, err = run_cli(["radio", "simulate", "--scenario", "los", "--seed", seed,
                               "--out", out])
         assert rc == 0, err

@@ -271,7 +271,12 @@ def snapshots():
 def test_plot_belief_snapshots_shows_the_ring(tmp_path):
     fig = rp.draw_belief_snapshots(snapshots(), walls=WALLS, title="Beliefs", grid_n=60)
     assert fig.get_suptitle() == "Beliefs"
-    axes = np.array(fig.axes).reshape(2, 4)  # rows: times, columns: pf, pgm-ds, gmf, ekf
+    main = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    bars = [a for a in fig.axes if a.get_label() == "<colorbar>"]
+    axes = np.array(main).reshape(2, 4)  # rows: times, columns: pf, pgm-ds, gmf, ekf
+    densities = [a for a in main if any(isinstance(c, AxesImage) for c in a.get_children())]
+    assert len(bars) == len(densities) >= 1  # every density has its colour bar
+    assert all(b.get_ylabel() == "density (1/m²)" for b in bars)
     assert axes[0, 0].get_title().startswith("pf, t = 10 s")
     assert axes[1, 0].get_xlabel() == "x (m)" and axes[1, 0].get_ylabel() == "y (m)"
     assert all(ax.get_xlim() == axes[0, 0].get_xlim() for ax in axes.ravel())  # one view box
@@ -353,3 +358,48 @@ def test_animate_belief_rejects_bad_input(tmp_path):
     with pytest.raises(GmflocError, match="fps"):
         rp.animate_belief(frames(2), tmp_path / "x.gif", fps=0)
     assert not list(tmp_path.iterdir())
+
+
+def test_violins_of_few_values_are_boxes_not_densities():
+    from matplotlib.collections import PolyCollection
+    from matplotlib.patches import Rectangle
+
+    rng = np.random.default_rng(3)
+    fig = rp.draw_violins({"gmf": rng.gamma(2, 5, 40), "pf": [3.0, 4.0, 6.0, 9.0]},
+                          ylabel="error (m)", title="E")
+    (ax,) = fig.axes
+    bodies = [c for c in ax.collections if isinstance(c, PolyCollection)]
+    boxes = [p for p in ax.patches if isinstance(p, Rectangle)]
+    assert len(bodies) == 1  # gmf's density only: pf has n = 4 < MIN_VIOLIN
+    (box,) = boxes
+    assert box.get_y() == pytest.approx(np.percentile([3, 4, 6, 9], 25))
+    assert box.get_height() == pytest.approx(np.subtract(*np.percentile([3, 4, 6, 9], [75, 25])))
+    assert "fewer than 10 values" in ax.get_legend().get_title().get_text()
+
+
+def test_scatter_ellipse_stays_at_positive_errors_and_the_title_fits():
+    rng = np.random.default_rng(4)
+    spread = np.column_stack([rng.gamma(0.8, 6.0, 40), rng.normal(5.0, 0.5, 40)])
+    fig = rp.draw_error_time_scatter({"nlos": {"gmf": spread}})
+    ax = fig.axes[0]
+    for line in ax.get_lines():
+        if len(line.get_xdata()) > 100:  # the ellipse
+            assert np.min(line.get_xdata()) > 0.0
+    fig.canvas.draw()
+    title = fig._suptitle.get_window_extent()
+    assert title.x0 >= 0 and title.x1 <= fig.bbox.width  # not clipped
+
+
+def test_draw_functions_draw_into_a_given_axes():
+    from gmfloc.figures import new_figure
+    from gmfloc.studies.tricyclist_plots import draw_rmse
+
+    fig = new_figure(8, 3)
+    a, b, c = fig.subplots(1, 3)
+    assert rp.draw_error_vs_time({"gmf": np.ones((2, 5))}, ax=a) is fig
+    assert rp.draw_violins({"pf": [1.0, 2.0]}, ylabel="y", title="t", ax=b) is fig
+    assert draw_rmse({"gmf": [1.0, 0.5], "pf": [2.0, 1.0]}, ax=c) is fig
+    assert len(fig.axes) == 3 and a.get_lines() and c.get_lines()
+    # one colour per filter, whatever the order of the filters
+    assert c.get_lines()[0].get_color() == rp.filter_color("gmf")
+    assert c.get_lines()[1].get_color() == rp.filter_color("pf")

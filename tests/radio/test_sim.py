@@ -515,3 +515,26 @@ def test_a_receiver_height_gives_3d_distances_and_the_z_column(tmp_path):
     for bad in (-1.0, "high", 1e5):
         with pytest.raises(GmflocError, match="receiver_height_m"):
             Scenario.from_dict({**spec, "receiver_height_m": bad}, where="drone")
+
+
+def test_ros_map_images_of_16_bits_and_png_read_as_their_8_bit_twins(tmp_path):
+    """Map images are read by Pillow: a 16-bit P5 PGM (maxval 1000) and a PNG give the
+    walls of the same 8-bit PGM; a truncated image is a one-line error."""
+    from PIL import Image
+
+    pix = np.full((12, 16), 254, dtype=np.uint8)
+    pix[:, 5] = 0  # a wall
+    _write_map(tmp_path, pix)
+    ref = load_occupancy_map(tmp_path / "map.yaml")
+    h, w = pix.shape
+    wide = np.round(pix.astype(float) * 1000 / 255).astype(">u2")
+    (tmp_path / "map.pgm").write_bytes(b"P5\n%d %d\n1000\n" % (w, h) + wide.tobytes())
+    np.testing.assert_allclose(load_occupancy_map(tmp_path / "map.yaml").walls, ref.walls)
+    Image.fromarray(pix).save(tmp_path / "map.png")
+    doc = yaml.safe_load((tmp_path / "map.yaml").read_text())
+    (tmp_path / "png.yaml").write_text(yaml.safe_dump({**doc, "image": "map.png"}))
+    np.testing.assert_allclose(load_occupancy_map(tmp_path / "png.yaml").walls, ref.walls)
+    (tmp_path / "map.pgm").write_bytes(b"P5\n%d %d\n255\n" % (w, h) + pix.tobytes()[:50])
+    with pytest.raises(GmflocError, match=r"map\.pgm: cannot read map image") as info:
+        load_occupancy_map(tmp_path / "map.yaml")
+    assert "\n" not in str(info.value)

@@ -226,7 +226,7 @@ def test_bad_settings_fail_at_construction(kwargs):
 def test_parse_line_and_feed():
     assert parse_line("   \n") is None
     assert parse_line('{"t": 1, "x": 2, "y": 3, "robot": "r1"}\n') == {
-        "t": 1, "x": 2, "y": 3, "snr": None, "z": None}
+        "t": 1, "x": 2, "y": 3, "snr": None, "z": None, "robot": "r1", "source": None}
     for bad, problem in [("nope", "JSON"), ("[1, 2]", "object"), ('{"t": 1, "x": 2}', "'y'"),
                          ("[" * 100_000, "JSON")]:
         with pytest.raises(TrackInputError, match=problem):

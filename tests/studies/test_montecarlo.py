@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -159,7 +161,15 @@ def test_dask_matches_local(dask_address, serial):
         assert np.array_equal(study.results[i]["x"], serial.results[i]["x"])
 
 
+def test_scheduler_without_distributed_is_a_one_line_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
+    with pytest.raises(GmflocError, match="not installed") as info:
+        run_study(lambda i, s: {}, 2, 0, scheduler="tcp://127.0.0.1:9", progress=False)
+    assert "\n" not in str(info.value)
+
+
 def test_unreachable_scheduler_is_a_one_line_error():
+    pytest.importorskip("distributed")
     calls = []
 
     def run(i, s):  # never called

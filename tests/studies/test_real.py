@@ -146,6 +146,7 @@ def danis_report():
                             sources=["sensor10", "sensor20", "sensor21"])
 
 
+@pytest.mark.real_data
 def test_evaluate_report_has_the_issue_keys(danis_report):
     r = danis_report
     assert r["dataset"] == "danis-ble-tracks"
@@ -169,6 +170,7 @@ def test_evaluate_report_has_the_issue_keys(danis_report):
     assert "| **mean** |" in format_table(r)
 
 
+@pytest.mark.real_data
 def test_evaluate_is_reproducible_and_seeded(danis_report):
     ds = load_dataset("danis-ble-tracks")
     again = evaluate_dataset(ds, ["gmf", "pf"], 300, seed=3, estimate_offset=True,
@@ -176,6 +178,7 @@ def test_evaluate_is_reproducible_and_seeded(danis_report):
     assert again["sources"]["sensor20"] == danis_report["sources"]["sensor20"]
 
 
+@pytest.mark.real_data
 def test_evaluate_bad_input():
     ds = load_dataset("danis-ble-tracks")
     with pytest.raises(GmflocError, match="unknown"):
@@ -239,6 +242,7 @@ def test_cli_calibrate_then_localize_with_the_model_and_offset(tmp_path):
     assert rc == 2 and "zz" in err and not (tmp_path / "x.json").exists()
 
 
+@pytest.mark.real_data
 def test_cli_evaluate_json_and_errors(tmp_path):
     rc, out, err = run_cli(["radio", "evaluate", "danis-ble-tracks", "--filters", "gmf",
                             "--particles", "200", "--sources", "sensor10", "--json",
@@ -306,6 +310,7 @@ def test_nees_and_coverage_numbers():
     assert nees == pytest.approx(2.0, abs=0.05) and cover == pytest.approx(0.95, abs=0.005)
 
 
+@pytest.mark.real_data
 def test_evaluate_coverage_on_a_small_evaluation_and_the_transform_hook():
     ds = load_dataset("danis-ble-tracks")
     seen = []
@@ -327,3 +332,20 @@ def test_evaluate_coverage_on_a_small_evaluation_and_the_transform_hook():
     # +15 dB unknown to the model: the filters' error grows (the batch fit is unchanged)
     assert moved["summary"]["batch-ls"] == base["summary"]["batch-ls"]
     assert moved["summary"]["gmf"]["mean_error_m"] != base["summary"]["gmf"]["mean_error_m"]
+
+
+def test_evaluate_on_two_workers_gives_the_numbers_of_one(tmp_path):
+    """The sources are runs of the Monte Carlo harness: the report does not depend on the
+    number of processes (each filter's generator is seeded by seed, robot and filter)."""
+    write_log(tmp_path / "run.csv", synthetic_log(7, K=120))
+    docs = []
+    for w in ("1", "2"):
+        rc, out, err = run_cli(["radio", "evaluate", str(tmp_path / "run.csv"), "--filters",
+                                "pf,ekf", "--particles", "150", "--workers", w, "--json"])
+        assert rc == 0, err
+        docs.append(json.loads(out))
+    one, two = docs
+    assert one["sources"] == two["sources"] and one["runs"] == two["runs"]
+    assert one["batch_ls"] == two["batch_ls"] and list(one["sources"]) == ["s1", "s2", "s3"]
+    rc, _, err = run_cli(["radio", "evaluate", str(tmp_path / "run.csv"), "--workers", "0"])
+    assert rc == 2 and "--workers" in err

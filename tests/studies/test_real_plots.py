@@ -1,6 +1,7 @@
 """Figures of the evaluation on real data sets: three PNGs written, input checked.
 
-Uses the Danis BLE data set (required, like tests/radio/test_datasets.py) with two
+Uses the Danis BLE data set (skipped without it, required where GMFLOC_REQUIRE_REAL_DATA=1, as
+tests/radio/test_datasets.py) with two
 sources and two small filters, so that it stays fast.
 """
 
@@ -14,6 +15,8 @@ from gmfloc.errors import GmflocError
 from gmfloc.radio.datasets import load_dataset
 from gmfloc.studies import real_plots as rpl
 from gmfloc.studies.real import evaluate_dataset
+
+pytestmark = pytest.mark.real_data
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -199,3 +199,13 @@ def test_stonesoup_peer_follows_the_radio_likelihood():
     det = Detection(StateVector([20.0]), measurement_model=meas)
     np.testing.assert_allclose(meas.logpdf(det, st),
                                model.log_likelihood(np.array([20.0]), x, 0, meas.robot))
+
+
+def test_quick_report_explains_the_floor_and_fits_no_exponent(quick_run):
+    from gmfloc.studies.speed import format_report
+
+    _, stdout, _, _ = quick_run
+    text = format_report(json.loads(stdout))
+    assert "× floor: the step's median time over that of one pass" in text
+    assert "scaling exponent: not fitted with --quick" in text
+    assert "scaling exponent (N" not in text

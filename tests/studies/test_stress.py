@@ -22,6 +22,7 @@ from gmfloc.studies.stress import (
     resample_with_pauses,
     run_stress,
     sim_variant,
+    split_method,
     steeper_slope,
     write_z_log,
 )
@@ -110,8 +111,8 @@ def test_quick_cli_run_reports_every_variant_and_method(tmp_path, capsys):
     assert set(rep["variants"]) == {str(v) for v in VARIANTS}
     for vid, v in rep["variants"].items():
         d = v["data"]["los"]
-        assert set(d["methods"]) == {"gmf", "pf", "pgm-ds", "pgm-du", "ekf",
-                                     "baseline-strongest"}
+        assert set(d["methods"]) == {"gmf", "pf", "pgm-ds", "pgm-du", "ekf", "gmf+offset",
+                                     "gmf+slope", "baseline-strongest"}
         for name, m in d["methods"].items():
             if "status" in m:
                 assert m["status"].startswith("not available")
@@ -130,6 +131,13 @@ def test_quick_cli_run_reports_every_variant_and_method(tmp_path, capsys):
     assert checks["5"]["moved_m"] == pytest.approx(5.0)
     assert checks["6"]["mean_change_db"] == 15.0 and checks["6"]["changed_fraction"] == 1.0
     assert checks["7"]["height_m"] == 40.0
+
+
+def test_methods_name_a_filter_and_a_model_wrapper():
+    assert split_method("gmf+offset") == ("gmf", "offset")
+    assert split_method("pf+slope") == ("pf", "slope") and split_method("ekf") == ("ekf", None)
+    with pytest.raises(GmflocError, match="NAME\\+offset"):
+        split_method("gmf+height")
 
 
 def test_bad_input():

@@ -70,6 +70,7 @@ __all__ = [
     "refuse_unfinished",
     "require_positive",
     "resume_manifest",
+    "run_checkpointed",
     "run_conflicts",
     "same_json",
     "saved_command",
@@ -87,7 +88,8 @@ PROG = "gmfloc"
 CHECKPOINT_DIR = ".runs"
 
 #: the command that resumes each kind of study
-RESUME_COMMAND = {"tricyclist": f"{PROG} tricyclist", "radio": f"{PROG} radio bench"}
+RESUME_COMMAND = {"tricyclist": f"{PROG} tricyclist", "radio": f"{PROG} radio bench",
+                  "search": f"{PROG} radio search"}
 
 #: the most particles / components a study may have
 MAX_PARTICLES = 10_000_000
@@ -221,11 +223,14 @@ def same_json(a: Any, b: Any) -> bool:
 
 # --- checkpoints and --resume ------------------------------------------------------------
 def manifest_file(out: Path, kind: str) -> Path:
-    """The manifest a ``kind`` (``"tricyclist"`` / ``"radio"``) study keeps in ``out``."""
+    """The manifest a ``kind`` (``"tricyclist"`` / ``"radio"`` / ``"search"``) study keeps
+    in ``out``."""
     from gmfloc.studies.checkpoints import MANIFEST
     from gmfloc.studies.radio import BENCH_MANIFEST
+    from gmfloc.studies.search import SEARCH_MANIFEST
 
-    return out / CHECKPOINT_DIR / (MANIFEST if kind == "tricyclist" else BENCH_MANIFEST)
+    name = {"tricyclist": MANIFEST, "search": SEARCH_MANIFEST}.get(kind, BENCH_MANIFEST)
+    return out / CHECKPOINT_DIR / name
 
 
 def saved_kind(out: Path) -> str | None:
@@ -486,6 +491,31 @@ def write_failed(exc: BaseException, ckpt: Path, out: Path, command: str) -> int
     print_error(f"{exc}; {n} finished run{'' if n == 1 else 's'} kept in {ckpt}: {todo} and "
                 f"run '{command} --resume {out}'")
     return 1
+
+
+def run_checkpointed(
+    run: Callable[[], Any], ckpt: Path, out: Path, command: str, made: Sequence[Path],
+    resume: bool,
+) -> tuple[Any, int | None]:
+    """``(run(), None)``, or ``(None, exit status)`` when the study did not finish: a run
+    that could not be written (:func:`write_failed`), every run failed (1, nothing
+    written), bad input (a :class:`UsageError`; a new study's checkpoints discarded) or
+    Ctrl-C (:func:`interrupted`)."""
+    from gmfloc.studies.checkpoints import CheckpointWriteError
+
+    try:
+        return run(), None
+    except CheckpointWriteError as exc:  # a full disk: the finished runs stay
+        return None, write_failed(exc, ckpt, out, command)
+    except GmflocError as exc:
+        if not resume:
+            discard(ckpt, made)
+        if "runs failed" in str(exc):
+            print_error(f"{exc}; nothing written")
+            return None, 1
+        raise UsageError(str(exc)) from None
+    except KeyboardInterrupt:
+        return None, interrupted(ckpt, out, command, None if resume else made)
 
 
 def finish_study(

@@ -7,6 +7,7 @@
     gmfloc radio simulate | localize | calibrate | evaluate | bench | track ...
     gmfloc demo [--out DIR]
     gmfloc bench speed ...
+    gmfloc data fetch [NAME]
 
 Exit status: 0 success (at least one run succeeded), 1 every run failed or the
 results could not be written, 2 bad input (one ``gmfloc: error: ...`` line on
@@ -50,6 +51,7 @@ from collections.abc import Sequence
 try:  # Ctrl-C while the command line loads (NumPy …): a clean exit 130, no traceback
     from gmfloc.cli.bench import add_bench_arguments, run_bench
     from gmfloc.cli.common import PROG, Parser, Subcommand, UsageError, print_error
+    from gmfloc.cli.data import add_data_arguments, run_data
     from gmfloc.cli.radio import add_radio_arguments, run_radio
     from gmfloc.cli.radio_study import add_demo_arguments, run_demo
     from gmfloc.cli.tricyclist import add_tricyclist_arguments, run_tricyclist
@@ -85,6 +87,12 @@ SUBCOMMANDS: list[Subcommand] = [
         "speed benchmark: time per filter step vs N, a floor, peers (bench speed)",
         add_bench_arguments,
         run_bench,
+    ),
+    Subcommand(
+        "data",
+        "the real data sets: fetch them from their public sources (data fetch), data where",
+        add_data_arguments,
+        run_data,
     ),
 ]
 

@@ -5,13 +5,18 @@
     gmfloc radio simulate --scenario nlos --seed 1 --out run.csv
     gmfloc radio localize run.csv --filter gmf --particles 3000 --out DIR [--json] \\
         [--model FILE] [--estimate-offset | --estimate-slope] [--option KEY=VALUE] \\
-        [--area XMIN,YMIN,XMAX,YMAX] [--source-height M] [--no-recovery] [--no-tempering]
+        [--area XMIN,YMIN,XMAX,YMAX] [--source-height M] [--no-recovery] [--no-tempering] \\
+        [--fuse]                                 # one joint filter per source, every robot
     gmfloc radio calibrate run.csv [--truth TRUTH.json] --out model.json
     gmfloc radio evaluate danis-ble-tracks [--protocol loo|generic] [--estimate-offset] \\
         [--out DIR] [--json]                                              # real data
     gmfloc radio bench --scenario both --runs 20 --particles 3000 \\
-        --filters gmf,pgm-ds,pgm-du,pf --out DIR [--json]
+        --filters gmf,pgm-ds,pgm-du,pf --out DIR [--json] \\
+        [--fusion independent|joint|decentralised --link-drop P --link-delay S]
     gmfloc radio track --filter gmf [--model FILE] [--area ...] < lines.jsonl  # online
+    gmfloc radio track --map FILE --policy info < lines.jsonl      # + "next_waypoint"
+    gmfloc radio search --scenario both --policy info,greedy,explore --robots 2 \\
+        --runs 20 --particles 3000 --out DIR [--json]               # autonomous search
     gmfloc demo [--out DIR]
 
 ``bench`` and ``demo`` (:mod:`gmfloc.cli.radio_study`) checkpoint every finished run
@@ -44,12 +49,14 @@ from gmfloc.cli.common import (
     split_names,
     write_text,
 )
+from gmfloc.cli.radio_fusion import error_texts, localize_fused, track_loop, write_localization
 from gmfloc.cli.radio_inputs import (
     add_area_arguments,
     add_log_arguments,
     add_offset_arguments,
     add_study_arguments,
     load_model,
+    localize_config,
     offset_std,
     parse_area,
     prior_mean,
@@ -57,6 +64,14 @@ from gmfloc.cli.radio_inputs import (
     robot_list,
     with_slope,
 )
+from gmfloc.cli.radio_mcap import (
+    TrackRecorder,
+    add_mcap_argument,
+    belief_steps,
+    open_recorder,
+    record_localization,
+)
+from gmfloc.cli.radio_search import add_search_action, search_map
 from gmfloc.cli.radio_stress import add_stress_action
 from gmfloc.cli.radio_study import run_bench_action
 from gmfloc.errors import GmflocError
@@ -77,7 +92,7 @@ def _simulate(args: argparse.Namespace, argv: list[str]) -> int:
     check_out_dir(out.parent if str(out.parent) else Path("."))
     try:
         sc = load_scenario(args.scenario)
-        sim = simulate(sc, np.random.default_rng(args.seed))
+        sim = simulate(sc, np.random.default_rng(args.seed), every_source=args.every_source)
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     log = sim.log
@@ -85,9 +100,11 @@ def _simulate(args: argparse.Namespace, argv: list[str]) -> int:
     meta["seed"] = args.seed
     meta["prior"] = {"mean": sc.prior_mean().tolist(), "cov": sc.prior_cov().tolist()}
     meta["command"] = command_line(argv)
-    log = RadioLog(t=log.t, robot=log.robot, xy=log.xy, snr=log.snr, meta=meta)
+    log = RadioLog(t=log.t, robot=log.robot, xy=log.xy, snr=log.snr, meta=meta, z=log.z,
+                   source=log.source)
+    if not out.parent.is_dir():  # a typo in the folder is not silently made a new one
+        raise UsageError(f"--out: the folder {str(out.parent)!r} does not exist")
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
         # the pair is written in full before either file is replaced: a full disk, or an
         # --out that is not a regular file, leaves whatever was there as it was
         csv_path, json_path = write_log(out, log)
@@ -106,6 +123,7 @@ def _simulate(args: argparse.Namespace, argv: list[str]) -> int:
 # --- localize --------------------------------------------------------------------
 def _localize(args: argparse.Namespace, argv: list[str]) -> int:
 
+    from gmfloc.filters import is_deterministic
     from gmfloc.models.offset import WithOffset
     from gmfloc.radio.localize import (
         area_for,
@@ -117,11 +135,13 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         track_rng,
         validate_setup,
     )
-    from gmfloc.radio.logs import write_estimates
 
     require_positive("particles", args.particles)
     out = Path(args.out)
     check_out_dir(out)
+    if args.fuse and getattr(args, "mcap", None) is not None:
+        raise UsageError("--mcap: not with --fuse yet (one robot's run per file)")
+    recorder = open_recorder(args)
     model, _ = load_model(args.model, args.source_height)
     area = parse_area(args.area)
     if args.estimate_slope:
@@ -132,6 +152,22 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         opts = validate_setup([args.filter], args.particles, options, model)
         check_prior_std(args.prior_std)
         log = read_radio_log(args)
+    except GmflocError as exc:
+        raise UsageError(str(exc)) from None
+
+    def wrap(model: Any, priors: list) -> tuple[Any, list]:
+        """The model and priors with the slope or the offset in the state."""
+        if args.estimate_slope:
+            priors = [model.prior(m, P) for m, P in priors]
+        if args.estimate_offset:  # state (x, y, b): the source's SNR offset b (dB)
+            model = WithOffset(model)
+            std = offset_std(args)
+            priors = [model.prior(m, P, 0.0, std) for m, P in priors]
+        return model, priors
+
+    if args.fuse:
+        return localize_fused(args, log, model, opts[args.filter], area, robots, wrap)
+    try:
         tracks = [log.track(r) for r in (robots or log.robots())]
         for tr in tracks:
             if tr.n_readings == 0:
@@ -139,12 +175,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
             check_track(tr)
         priors = [prior_for(log, tr, args.prior_std) for tr in tracks]
         areas = [area_for(log, tr, area) for tr in tracks]
-        if args.estimate_slope:
-            priors = [model.prior(m, P) for m, P in priors]
-        if args.estimate_offset:  # state (x, y, b): the source's SNR offset b (dB)
-            model = WithOffset(model)
-            std = offset_std(args)
-            priors = [model.prior(m, P, 0.0, std) for m, P in priors]
+        model, priors = wrap(model, priors)
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     per: dict[str, Any] = {}
@@ -155,7 +186,8 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         try:
             res = localize_track(tr, args.filter, args.particles, rng, prior, model,
                                  opts[args.filter], area=box, recovery=not args.no_recovery,
-                                 tempering=not args.no_tempering)
+                                 tempering=not args.no_tempering,
+                                 capture_steps=belief_steps(recorder, len(tr)))
         except GmflocError as exc:  # nothing is written: bad input after all
             raise UsageError(f"{args.log}: robot {tr.robot!r}: {exc}") from None
         per[tr.robot] = {"filter": args.filter, **summarize_localization(res)}
@@ -163,20 +195,22 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
             per[tr.robot]["final_offset_db"] = float(res["offset"][-1])
         results.append(res)
     summary = per[tracks[0].robot] if len(tracks) == 1 else {"robots": per}
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        write_estimates(out / "estimates.csv", zip(tracks, results, strict=True))
-        write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    except OSError as exc:
-        print_error(f"cannot write results to {str(out)!r}: {exc}")
+    summary["config"] = localize_config(args, argv, opts[args.filter])
+    if not write_localization(out, zip(tracks, results, strict=True), summary):
         return 2
+    if recorder is not None:
+        try:
+            record_localization(recorder, tracks, results)
+        except OSError as exc:
+            print_error(f"cannot write {args.mcap!r}: {exc}")
+            return 2
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         for r, s in per.items():
-            e = "unknown" if s["mean_error_m"] is None else f"{s['mean_error_m']:.2f} m"
-            fe = "unknown" if s["final_error_m"] is None else f"{s['final_error_m']:.2f} m"
-            print(f"{r}: {args.filter} N={args.particles}, {s['steps']} steps, mean error {e}, "
+            e, fe = error_texts(s)
+            size = "" if is_deterministic(args.filter) else f" N={args.particles}"
+            print(f"{r}: {args.filter}{size}, {s['steps']} steps, mean error {e}, "
                   f"final error {fe}, {1e3 * s['iteration_time_s']:.3f} ms/iteration, "
                   f"final estimate ({s['final_estimate'][0]:.2f}, {s['final_estimate'][1]:.2f}), "
                   f"{s['recoveries']} recoveries")
@@ -234,6 +268,7 @@ def _calibrate(args: argparse.Namespace, argv: list[str]) -> int:
 def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.radio.datasets import load_dataset
     from gmfloc.radio.logs import read_log
+    from gmfloc.studies.montecarlo import default_workers
     from gmfloc.studies.real import evaluate_dataset, format_table
 
     require_positive("particles", args.particles)
@@ -245,10 +280,8 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
     runs = robot_list(args.runs, "--runs", "run names")
     options = filter_options_from_cli(args.option)
     area = parse_area(args.area)
-    progress = None
-    if not (args.json or args.no_progress):
-        def progress(sid: str) -> None:
-            print(f"  {sid} …", file=sys.stderr, flush=True)
+    progress = not (args.json or args.no_progress)  # a tqdm bar over the sources
+    require_positive("workers", args.workers)
     try:
         if args.dataset.lower().endswith(".csv"):  # a log of one's own, with its truth
             from types import SimpleNamespace
@@ -265,6 +298,8 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
             ds, filters, args.particles, seed=args.seed, protocol=args.protocol,
             estimate_offset=args.estimate_offset, options=options, sources=sources, runs=runs,
             keep_tracks=out is not None and not args.no_figures, progress=progress,
+            workers=args.workers if args.workers is not None else default_workers(),
+            scheduler=args.scheduler,
             **({} if area is None else {"area": area}))
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
@@ -314,7 +349,13 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
     import numpy as np
 
     from gmfloc.radio.localize import position_prior
-    from gmfloc.radio.tracking import MAX_LINE_BYTES, Tracker, TrackInputError, read_line
+    from gmfloc.radio.multi_tracking import MultiTracker
+    from gmfloc.radio.tracking import (
+        Tracker,
+        TrackInputError,
+        parse_line,
+        read_line,
+    )
 
     require_positive("particles", args.particles)
     model, _ = load_model(args.model, args.source_height)
@@ -333,8 +374,11 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
                           prior_std=args.prior_std, max_gap_s=max_gap, area=area,
                           recovery=not args.no_recovery, tempering=not args.no_tempering,
                           estimate_slope=args.estimate_slope, **offset, **options)
+        waypoints = None if args.map is None else search_map(args.map, args.policy)
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
+    recorder = open_recorder(args)
+    mcap = None if recorder is None else TrackRecorder(recorder, tracker)
     binary = getattr(sys.stdin, "buffer", None)  # bytes: a line that is not UTF-8 is just bad
     read = binary.readline if binary is not None else sys.stdin.readline
     out = sys.stdout
@@ -344,32 +388,68 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
         text = text if len(text) <= 300 else text[:300] + "…"
         print(f"{PROG}: line {lineno}: {text}", file=sys.stderr, flush=True)
 
-    lineno, end, status = 0, "eof", 0
-    try:
-        while True:
-            line, size = read_line(read)
+    # the first inputs decide: one naming a robot or a source makes it several robots'
+    # tracking (one joint filter per source, gmfloc.radio.multi_tracking)
+    held: list[tuple[str | None, int]] = []
+    several = False
+    while True:
+        line, size = read_line(read)
+        held.append((line, size))
+        if not size or line is None or not line.strip():
             if not size:
                 break
-            lineno += 1
-            if line is None:
-                refused(lineno, tracker.refuse(f"longer than {MAX_LINE_BYTES} bytes ({size} "
-                                               "bytes): skipped"))
-                continue
-            try:
-                est = tracker.feed(line)
-            except TrackInputError as exc:
-                refused(lineno, exc)
-                continue
-            except (ValueError, ArithmeticError) as exc:  # the filter itself failed
-                print_error(f"line {lineno}: the {args.filter} filter failed: {exc}")
-                end, status = "error", 1
-                break
-            if est is not None:
-                out.write(json.dumps(est.to_dict(), allow_nan=False) + "\n")
-                out.flush()
-    except KeyboardInterrupt:
-        end = "interrupted"
-    summary = {**tracker.summary(), "lines": lineno, "end": end}
+            continue
+        try:
+            row = parse_line(line)
+            several = row is not None and (row["robot"] is not None or row["source"] is not None)
+        except TrackInputError:
+            pass
+        break
+    count = [0]
+
+    def next_line() -> tuple[int, str | None, int]:
+        got = held.pop(0) if held else read_line(read)
+        count[0] += bool(got[1])
+        return count[0], *got
+
+    if several:
+        for given, flag in ((waypoints, "--map"), (mcap, "--mcap")):
+            if given is not None:
+                raise UsageError(f"{flag}: not with inputs that name a robot or a source "
+                                 "(several robots' tracking) yet")
+        if args.estimate_offset or args.estimate_slope:
+            raise UsageError("--estimate-offset / --estimate-slope: not with inputs that name "
+                             "a robot or a source (several robots' tracking)")
+        try:
+            multi = MultiTracker(args.filter, args.particles, model=model, seed=args.seed,
+                                 prior=prior, prior_std=args.prior_std, area=area,
+                                 recovery=not args.no_recovery,
+                                 tempering=not args.no_tempering, latency_s=args.latency,
+                                 **options)
+        except GmflocError as exc:
+            raise UsageError(str(exc)) from None
+    else:
+        multi = None
+    chosen = tracker if multi is None else multi
+
+    def fail(lineno: int, exc: Exception) -> None:
+        print_error(f"line {lineno}: the {args.filter} filter failed: {exc}")
+
+    def with_waypoint(line: dict) -> dict:
+        if waypoints is not None:
+            line["next_waypoint"] = tracker.next_waypoint(map=waypoints,
+                                                          policy=args.policy).tolist()
+        return line
+
+    def record(line: str, est: Any) -> None:
+        if mcap is not None:
+            mcap.step(line, est)
+
+    end, status, lineno = track_loop(chosen, next_line, refused, out, fail, with_waypoint,
+                                     record)
+    if mcap is not None:  # the run so far, also after an interruption or a failure
+        mcap.finish()
+    summary = {**chosen.summary(), "lines": lineno, "end": end}
     out.write(json.dumps({"summary": summary}, allow_nan=False) + "\n")
     out.flush()
     return status
@@ -382,6 +462,8 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--scenario", default="nlos", help="los, nlos or a scenario file")
     s.add_argument("--seed", type=nonneg_int, default=1)
     s.add_argument("--out", required=True, help="the CSV log to write (side file: .json)")
+    s.add_argument("--every-source", action="store_true",
+                   help="every robot reads every source (a source column in the log)")
     s.set_defaults(_radio=_simulate)
     loc = sub.add_parser("localize", help="localise each robot's source from a log")
     add_log_arguments(loc)
@@ -397,7 +479,11 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     add_offset_arguments(loc)
     add_area_arguments(loc)
     loc.add_argument("--out", required=True, help="output directory")
+    loc.add_argument("--fuse", action="store_true",
+                     help="one filter per source from every robot's readings of it "
+                          "(default: each robot localises its own source alone)")
     loc.add_argument("--json", action="store_true", help="print the JSON summary")
+    add_mcap_argument(loc)
     loc.set_defaults(_radio=_localize)
     cal = sub.add_parser("calibrate", help="fit the radio model to a log with known sources")
     add_log_arguments(cal)
@@ -436,14 +522,37 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
                     help="output directory: results.json, table.md and figures")
     ev.add_argument("--no-figures", action="store_true", help="no figures in --out")
     ev.add_argument("--json", action="store_true", help="print the JSON report")
-    ev.add_argument("--no-progress", action="store_true", help="no progress lines")
+    ev.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ev.add_argument("--workers", type=int, default=None,
+                    help="processes, one source each at a time (default: CPU count); the "
+                         "numbers do not depend on it")
+    ev.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
     add_area_arguments(ev, robust=False)
     ev.set_defaults(_radio=_evaluate)
     b = sub.add_parser("bench", help="the paper's Tables V/VI on simulated scenarios")
     b.add_argument("--scenario", default="both", help="los, nlos, both, or a scenario file")
+    b.add_argument("--fusion", choices=("independent", "joint", "decentralised"),
+                   default="independent",
+                   help="independent: each robot its own source (the paper); joint: one "
+                        "filter per source from every robot's readings; decentralised: each "
+                        "robot fuses what reaches it over the link (default: %(default)s)")
+    b.add_argument("--link-drop", type=float, default=0.0, metavar="P",
+                   help="decentralised: probability a reading sent to another robot is lost")
+    b.add_argument("--link-delay", type=float, default=0.0, metavar="S",
+                   help="decentralised: largest link delay (s; uniform), also the latency "
+                        "window")
     add_study_arguments(b, runs=20, out=None)
     b.set_defaults(_radio=run_bench_action)
-    tr = sub.add_parser("track", help="online tracking: JSON lines in (stdin), estimates out")
+    tr = sub.add_parser(
+        "track", help="online tracking: JSON lines in (stdin), estimates out",
+        description="Online tracking of one radio source. Input (stdin): one JSON object "
+                    'a line, {"t": s, "x": m, "y": m, "snr": dB, "z": m}; "snr" absent or '
+                    'null is a step without a reading, "z" (the robot\'s height) is optional, '
+                    "other keys are ignored; t must not go backwards. Output (stdout): one "
+                    'JSON line per accepted input, {"t", "k", "estimate": [x, y], "cov", '
+                    '"n_components", "iteration_time_s", "measured", ...}, and at EOF or '
+                    'Ctrl-C a last {"summary": {...}} line. A refused line is one '
+                    '"gmfloc: line N: ..." message on stderr and is skipped.')
     tr.add_argument("--filter", default="gmf", help="filter name (default: %(default)s)")
     tr.add_argument("--particles", type=int, default=3000, help="N (default: %(default)s)")
     tr.add_argument("--seed", type=nonneg_int, default=1)
@@ -457,17 +566,28 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     tr.add_argument("--max-gap", type=float, default=86_400.0, metavar="SECONDS",
                     help="refuse an input more than this far ahead of the last accepted "
                          "one (inf: no limit; default: one day)")
+    tr.add_argument("--latency", type=float, default=0.0, metavar="SECONDS",
+                    help="inputs naming a robot / source: how late (s) a robot's readings "
+                         "may arrive and still be fused in time order (default: 0)")
+    tr.add_argument("--map", default=None, metavar="FILE",
+                    help="a ROS map YAML or a scenario file: add the next waypoint to drive "
+                         "to ('next_waypoint': [x, y]) to every output line")
+    tr.add_argument("--policy", default="info",
+                    help="the search policy of --map: info, greedy or explore "
+                         "(default: %(default)s)")
     add_offset_arguments(tr)
     add_area_arguments(tr)
+    add_mcap_argument(tr)
     tr.set_defaults(_radio=_track)
     add_stress_action(sub)
+    add_search_action(sub)
 
 
 def run_radio(args: argparse.Namespace, argv: list[str]) -> int:
     """Run the ``radio`` action ``args`` names; return the exit status."""
     if getattr(args, "_radio", None) is None:
         raise UsageError(
-            "radio: expected an action: simulate, localize, calibrate, evaluate, bench, track "
-            "or stress"
+            "radio: expected an action: simulate, localize, calibrate, evaluate, bench, track, "
+            "stress or search"
         )
     return args._radio(args, argv)

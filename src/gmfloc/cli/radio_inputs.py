@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gmfloc.cli.common import UsageError, nonneg_int, split_names
+from gmfloc.cli.common import UsageError, command_line, nonneg_int, split_names
 from gmfloc.errors import GmflocError
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "add_offset_arguments",
     "add_study_arguments",
     "load_model",
+    "localize_config",
     "offset_std",
     "parse_area",
     "prior_mean",
@@ -261,3 +262,23 @@ def with_slope(model: Any, args: argparse.Namespace) -> Any:
     if cls is None:
         raise UsageError("--estimate-slope: this gmfloc has no WithSlope model")
     return cls(model)
+
+
+def localize_config(args: argparse.Namespace, argv: list[str], options: Any) -> dict[str, Any]:
+    """What ``summary.json`` of ``localize`` records of the run: filter, N (``None`` for
+    the deterministic EKF / UKF), seed, the filter's resolved options, the model file,
+    gmfloc's version and the command line."""
+    from gmfloc import __version__
+    from gmfloc.filters import is_deterministic
+
+    as_dict = getattr(options, "as_dict", None)
+    return {
+        "filter": args.filter,
+        "particles": None if is_deterministic(args.filter) else args.particles,
+        "seed": args.seed,
+        "options": as_dict() if as_dict else dict(options),
+        "model": args.model,
+        "estimate_offset": bool(args.estimate_offset),
+        "gmfloc_version": __version__,
+        "command": command_line(argv),
+    }

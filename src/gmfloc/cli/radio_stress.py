@@ -30,7 +30,13 @@ def _ints(text: str) -> list[int]:
 
 
 def _stress(args: argparse.Namespace, argv: list[str]) -> int:
-    from gmfloc.studies.stress import DEFAULT_DATASETS, SIM_DATASETS, VARIANTS, run_stress
+    from gmfloc.studies.stress import (
+        DEFAULT_DATASETS,
+        DEFAULT_FILTERS,
+        SIM_DATASETS,
+        VARIANTS,
+        run_stress,
+    )
     from gmfloc.studies.stress_report import format_report
 
     out = Path(args.out)
@@ -38,7 +44,7 @@ def _stress(args: argparse.Namespace, argv: list[str]) -> int:
     variants = _ints(args.variants) if args.variants else list(VARIANTS)
     datasets = split_names(args.datasets) if args.datasets else (
         list(SIM_DATASETS[:1]) if args.quick else list(DEFAULT_DATASETS))
-    filters = split_names(args.filters)
+    filters = split_names(args.filters) if args.filters else list(DEFAULT_FILTERS)
     particles = args.particles if args.particles is not None else (50 if args.quick else 1000)
     for name, v in (("particles", particles), ("seeds", args.seeds), ("workers", args.workers)):
         if v < 1:
@@ -65,8 +71,11 @@ def add_stress_action(sub: argparse._SubParsersAction) -> None:
     st.add_argument("--datasets", default=None,
                     help="comma-separated: los, nlos (simulated), kolakowski-ble-flat, "
                          "danis-ble-tracks, powder-frs-walking (default: all; --quick: los)")
-    st.add_argument("--filters", default="gmf,pf,pgm-ds,pgm-du,ekf",
-                    help="comma-separated filters (default: %(default)s)")
+    st.add_argument("--filters", default=None,
+                    help="comma-separated methods: registered filters, or NAME+offset / "
+                         "NAME+slope for a filter estimating the transmit power's offset / "
+                         "the path-loss slope (default: the suite's DEFAULT_FILTERS, "
+                         "gmf,pf,pgm-ds,pgm-du,ekf,gmf+offset,gmf+slope)")
     st.add_argument("--particles", type=int, default=None,
                     help="N (default: 1000; --quick: 50)")
     st.add_argument("--seeds", type=int, default=1, help="seeds per job (default: 1)")

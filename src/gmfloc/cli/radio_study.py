@@ -24,26 +24,23 @@ from gmfloc.cli.common import (
     check_saved_setup,
     check_study_size,
     command_line,
-    discard,
     explicit_options,
     filter_options_from_cli,
     finish_study,
-    interrupted,
     lock_study,
     manifest_file,
     new_dirs,
     option_out_conflicts,
-    print_error,
     refuse_conflicts,
     refuse_unfinished,
     require_positive,
     resume_manifest,
+    run_checkpointed,
     run_conflicts,
     same_json,
     saved_command,
     saved_fields,
     split_names,
-    write_failed,
 )
 from gmfloc.cli.radio_inputs import (
     add_study_arguments,
@@ -79,6 +76,10 @@ def _bench_resume_config(
         raise UsageError(f"--resume: {path} is not a usable study manifest "
                          f"(bad 'scenarios' or 'model_params')")
     check_saved_setup(cfg, path)
+    fusion = manifest["config"].get("fusion") or {"mode": "independent"}
+    if not (isinstance(fusion, dict) and isinstance(fusion.get("mode"), str)):
+        raise UsageError(f"--resume: {path} is not a usable study manifest (bad 'fusion')")
+    cfg["fusion"] = fusion
     given = explicit_options(args, argv)
     conflicts = []
     if "scenario" in given and scenarios != cfg["scenarios"]:
@@ -121,13 +122,14 @@ def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
                 title: str, held: contextlib.ExitStack) -> int:
     from gmfloc.radio.localize import validate_setup
     from gmfloc.radio.sim import load_scenario
-    from gmfloc.studies.checkpoints import CheckpointWriteError, completed_runs
+    from gmfloc.studies.checkpoints import completed_runs
     from gmfloc.studies.montecarlo import default_workers
     from gmfloc.studies.radio import (
         format_table,
         run_radio_bench,
         scenario_checkpoint_dir,
     )
+    from gmfloc.studies.radio_fusion import check_fusion
     from gmfloc.studies.radio_report import write_report
 
     me = args._study_parser.prog  # "gmfloc radio bench" or "gmfloc demo"
@@ -137,6 +139,8 @@ def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         scenarios, filters = cfg["scenarios"], cfg["filters"]
         particles, runs, seed = cfg["particles"], cfg["runs"], cfg["seed"]
         options, model_params = cfg["options"], cfg["model_params"]
+        fusion = (cfg["fusion"]["mode"], cfg["fusion"].get("link_drop", 0.0),
+                  cfg["fusion"].get("link_delay", 0.0))
     else:
         require_positive("particles", args.particles)
         require_positive("runs", args.runs)
@@ -149,11 +153,14 @@ def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         out = Path(args.out)
         model, model_params = load_model(getattr(args, "model", None))
         command = command_line(argv)
+        fusion = (getattr(args, "fusion", "independent"), getattr(args, "link_drop", 0.0),
+                  getattr(args, "link_delay", 0.0))
     check_out_dir(out)
     try:
         for s in scenarios:
             load_scenario(s)
         options = validate_setup(filters, particles, options, model)
+        check_fusion(*fusion)
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     ckpt = out / CHECKPOINT_DIR
@@ -167,24 +174,17 @@ def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
                    for j in range(len(scenarios)))
         print(f"{PROG}: resuming {out}: {done} of {runs * len(scenarios)} runs done",
               file=sys.stderr)
-    try:
-        report, captures = run_radio_bench(
+    result, status = run_checkpointed(
+        lambda: run_radio_bench(
             scenarios, filters, n_particles=particles, n_runs=runs, seed=seed,
             workers=workers, scheduler=args.scheduler, options=options,
             model_params=model_params, progress=not args.no_progress,
             checkpoint_dir=ckpt, checkpoint_meta={"command": command},
-        )
-    except CheckpointWriteError as exc:  # a full disk: the finished runs stay
-        return write_failed(exc, ckpt, out, me)
-    except GmflocError as exc:
-        if not resume:
-            discard(ckpt, made)
-        if "runs failed" in str(exc):
-            print_error(f"{exc}; nothing written")
-            return 1
-        raise UsageError(str(exc)) from None
-    except KeyboardInterrupt:
-        return interrupted(ckpt, out, me, None if resume else made)
+            fusion=fusion[0], link_drop=fusion[1], link_delay=fusion[2],
+        ), ckpt, out, me, made, resume)
+    if status is not None:
+        return status
+    report, captures = result
     report["config"]["command"] = command
     for f in report["failed_runs"]:
         print(f"{PROG}: scenario {f['scenario']} run {f['run']} failed (seed {f['seed']}): "

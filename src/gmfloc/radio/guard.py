@@ -153,12 +153,13 @@ class Guard:
         self._see(np.asarray(xy, dtype=float)[:2])
         self.filt.initialize(*prior)
 
-    def step(self, k: int, t: float, z: float | None, position: ArrayLike
-             ) -> tuple[NDArray, NDArray, float, bool, float]:
+    def step(self, k: int, t: float, z: float | None, position: ArrayLike,
+             predict: bool = True) -> tuple[NDArray, NDArray, float, bool, float]:
         """``(mean, cov, seconds, recovered, r_scale)`` after step ``k`` at time ``t`` s
         with the robot at ``position`` (``(x, y)`` or ``(x, y, z)`` m), reading ``z`` dB or
         ``None``. A merged row (``r_scale = inf``, :mod:`gmfloc.radio.tempering`) calls
-        no filter method and returns the last estimate again."""
+        no filter method and returns the last estimate again. ``predict=False``: an
+        update only (a further reading of the same step, :mod:`gmfloc.radio.fusion`)."""
         filt = self.filt
         p = np.asarray(position, dtype=float)
         t0 = time.perf_counter()
@@ -177,7 +178,8 @@ class Guard:
             # already visited, which is right for a static source but would hide a moved one
             watch = _untempered_evidence(filt, k, np.array([z]),
                                          radio_context(p, min(scale, DETECTOR_MAX_R_SCALE)))
-        filter_step(filt, k, None if z is None else np.array([z]), ctx, estimate=False)
+        filter_step(filt, k, None if z is None else np.array([z]), ctx, estimate=False,
+                    predict=predict)
         if watch is not None:
             frac = self.recovery.observe(*watch)
             if frac > 0:

@@ -112,6 +112,7 @@ __all__ = [
     "check_prior_std",
     "check_track",
     "default_area",
+    "filter_iterations",
     "localize_track",
     "position_prior",
     "prior_for",
@@ -248,9 +249,10 @@ def prior_for(
     log: RadioLog, track: Track, prior_std: float = PRIOR_STD_M
 ) -> tuple[NDArray, NDArray]:
     """The filters' prior ``(mean (2,), cov (2, 2))`` for ``track``: ``log``'s side-file
-    ``prior`` when it has one, else :func:`position_prior` of the track's first row."""
+    prior of the track's source (``priors``) or ``prior`` when it has one, else
+    :func:`position_prior` of the track's first row."""
     check_prior_std(prior_std)  # refused even where the side file's prior is used
-    prior = log.meta.get("prior")
+    prior = (log.meta.get("priors") or {}).get(track.source) or log.meta.get("prior")
     if isinstance(prior, Mapping) and "mean" in prior and "cov" in prior:
         try:
             return check_prior(prior["mean"], prior["cov"])
@@ -338,6 +340,7 @@ def localize_track(
     Returns ``{"mean" (K, 2), "cov" (K, 2, 2), "error" (K,) or None,
     "n_components" (K,), "iter_s" (K,), "measured" (K,) bool, "beliefs"
     {step: Mixture}, "offset" (K,) dB or None, "recovered" (K,) bool, "r_scale" (K,),
+    "log_evidence" (K,) (``log p(z_k | z_{1:k−1})`` of each reading, NaN without one),
     "area" (4,)}`` — ``beliefs`` for the 1-based steps in ``capture_steps``,
     ``offset`` the offset estimate with ``WithOffset``.
     """
@@ -359,6 +362,7 @@ def localize_track(
     means, covs = np.empty((K, n)), np.empty((K, n, n))
     seconds, ncomp = np.empty(K), np.empty(K, np.int64)
     recovered, scales = np.zeros(K, bool), np.ones(K)
+    evidence = np.full(K, np.nan)  # log p(z_k | z_{1:k−1}) of each reading (tempered)
     wanted = {int(s) for s in capture_steps}
     beliefs = {}
     guard.start(prior, pos[0])
@@ -368,6 +372,7 @@ def localize_track(
         means[i], covs[i], seconds[i], recovered[i], scales[i] = guard.step(
             i + 1, float(track.t[i]), zi, pos[i])
         ncomp[i] = filt.n_components
+        evidence[i] = filt.log_evidence if measured[i] else np.nan
         if i + 1 in wanted:
             beliefs[i + 1] = filt.belief.copy()
     mean = means[:, :2].copy()  # the position (the state may add an offset)
@@ -387,15 +392,24 @@ def localize_track(
         "offset": offset,
         "recovered": recovered,
         "r_scale": scales,
+        "log_evidence": evidence,
         "area": box,
     }
+
+
+def filter_iterations(res: Mapping[str, Any]) -> NDArray:
+    """The wall times (s) of the steps of a :func:`localize_track` result where the
+    filter ran on a reading: rows with a reading that tempering did not merge (a merged
+    row, ``r_scale = inf``, only repeats the last estimate and takes no filter time)."""
+    stepped = res["measured"] & np.isfinite(res.get("r_scale", np.ones(len(res["measured"]))))
+    return res["iter_s"][stepped]
 
 
 def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
     """The scalar figures of one :func:`localize_track` result (JSON-able)."""
     err = res["error"]
     measured = res["measured"]
-    it = res["iter_s"][measured]
+    it = filter_iterations(res)
     return {
         "steps": int(res["mean"].shape[0]),
         "readings": int(measured.sum()),
@@ -403,6 +417,8 @@ def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
         "final_error_m": None if err is None else finite_or_none(float(err[-1])),
         "iteration_time_s": finite_or_none(float(np.mean(it))) if it.size else None,
         "mean_mixtures": float(np.mean(res["n_components"])),
+        **({"log_evidence": finite_or_none(float(np.nansum(res["log_evidence"])))}
+           if "log_evidence" in res else {}),
         "final_estimate": floats(res["mean"][-1]),
         "recoveries": int(np.sum(res.get("recovered", 0))),
         **({"area": floats(res["area"])} if res.get("area") is not None else {}),

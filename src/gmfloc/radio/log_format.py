@@ -10,6 +10,10 @@ that the format's rules are stated once:
 - **Columns**: ``t,robot,x,y,snr`` (:data:`COLUMNS`), or with the receiver's height
   ``t,robot,x,y,z,snr`` (:data:`COLUMNS_Z`; ``z`` in metres, in the frame the source
   height is measured in — a drone's altitude over the floor).
+- **Sources** (optional): ``t,robot,source,x,y,snr`` (:data:`COLUMNS_SOURCE`) or
+  ``t,robot,source,x,y,z,snr`` (:data:`COLUMNS_SOURCE_Z`): each row names the source
+  (radio) it read; source ids follow the robot ids' rules. A log without the column is a
+  log of one source per robot (the side file's ``assignment``).
 - **Positions** must satisfy ``|x|, |y|, |z| <=`` :data:`MAX_ABS_POSITION_M` (the bound
   of :class:`gmfloc.radio.tracking.Tracker`); a source or prior mean too.
 - **Robot ids** (:func:`check_robot_id`) are printable, at most
@@ -23,7 +27,8 @@ that the format's rules are stated once:
   time never going backwards for one robot).
 - **Side files** (:func:`check_meta`): ``sources``, ``assignment``, ``prior``
   (``{"mean": [x, y], "cov": 2×2 symmetric positive definite}``), ``dropped``
-  (reason → count) and ``csv_sha256`` (the hash of the CSV the side file was written
+  (reason → count), ``priors`` (source id → a prior as ``prior``: one per source) and
+  ``csv_sha256`` (the hash of the CSV the side file was written
   with) are checked; integers of more than :data:`MAX_INT_DIGITS` digits are refused.
 """
 
@@ -46,7 +51,10 @@ from gmfloc.errors import GmflocError
 __all__ = [
     "CHUNK_ROWS",
     "COLUMNS",
+    "COLUMNS_SOURCE",
+    "COLUMNS_SOURCE_Z",
     "COLUMNS_Z",
+    "HEADERS",
     "MAX_ABS_POSITION_M",
     "MAX_INT_DIGITS",
     "MAX_ROBOT_ID_CHARS",
@@ -63,6 +71,12 @@ __all__ = [
 COLUMNS = ("t", "robot", "x", "y", "snr")
 #: the CSV header of a log with the receiver's height ``z`` (m)
 COLUMNS_Z = ("t", "robot", "x", "y", "z", "snr")
+#: the CSV header of a log naming the source each row read
+COLUMNS_SOURCE = ("t", "robot", "source", "x", "y", "snr")
+#: … with the receiver's height ``z`` (m)
+COLUMNS_SOURCE_Z = ("t", "robot", "source", "x", "y", "z", "snr")
+#: every header a log may have
+HEADERS = (COLUMNS, COLUMNS_Z, COLUMNS_SOURCE, COLUMNS_SOURCE_Z)
 
 #: ``|x|, |y|`` bound (m) of positions in a log, its sources and its prior (as the tracker)
 MAX_ABS_POSITION_M = 1e7
@@ -138,7 +152,8 @@ def _bounded(v: float, name: str) -> None:
 class Columns:
     """What :func:`parse_rows` returns: per row ``t``, ``robot`` (code into ``ids``),
     ``xy``, ``snr`` (NaN = no reading), ``z`` (or ``None`` for a log without the
-    column); ``last_line`` the file's last line number."""
+    column); ``last_line`` the file's last line number; ``source`` the source of each
+    row (code into ``source_ids``) or ``None`` for a log without the column."""
 
     t: NDArray
     code: NDArray
@@ -147,6 +162,8 @@ class Columns:
     ids: list[str]
     last_line: int = 0
     z: NDArray | None = None
+    source: NDArray | None = None
+    source_ids: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -263,7 +280,7 @@ def _chunk_careful(rows: list[list[str]], st: _State, ncols: int = 5) -> tuple[N
 
 def parse_rows(
     lines: Iterable[str], where: str, line_of: Callable[[int], int], first_line: int = 2,
-    with_z: bool = False,
+    with_z: bool = False, with_source: bool = False,
 ) -> Columns:
     """Parse the data rows of a log (``lines``: the text after the header, as a file
     opened with ``newline=""`` yields it, starting on line ``first_line``) in chunks.
@@ -276,6 +293,8 @@ def parse_rows(
     """
     reader = csv.reader(lines)
     st = _State()
+    sources = _State()  # source ids: the robot ids' rules; its last times unused
+    src_parts: list[NDArray] = []
     parts: list[tuple[NDArray, ...]] = []
     done = 0  # rows (blank ones included) before this chunk
     while True:
@@ -291,6 +310,9 @@ def parse_rows(
         try:
             # the fast path changes the robots' last times only when it succeeds
             ncols = 6 if with_z else 5
+            if with_source:
+                rows, codes = _split_source(rows, ncols, sources, with_z)
+                src_parts.append(codes)
             got = _chunk_fast(rows, st, ncols) or _chunk_careful(rows, st, ncols)
         except _RowError as exc:
             line = (first_line + before + exc.index if one_line_each
@@ -304,8 +326,33 @@ def parse_rows(
         snr=_cat([p[3] for p in parts], float), ids=list(st.ids),
         last_line=first_line - 1 + reader.line_num,
         z=_cat([p[4] for p in parts], float) if with_z else None,
+        source=_cat(src_parts, np.int64) if with_source else None,
+        source_ids=list(sources.ids),
     )
     return cols
+
+
+def _split_source(
+    rows: list[list[str]], ncols: int, sources: _State, with_z: bool
+) -> tuple[list[list[str]], NDArray]:
+    """The rows without their ``source`` cell (the third), and the sources' codes of the
+    rows that are not blank; :class:`_RowError` for a row of the wrong length or a bad
+    source id."""
+    names = COLUMNS_SOURCE_Z if with_z else COLUMNS_SOURCE
+    out, codes = [], []
+    for i, row in enumerate(rows):
+        if not row or (len(row) == 1 and not row[0].strip()):
+            out.append(row)  # blank line: skipped by the parsers
+            continue
+        if len(row) != ncols + 1:
+            raise _RowError(i, f"expected {ncols + 1} columns ({','.join(names)}), "
+                               f"got {len(row)}")
+        try:
+            codes.append(sources.code_of(row[2]))
+        except ValueError as exc:
+            raise _RowError(i, f"source: {exc}".replace("robot id", "source id")) from None
+        out.append(row[:2] + row[3:])
+    return out, np.array(codes, dtype=np.int64)
 
 
 def _cat(arrays: list[NDArray], dtype: Any) -> NDArray:
@@ -394,6 +441,14 @@ def check_meta(meta: Any) -> str | None:
         problem = _check_prior(meta["prior"])
         if problem:
             return f"'prior': {problem}"
+    priors = meta.get("priors")
+    if priors is not None:
+        if not isinstance(priors, dict):
+            return "'priors' must map source ids to priors {\"mean\": [x, y], \"cov\": ...}"
+        for sid, prior in priors.items():
+            problem = _check_prior(prior)
+            if problem:
+                return f"'priors': source {sid!r}: {problem}"
     dropped = meta.get("dropped")
     if dropped is not None and not (isinstance(dropped, dict) and all(
             isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in dropped.values())):

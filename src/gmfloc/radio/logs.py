@@ -13,6 +13,15 @@ attempt — and an optional JSON *side file* next to it (``run.csv`` →
      "assignment": {"r1": "s1", "r2": "s2"},                 # robot r localises this source
      "scenario": {...}, "seed": 1}                           # anything else: kept as is
 
+**Several sources.** A log whose robots hear several radios names the one each row
+read in a ``source`` column after ``robot`` (``t,robot,source,x,y,snr``, or with
+``z``): one robot has one row per source at a time. Its side file holds the truth
+(``sources``) and, optionally, a prior per source (``"priors": {"s1": {"mean": [x, y],
+"cov": [[..], [..]]}, ...}``; a source without one uses ``prior``). ``assignment``
+still names the source each robot localises on its own; :meth:`RadioLog.track` takes
+a ``source`` to pick any other, :meth:`RadioLog.tracks_of` gives every robot's track of
+one source (what joint fusion, :mod:`gmfloc.radio.fusion`, runs on).
+
 A log may carry the receiver's height: the header ``t,robot,x,y,z,snr`` (``z`` in
 metres, e.g. a drone's altitude; the model's ``source_height`` is measured in the same
 frame), and the distances are then 3-D (:class:`gmfloc.models.radio.RadioSNR`). A
@@ -57,7 +66,7 @@ import io as _io
 import json
 import math
 import os
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,24 +75,36 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.files import atomic_path, atomic_write, check_target
+from gmfloc.files import atomic_path, check_target
 from gmfloc.models.radio import SNR_RANGE
+from gmfloc.radio.estimates import (
+    ESTIMATE_COLUMNS,
+    ESTIMATE_COLUMNS_SOURCE,
+    read_estimates,
+    spreadsheet_text,
+    write_estimates,
+)
 from gmfloc.radio.log_format import (
     COLUMNS,
+    COLUMNS_SOURCE,
+    COLUMNS_SOURCE_Z,
     COLUMNS_Z,
+    HEADERS,
     MAX_ABS_POSITION_M,
     LogFormatError,
     check_meta,
     check_robot_id,
     loads_json,
-    parse_number,
     parse_rows,
 )
 
 __all__ = [
     "COLUMNS",
+    "COLUMNS_SOURCE",
+    "COLUMNS_SOURCE_Z",
     "COLUMNS_Z",
     "ESTIMATE_COLUMNS",
+    "ESTIMATE_COLUMNS_SOURCE",
     "MAX_ABS_POSITION_M",
     "SNR_RANGE",
     "LogFormatError",
@@ -107,7 +128,8 @@ HASH_KEY = "csv_sha256"
 class Track:
     """The rows of one robot: times ``t`` (K,) s, positions ``xy`` (K, 2) m, ``snr``
     (K,) dB with NaN for no reading, its source's true position (2,) m or ``None``, and
-    the receiver's height ``z`` (K,) m or ``None`` (a log without the ``z`` column)."""
+    the receiver's height ``z`` (K,) m or ``None`` (a log without the ``z`` column),
+    and the id of the source it read (``None``: the robot's one source)."""
 
     robot: str
     t: NDArray
@@ -115,6 +137,7 @@ class Track:
     snr: NDArray
     source_xy: NDArray | None = None
     z: NDArray | None = None
+    source: str | None = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -140,7 +163,8 @@ class RadioLog:
     ``t`` (K,) s, ``robot`` (K,) str, ``xy`` (K, 2) m, ``snr`` (K,) dB with NaN
     for no reading, ``meta`` the side file's content (``sources``,
     ``assignment``, anything else), ``z`` (K,) m the receivers' heights or ``None``
-    (written as the ``z`` column).
+    (written as the ``z`` column), ``source`` (K,) str the source each row read or
+    ``None`` (no ``source`` column: one source per robot).
     """
 
     t: NDArray
@@ -149,6 +173,7 @@ class RadioLog:
     snr: NDArray
     meta: dict[str, Any] = field(default_factory=dict)
     z: NDArray | None = None
+    source: NDArray | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float).reshape(-1)
@@ -169,7 +194,14 @@ class RadioLog:
             if z.shape != (K,) or not np.all(np.isfinite(z)):
                 raise GmflocError(f"RadioLog: expected z (K,) = ({K},) finite heights or None, "
                                   f"got {z.shape}")
-        for name, value in (("t", t), ("robot", robot), ("xy", xy), ("snr", snr), ("z", z)):
+        source = self.source
+        if source is not None:
+            source = np.asarray(source, dtype=str).reshape(-1)
+            if source.shape != (K,):
+                raise GmflocError(f"RadioLog: expected source (K,) = ({K},) or None, got "
+                                  f"{source.shape}")
+        for name, value in (("t", t), ("robot", robot), ("xy", xy), ("snr", snr), ("z", z),
+                            ("source", source)):
             object.__setattr__(self, name, value)
         object.__setattr__(self, "meta", dict(self.meta))
 
@@ -181,24 +213,76 @@ class RadioLog:
         _, first = np.unique(self.robot, return_index=True)
         return [str(self.robot[i]) for i in np.sort(first)]
 
-    def source_of(self, robot: str) -> NDArray | None:
-        """True position (2,) of the source ``robot`` localises, or ``None`` if unknown."""
-        sources = self.meta.get("sources") or {}
+    def source_ids(self) -> list[str]:
+        """The sources the rows read, in order of first appearance (the ``source``
+        column), else the side file's assigned sources of the robots."""
+        if self.source is not None:
+            _, first = np.unique(self.source, return_index=True)
+            return [str(self.source[i]) for i in np.sort(first)]
         assignment = self.meta.get("assignment") or {}
-        sid = assignment.get(robot)
+        out = [assignment[r] for r in self.robots() if r in assignment]
+        if not out and len(self.meta.get("sources") or {}) == 1:
+            out = list(self.meta["sources"])
+        return list(dict.fromkeys(out))
+
+    def assigned_source(self, robot: str) -> str | None:
+        """The id of the source ``robot`` localises alone: its ``assignment``, else the
+        log's only source, else (a ``source`` column) the only source it heard."""
+        sources = self.meta.get("sources") or {}
+        sid = (self.meta.get("assignment") or {}).get(robot)
         if sid is None and len(sources) == 1:
             sid = next(iter(sources))
+        if sid is None and self.source is not None:
+            heard = np.unique(self.source[self.robot == robot])
+            sid = str(heard[0]) if heard.size == 1 else None
+        return sid
+
+    def source_xy(self, sid: str | None) -> NDArray | None:
+        """True position (2,) of source ``sid``, or ``None`` if unknown."""
+        sources = self.meta.get("sources") or {}
         if sid is None or sid not in sources:
             return None
         return np.asarray(sources[sid], dtype=float)[:2]
 
-    def track(self, robot: str) -> Track:
-        """The rows of ``robot`` (a :class:`Track`)."""
+    def source_of(self, robot: str) -> NDArray | None:
+        """True position (2,) of the source ``robot`` localises, or ``None`` if unknown."""
+        return self.source_xy(self.assigned_source(robot))
+
+    def track(self, robot: str, source: str | None = None) -> Track:
+        """The rows of ``robot`` (a :class:`Track`) reading ``source`` — by default the
+        source it localises (:meth:`assigned_source`; a log without a ``source`` column:
+        all its rows)."""
         sel = self.robot == robot
         if not sel.any():
             raise GmflocError(f"robot: no rows for robot {robot!r}; robots: {self.robots()}")
-        return Track(robot, self.t[sel], self.xy[sel], self.snr[sel], self.source_of(robot),
-                     None if self.z is None else self.z[sel])
+        sid = source if source is not None else self.assigned_source(robot)
+        if self.source is not None:
+            if sid is None:
+                raise GmflocError(f"robot {robot!r} hears several sources and has none "
+                                  "assigned: name the source")
+            sel &= self.source == sid
+            if not sel.any():
+                raise GmflocError(f"robot {robot!r} has no rows of source {sid!r}")
+        elif source is not None and source != self.assigned_source(robot):
+            raise GmflocError(f"robot {robot!r} has no rows of source {source!r} (the log "
+                              "has no source column)")
+        return Track(robot, self.t[sel], self.xy[sel], self.snr[sel], self.source_xy(sid),
+                     None if self.z is None else self.z[sel], sid)
+
+    def tracks_of(self, source: str) -> list[Track]:
+        """Every robot's track of ``source`` (robots in order of first appearance; those
+        without a row of it are left out)."""
+        out = []
+        for r in self.robots():
+            if self.source is not None:
+                if np.any((self.robot == r) & (self.source == source)):
+                    out.append(self.track(r, source))
+            elif self.assigned_source(r) == source:
+                out.append(self.track(r))
+        if not out:
+            raise GmflocError(f"source: no rows of source {source!r}; sources: "
+                              f"{self.source_ids()}")
+        return out
 
 
 def side_file(path: str | os.PathLike) -> Path:
@@ -217,10 +301,18 @@ _WRITE_CHUNK = 1 << 15
 def _csv_chunks(log: RadioLog) -> Iterator[bytes]:
     buf = _io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS if log.z is None else COLUMNS_Z)
+    w.writerow(_header(log))
     for a in range(0, len(log), _WRITE_CHUNK):
         sl = slice(a, a + _WRITE_CHUNK)
-        if log.z is not None:
+        if log.source is not None:
+            h = (log.z[sl].tolist() if log.z is not None else [None] * len(log.t[sl]))
+            for t, r, sid, x, y, hz, s in zip(
+                    log.t[sl].tolist(), log.robot[sl].tolist(), log.source[sl].tolist(),
+                    log.xy[sl, 0].tolist(), log.xy[sl, 1].tolist(), h, log.snr[sl].tolist(),
+                    strict=True):
+                w.writerow((_fmt(t), r, sid, repr(x), repr(y),
+                            *(() if hz is None else (repr(hz),)), _fmt(s)))
+        elif log.z is not None:
             for t, r, x, y, h, s in zip(log.t[sl].tolist(), log.robot[sl].tolist(),
                                         log.xy[sl, 0].tolist(), log.xy[sl, 1].tolist(),
                                         log.z[sl].tolist(), log.snr[sl].tolist(), strict=True):
@@ -237,6 +329,12 @@ def _csv_chunks(log: RadioLog) -> Iterator[bytes]:
         yield buf.getvalue().encode("utf-8")
 
 
+def _header(log: RadioLog) -> tuple[str, ...]:
+    if log.source is not None:
+        return COLUMNS_SOURCE if log.z is None else COLUMNS_SOURCE_Z
+    return COLUMNS if log.z is None else COLUMNS_Z
+
+
 def write_log(path: str | os.PathLike, log: RadioLog) -> tuple[Path, Path]:
     """Write ``log`` as CSV at ``path`` and its ``meta`` (plus ``csv_sha256``, the CSV's
     hash) as the side file, as a pair (module docstring): both files are written in
@@ -249,7 +347,9 @@ def write_log(path: str | os.PathLike, log: RadioLog) -> tuple[Path, Path]:
     """
     path = Path(path)
     meta_path = side_file(path)
-    for r in np.unique(log.robot).tolist():
+    ids = np.unique(log.robot).tolist()
+    ids += [] if log.source is None else np.unique(log.source).tolist()
+    for r in ids:
         try:
             check_robot_id(r)
         except ValueError as exc:
@@ -283,13 +383,6 @@ def _json_default(o: Any) -> Any:
     if isinstance(o, np.generic):
         return o.item()
     raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
-
-
-def _number(text: str, name: str, where: str, allow_empty: bool = False) -> float:
-    try:
-        return parse_number(text, name, allow_empty)
-    except ValueError as exc:
-        raise LogFormatError(f"{where}: {exc}") from None
 
 
 
@@ -393,7 +486,9 @@ def read_log(
     if dropped:
         meta = {**meta, "dropped": dropped}
     robot = np.array(cols.ids, dtype=str)[cols.code]
-    return RadioLog(t=cols.t, robot=robot, xy=cols.xy, snr=snr_arr, meta=meta, z=cols.z)
+    source = None if cols.source is None else np.array(cols.source_ids, dtype=str)[cols.source]
+    return RadioLog(t=cols.t, robot=robot, xy=cols.xy, snr=snr_arr, meta=meta, z=cols.z,
+                    source=source)
 
 
 def _read_rows(path: Path, fh: Any):
@@ -407,13 +502,13 @@ def _read_rows(path: Path, fh: Any):
         ) from None
     except csv.Error as exc:
         raise LogFormatError(f"{path}:1: malformed CSV: {exc}") from None
-    if header not in (list(COLUMNS), list(COLUMNS_Z)):
+    if tuple(header) not in HEADERS:
         raise LogFormatError(
-            f"{path}:1: expected the header {','.join(COLUMNS)} (or {','.join(COLUMNS_Z)}), "
-            f"got {','.join(header)}"
+            f"{path}:1: expected the header {','.join(COLUMNS)} (or "
+            f"{' or '.join(','.join(h) for h in HEADERS[1:])}), got {','.join(header)}"
         )
     return parse_rows(fh, str(path), lambda k: _line_after_row(path, k), first_line=2,
-                      with_z=len(header) == len(COLUMNS_Z))
+                      with_z="z" in header, with_source="source" in header)
 
 
 def read_meta(path: str | os.PathLike) -> dict[str, Any]:
@@ -436,95 +531,3 @@ def read_meta(path: str | os.PathLike) -> dict[str, Any]:
     if problem:
         raise LogFormatError(f"{path}: {problem}")
     return meta
-
-
-#: the estimates CSV's header, in this order
-ESTIMATE_COLUMNS = ("t", "robot", "x", "y", "snr", "est_x", "est_y", "cov_xx", "cov_xy",
-                    "cov_yy", "n_components", "iteration_time_s", "error_m")
-
-
-#: first characters that make a spreadsheet read a cell as a formula (and ``'``, the escape)
-_SPREADSHEET_ACTIVE = ("=", "+", "-", "@", "\t", "\r", "'")
-
-
-def spreadsheet_text(text: str) -> str:
-    """A text cell of a CSV meant for spreadsheets, safe from formula injection:
-    ``text`` with a ``'`` in front when it begins with ``= + - @``, a tab, a carriage
-    return or ``'`` itself (so that the escape can be undone exactly); else as is. Only
-    for text cells: numbers (``-3.5``) are written as numbers."""
-    return "'" + text if text.startswith(_SPREADSHEET_ACTIVE) else text
-
-
-def _unescape(text: str) -> str:
-    return text[1:] if text.startswith("'") and text[1:].startswith(_SPREADSHEET_ACTIVE) else text
-
-
-def write_estimates(
-    path: str | os.PathLike, results: Iterable[tuple[Track, Mapping[str, Any]]]
-) -> Path:
-    """Write the estimates CSV at ``path`` (atomically): for each ``(track, result)``,
-    ``result`` as :func:`gmfloc.radio.localize.localize_track` returns it (``"mean"``
-    (K, 2), ``"cov"`` (K, 2, 2), ``"n_components"`` (K,), ``"iter_s"`` (K,),
-    ``"error"`` (K,) or ``None``), one row per step of ``track``.
-
-    The log's columns unrounded (``repr``; the SNR ``%g``, empty for no reading), the
-    filter's columns ``%.6g``, the error empty when the truth is unknown; the robot id,
-    the one text column, through :func:`spreadsheet_text`. Returns ``path``.
-    """
-    path = Path(path)
-    buf = _io.StringIO()
-    rows = csv.writer(buf, lineterminator="\n")
-    rows.writerow(ESTIMATE_COLUMNS)
-    for tr, res in results:
-        err = res["error"]
-        robot = spreadsheet_text(tr.robot)
-        for k in range(len(tr)):
-            c = res["cov"][k]
-            rows.writerow([
-                repr(float(tr.t[k])), robot, repr(float(tr.xy[k, 0])), repr(float(tr.xy[k, 1])),
-                "" if not np.isfinite(tr.snr[k]) else f"{tr.snr[k]:g}",
-                f"{res['mean'][k, 0]:.6g}", f"{res['mean'][k, 1]:.6g}",
-                f"{c[0, 0]:.6g}", f"{c[0, 1]:.6g}", f"{c[1, 1]:.6g}",
-                str(int(res["n_components"][k])), f"{res['iter_s'][k]:.6g}",
-                "" if err is None else f"{err[k]:.6g}",
-            ])
-    data = buf.getvalue().encode("utf-8")
-    atomic_write(path, lambda fh: fh.write(data))
-    return path
-
-
-def read_estimates(path: str | os.PathLike) -> dict[str, dict[str, NDArray | None]]:
-    """Read an estimates CSV: per robot (in file order) ``{"t" (K,), "xy" (K, 2), "snr"
-    (K,) NaN for no reading, "mean" (K, 2), "cov" (K, 2, 2), "n_components" (K,),
-    "iteration_time_s" (K,), "error_m" (K,) or None}`` (robot ids unescaped, see
-    :func:`spreadsheet_text`); :class:`LogFormatError` for a file of another header or
-    a malformed row."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LogFormatError(f"{path}: cannot read: {exc}") from None
-    reader = csv.reader(_io.StringIO(text))
-    header = next(reader, None)
-    if header is None or tuple(header) != ESTIMATE_COLUMNS:
-        raise LogFormatError(f"{path}: line 1: expected the header {','.join(ESTIMATE_COLUMNS)}")
-    cols: dict[str, list[list[float]]] = {}
-    for lineno, row in enumerate(reader, start=2):
-        if len(row) != len(ESTIMATE_COLUMNS):
-            raise LogFormatError(f"{path}: line {lineno}: expected {len(ESTIMATE_COLUMNS)} "
-                                 f"fields, got {len(row)}")
-        where = f"{path}: line {lineno}"
-        vals = [_number(v, name, where, allow_empty=name not in ("t", "x", "y", "n_components"))
-                for name, v in zip(ESTIMATE_COLUMNS, row, strict=True) if name != "robot"]
-        cols.setdefault(_unescape(row[1]), []).append(vals)
-    out: dict[str, dict[str, NDArray | None]] = {}
-    for robot, vals in cols.items():
-        a = np.array(vals, dtype=float)
-        err = a[:, 11]
-        out[robot] = {
-            "t": a[:, 0], "xy": a[:, 1:3], "snr": a[:, 3], "mean": a[:, 4:6],
-            "cov": np.stack([a[:, 6], a[:, 7], a[:, 7], a[:, 8]], axis=1).reshape(-1, 2, 2),
-            "n_components": a[:, 9].astype(np.int64), "iteration_time_s": a[:, 10],
-            "error_m": None if np.all(np.isnan(err)) else err,
-        }
-    return out

@@ -104,6 +104,8 @@ __all__ = [
     "TrackEstimate",
     "TrackInputError",
     "Tracker",
+    "check_input",
+    "parse_counted",
     "parse_line",
     "read_line",
 ]
@@ -204,9 +206,20 @@ def _reading(value: object) -> float | None:
     return v
 
 
+def check_input(t: object, x: object, y: object, snr: object = None, z: object = None
+                ) -> tuple[float, float, float, float | None, float | None]:
+    """``(t, x, y, snr or None, z or None)`` as floats if they are an input the tracker
+    accepts (the module docstring's bounds; time order is the caller's), else a
+    :class:`TrackInputError` naming the problem."""
+    tv = _real("t", t, MAX_ABS_TIME_S)
+    xv, yv = _real("x", x, MAX_ABS_POSITION_M), _real("y", y, MAX_ABS_POSITION_M)
+    return tv, xv, yv, _reading(snr), None if z is None else _real("z", z, MAX_ABS_POSITION_M)
+
+
 def parse_line(line: str) -> dict[str, Any] | None:
-    """One JSON line → ``{"t", "x", "y", "snr", "z"}`` (raw values, checked by
-    :meth:`Tracker.step`).
+    """One JSON line → ``{"t", "x", "y", "snr", "z", "robot", "source"}`` (raw values,
+    checked by :meth:`Tracker.step`; ``robot`` and ``source`` ``None`` when absent, for
+    :class:`gmfloc.radio.multi_tracking.MultiTracker`).
 
     ``None`` for a blank line; :class:`TrackInputError` when it is not a JSON
     object with ``t``, ``x`` and ``y``. ``snr`` absent means no reading, ``z`` absent
@@ -226,7 +239,16 @@ def parse_line(line: str) -> dict[str, Any] | None:
     if missing:
         raise TrackInputError(f"missing key(s) {', '.join(map(repr, missing))}")
     return {"t": obj["t"], "x": obj["x"], "y": obj["y"], "snr": obj.get("snr"),
-            "z": obj.get("z")}
+            "z": obj.get("z"), "robot": obj.get("robot"), "source": obj.get("source")}
+
+
+def parse_counted(tracker: Any, line: str) -> dict[str, Any] | None:
+    """:func:`parse_line`, counting a refused line in ``tracker.rejected``."""
+    try:
+        return parse_line(line)
+    except TrackInputError:
+        tracker.rejected += 1
+        raise
 
 
 def read_line(
@@ -412,6 +434,7 @@ class Tracker:
         mean.setflags(write=False)
         cov.setflags(write=False)
         self.last = TrackEstimate(tv, mean, cov, n, dt, k, z is not None, offset, recovered)
+        self._last_xy = (xv, yv)
         return self.last
 
     def refuse(self, problem: str) -> TrackInputError:
@@ -422,14 +445,31 @@ class Tracker:
 
     def feed(self, line: str) -> TrackEstimate | None:
         """One JSON line (see :func:`parse_line`) → :meth:`step`; ``None`` for a blank line."""
-        try:
-            row = parse_line(line)
-        except TrackInputError:
-            self.rejected += 1
-            raise
+        row = parse_counted(self, line)
         if row is None:
             return None
         return self.step(row["t"], row["x"], row["y"], row["snr"], row["z"])
+
+    def next_waypoint(self, map: Any, policy: str = "info", **options: Any) -> NDArray:
+        """The next waypoint ``(x, y)`` (m) to drive to from the last input's position, by
+        the search ``policy`` (:mod:`gmfloc.radio.search`: ``info``, ``greedy``,
+        ``explore``) on ``map`` (a floor plan, a scenario, a ROS map YAML or a scenario
+        file: :func:`gmfloc.radio.search.online.load_map`), from the filter's belief.
+        ``options``: ``rng`` (the policy's generator or seed, default 0: the filter's is
+        never drawn from), ``speed_mps``, ``rate_hz`` and the policy's options. The planner
+        is kept between calls (for the same ``map``, ``policy`` and ``options``); its last
+        :class:`~gmfloc.radio.search.Decision` (with the A* path) is
+        ``self.planner.last``."""
+        from gmfloc.radio.search.online import WaypointPlanner
+
+        if self.last is None:
+            raise GmflocError("next_waypoint: no input yet (the robot's position is unknown)")
+        key = (id(map), policy, tuple(sorted(options.items())))
+        if getattr(self, "_planner_key", None) != key:
+            self.planner = WaypointPlanner(map, policy, **options)
+            self._planner_key = key
+        dec = self.planner.next(self.filter.belief, self._last_xy, self.model)
+        return np.array(dec.goal, dtype=float)
 
     def summary(self) -> dict[str, Any]:
         """JSON-able: ``{"filter", "inputs", "steps", "readings", "rejected",

@@ -8,11 +8,22 @@ every filter on the same data. Per scenario and filter:
 - ``mean_error_m`` / ``std_error_m``: mean / standard deviation over all
   (run, robot) pairs of the time-averaged position error;
 - ``final_error_m``: mean over pairs of the error at the last step;
-- ``iteration_time_s`` / ``iteration_time_std_s``: mean / standard deviation of
-  the wall time of the iterations that had a reading (predict + update);
+- ``iteration_time_s`` / ``iteration_time_iqr_s``: median / interquartile range
+  (75th − 25th percentile) of the wall time of the iterations that had a reading
+  (predict + update) — the median, since the times are skewed (the first iterations and
+  the occasional resampling or clustering step are slow); ``iteration_time_mean_s`` /
+  ``iteration_time_std_s``: their mean / standard deviation;
 - ``mean_mixtures``: mean number of components over pairs and steps;
 - ``ring_circular_variance`` / ``ring_radial_cv``: how ring-shaped the belief is
   at ``t = RING_STEP`` s (:func:`ring_statistics`), mean over pairs.
+
+Per scenario besides the filters: ``source_mean_error_m`` ``{filter: {source id: m}}``
+(``mean_error_m`` of each source's pairs) and ``late_readings`` ``{filter: count}``
+(readings applied after their step: the fusion modes; 0 otherwise).
+
+``fusion`` (``gmfloc radio bench --fusion``): ``"independent"`` (the paper, above),
+``"joint"`` or ``"decentralised"`` with the link's ``link_drop`` and ``link_delay``
+(:mod:`gmfloc.studies.radio_fusion`; the pairs are then sources, or robot/source).
 
 Per-filter options: the radio presets :data:`gmfloc.radio.localize.DEFAULT_OPTIONS`
 updated by the caller's; the prior is the scenario's allowed exploration area
@@ -55,10 +66,11 @@ from gmfloc.files import floats
 from gmfloc.filters import Mixture
 from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import cholesky, sample_gaussian
-from gmfloc.radio.localize import localize_track, validate_setup
+from gmfloc.radio.localize import filter_iterations, localize_track, validate_setup
 from gmfloc.studies.checkpoints import claim_manifest, has_pickled_runs, locked
 from gmfloc.studies.common import data_seed, filter_seed, markdown_table
 from gmfloc.studies.montecarlo import default_workers, run_study
+from gmfloc.studies.radio_fusion import check_fusion, fusion_run
 
 __all__ = [
     "BENCH_MANIFEST",
@@ -82,6 +94,8 @@ FILTER_METRICS = (
     "std_error_m",
     "final_error_m",
     "iteration_time_s",
+    "iteration_time_iqr_s",
+    "iteration_time_mean_s",
     "iteration_time_std_s",
     "mean_mixtures",
     "ring_circular_variance",
@@ -183,7 +197,7 @@ def radio_run(
             per[name] = {
                 "ring": ring,
                 "error": res["error"],
-                "iter_s": res["iter_s"][res["measured"]],
+                "iter_s": filter_iterations(res),
                 "n_components": res["n_components"],
                 "final": res["mean"][-1].tolist(),
             }
@@ -194,6 +208,7 @@ def radio_run(
                     cap["frames"][robot] = {s: res["beliefs"][s] for s in frames}
         robots[robot] = {
             "source": track.source_xy.tolist() if track.source_xy is not None else None,
+            "source_id": log.assigned_source(robot),
             "los_frac": float(np.mean(sim.los[sel])),
             "missing_frac": float(np.mean(~np.isfinite(track.snr))),
             "steps": K,
@@ -211,6 +226,8 @@ def radio_run(
 
 def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[str]) -> dict:
     per_filter: dict[str, Any] = {}
+    per_source: dict[str, Any] = {}
+    late: dict[str, int] = {}
     detail: dict[str, Any] = {}
     pairs = [(r["run"], rob, v) for r in results for rob, v in r["robots"].items()]
     for name in filters:
@@ -220,20 +237,26 @@ def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[
         it_all = np.concatenate(iters)
         pair_it = np.array([float(np.mean(i)) for i in iters])
         mix = np.concatenate([v["filters"][name]["n_components"] for _, _, v in pairs])
+        by_source: dict[str, list[float]] = {}
+        for (_, _, v), e in zip(pairs, mean_err, strict=True):
+            by_source.setdefault(str(v.get("source_id")), []).append(float(e))
+        ring = [v["filters"][name]["ring"] for _, _, v in pairs]
+        ring_cv = [r["circular_variance"] for r in ring if np.isfinite(r["circular_variance"])]
+        ring_rc = [r["radial_cv"] for r in ring if np.isfinite(r["radial_cv"])]
         per_filter[name] = {
             "mean_error_m": float(np.mean(mean_err)),
             "std_error_m": float(np.std(mean_err, ddof=1)) if len(mean_err) > 1 else 0.0,
             "final_error_m": float(np.mean(final_err)),
-            "iteration_time_s": float(np.mean(it_all)),
+            "iteration_time_s": float(np.median(it_all)),
+            "iteration_time_iqr_s": float(np.subtract(*np.percentile(it_all, [75, 25]))),
+            "iteration_time_mean_s": float(np.mean(it_all)),
             "iteration_time_std_s": float(np.std(it_all)),
             "mean_mixtures": float(np.mean(mix)),
-            "ring_circular_variance": float(
-                np.mean([v["filters"][name]["ring"]["circular_variance"] for _, _, v in pairs])
-            ),
-            "ring_radial_cv": float(
-                np.mean([v["filters"][name]["ring"]["radial_cv"] for _, _, v in pairs])
-            ),
+            "ring_circular_variance": float(np.mean(ring_cv)) if ring_cv else 0.0,
+            "ring_radial_cv": float(np.mean(ring_rc)) if ring_rc else 0.0,
         }
+        per_source[name] = {s: float(np.mean(v)) for s, v in by_source.items()}
+        late[name] = int(sum(v["filters"][name].get("late", 0) for _, _, v in pairs))
         K = max(len(v["filters"][name]["error"]) for _, _, v in pairs)
         traces = np.full((len(pairs), K), np.nan)
         for j, (_, _, v) in enumerate(pairs):
@@ -243,10 +266,14 @@ def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[
             "pair_mean_error_m": floats(mean_err),
             "pair_iteration_time_s": floats(pair_it),
             "error_mean_k": floats(np.nanmean(traces, axis=0)),
+            # one error trace per (run, robot) track: the figures' 25–75 % band
+            "error_tracks_k": [floats(row) for row in traces],
             "iteration_time_sample_s": floats(it_all[:: max(1, it_all.size // 2000)]),
         }
     return {
         "filters": per_filter,
+        "source_mean_error_m": per_source,
+        "late_readings": late,
         "pairs": [{"run": int(run), "robot": rob} for run, rob, _ in pairs],
         "los_frac": float(np.mean([v["los_frac"] for _, _, v in pairs])),
         "missing_frac": float(np.mean([v["missing_frac"] for _, _, v in pairs])),
@@ -267,9 +294,13 @@ def bench_config(
     seed: int,
     options: Mapping[str, Mapping[str, Any]],
     model_params: Mapping[str, Any] | None = None,
+    fusion: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The study a checkpoint holds (JSON-able; ``options``: the resolved ones)."""
+    """The study a checkpoint holds (JSON-able; ``options``: the resolved ones;
+    ``fusion`` the mode and link, absent for the independent study)."""
+    extra = {} if not fusion else {"fusion": dict(fusion)}
     return {
+        **extra,
         "benchmark": "radio",
         "scenarios": list(scenarios),
         "filters": list(filters),
@@ -328,6 +359,9 @@ def run_radio_bench(
     on_failure=None,
     checkpoint_dir: str | os.PathLike | None = None,
     checkpoint_meta: Any = None,
+    fusion: str = "independent",
+    link_drop: float = 0.0,
+    link_delay: float = 0.0,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run the study for each scenario on the Monte Carlo harness.
 
@@ -336,8 +370,8 @@ def run_radio_bench(
     scenario, run 0's capture (tracks, sources, beliefs) for the figures.
     ``checkpoint_dir``: write each finished run there and resume from the runs
     already there (``checkpoint_meta``: free JSON data kept in its manifest).
-    Raises :class:`GmflocError` for bad input or a checkpoint of another study,
-    before any run.
+    ``fusion``, ``link_drop``, ``link_delay``: the module docstring. Raises
+    :class:`GmflocError` for bad input or a checkpoint of another study, before any run.
     """
     from gmfloc.radio.sim import load_scenario
 
@@ -351,9 +385,12 @@ def run_radio_bench(
         check_positive_int("workers", workers)
     model = RadioSNR(**dict(model_params or {}))
     resolved = validate_setup(filters, n_particles, options, model)
+    check_fusion(fusion, link_drop, link_delay)
+    fusion_cfg = None if fusion == "independent" else {
+        "mode": fusion, "link_drop": float(link_drop), "link_delay": float(link_delay)}
     if checkpoint_dir is not None:
         config = bench_config(scenarios, filters, n_particles, n_runs, seed, resolved,
-                              model_params)
+                              model_params, fusion_cfg)
         with locked(checkpoint_dir):  # each scenario's run_study then locks its own
             for j in range(len(scenarios)):
                 sub = scenario_checkpoint_dir(checkpoint_dir, scenarios, j)
@@ -373,12 +410,15 @@ def run_radio_bench(
     backend = None
     for j, s in enumerate(scenarios):
         run_fn = functools.partial(
-            radio_run,
+            radio_run if fusion_cfg is None else fusion_run,
             scenario=s,
             filters=tuple(filters),
             n_particles=int(n_particles),
             options=resolved,
             model_params=dict(model_params or {}),
+            **({} if fusion_cfg is None else {"fusion": fusion, "link_drop": float(link_drop),
+                                               "link_delay": float(link_delay),
+                                               "ring": ring_statistics, "ring_step": RING_STEP}),
         )
         study = run_study(
             run_fn,
@@ -402,6 +442,7 @@ def run_radio_bench(
                 "options": {k: dict(v) for k, v in resolved.items()},
                 "model": model.to_dict(),
                 "gmfloc_version": gmfloc.__version__,
+                **({} if fusion_cfg is None else {"fusion": fusion_cfg}),
             },
         )
         backend = study.backend
@@ -431,6 +472,7 @@ def run_radio_bench(
         "scheduler": scheduler,
         "options": {k: dict(v) for k, v in resolved.items()},
         "model": model.to_dict(),
+        "fusion": fusion_cfg or {"mode": "independent"},
         "study_wall_s": time.perf_counter() - t_start,
         "gmfloc_version": gmfloc.__version__,
         "python_version": platform.python_version(),
@@ -448,18 +490,22 @@ def format_table(report: Mapping[str, Any]) -> str:
     """Tables V/VI: one markdown table per scenario (errors in m, times in ms)."""
     out = []
     for s, sc in report["scenarios"].items():
-        rows = [["filter", "avg error (m)", "final error (m)", "iteration (ms)", "mixtures"]]
+        rows = [["filter", "avg error (m)", "final error (m)", "iteration (ms): median (IQR)",
+                 "mixtures"]]
         for name, m in sc["filters"].items():
             rows.append([
                 name,
                 f"{m['mean_error_m']:.2f} ± {m['std_error_m']:.2f}",
                 f"{m['final_error_m']:.2f}",
-                f"{1e3 * m['iteration_time_s']:.3f} ± {1e3 * m['iteration_time_std_s']:.3f}",
+                f"{1e3 * m['iteration_time_s']:.3f} ({1e3 * m['iteration_time_iqr_s']:.3f})",
                 f"{m['mean_mixtures']:.1f}",
             ])
         robots = len(sc["pairs"]) // max(sc["n_runs_ok"], 1)
+        mode = report.get("config", {}).get("fusion", {}).get("mode", "independent")
+        unit = {"joint": "sources (joint fusion)",
+                "decentralised": "robot/source pairs (decentralised fusion)"}.get(mode, "robots")
         out.append(
-            f"scenario {s}: {sc['n_runs_ok']} runs × {robots} robots, "
+            f"scenario {s}: {sc['n_runs_ok']} runs × {robots} {unit}, "
             f"LOS {100 * sc['los_frac']:.0f} %, no reading {100 * sc['missing_frac']:.0f} %"
         )
         out.append(markdown_table(rows))

@@ -55,7 +55,8 @@ def write_report(
         out / "table.md",
         f"# {title}: N = {c['particles']}, {c['runs']} runs per scenario\n\n{table}\n\n"
         "Errors: time-averaged position error per (run, robot) pair, mean ± std over pairs; "
-        "iteration: wall time of predict + update + estimate on steps with a reading.\n\n"
+        "iteration: wall time of predict + update + estimate on steps with a reading, "
+        "median (interquartile range) over those iterations.\n\n"
         f"Produced by:\n\n```sh\n{command}\n```\n",
     )
     violin_err: dict[str, list[float]] = {}
@@ -77,10 +78,14 @@ def write_report(
                 (1e3 * np.asarray(d["iteration_time_sample_s"], dtype=float)).tolist()
             )
         points[s] = pts
+        tracks = {name: np.array(d["error_tracks_k"], dtype=float) if "error_tracks_k" in d
+                  else np.asarray(d["error_mean_k"], dtype=float)[None]  # an older report
+                  for name, d in detail.items()}
+        n_tracks = len(sc["pairs"])
         rp.plot_error_vs_time(
-            {name: np.asarray(d["error_mean_k"], dtype=float)[None] for name, d in detail.items()},
-            out / f"{name_s}_error.png",
-            title=f"{s}: mean position error over time ({sc['n_runs_ok']} runs)",
+            tracks, out / f"{name_s}_error.png", unit="track",
+            title=f"{s}: position error over time ({sc['n_runs_ok']} runs × "
+                  f"{n_tracks // max(sc['n_runs_ok'], 1)} robots = {n_tracks} tracks)",
         )
         cap = captures.get(s)
         if not cap:

@@ -72,9 +72,11 @@ before it is localised — the stress suite's perturbations (:mod:`gmfloc.studie
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -86,14 +88,17 @@ from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.baselines import baseline_strongest, batch_ls
 from gmfloc.radio.calibrate import calibrate_log
+from gmfloc.radio.fusion import localize_joint
 from gmfloc.radio.localize import (
     MAX_ABS_POSITION_M,
     check_track,
+    filter_iterations,
     localize_track,
     track_rng,
     validate_setup,
 )
 from gmfloc.radio.logs import RadioLog, Track
+from gmfloc.studies.montecarlo import run_study
 
 __all__ = [
     "CHI2_2_95",
@@ -103,6 +108,7 @@ __all__ = [
     "PROTOCOLS",
     "REFERENCE_METHODS",
     "evaluate_dataset",
+    "evaluate_fusion",
     "format_table",
     "nees_coverage",
     "track_prior",
@@ -271,6 +277,81 @@ def _mean(values: Sequence[float | None]) -> float | None:
     return finite_or_none(float(np.mean(v))) if v else None
 
 
+@dataclass(frozen=True)
+class _EvalSetup:
+    """What every source of one :func:`evaluate_dataset` shares (sent to the workers)."""
+
+    log: RadioLog
+    by_source: dict[str, list[str]]
+    run_of: dict[str, str]
+    test_runs: list[str]
+    filters: list[str]
+    n_particles: int
+    seed: int
+    protocol: str
+    estimate_offset: bool
+    opts: dict[str, Any]
+    keep_tracks: bool
+    area: Sequence[float] | None
+    transform: Callable[..., Track] | None
+
+
+def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
+                     _seed: object = None) -> dict[str, Any]:
+    """One source of :func:`evaluate_dataset` (a run of the Monte Carlo harness: its own
+    generators come from ``track_rng(seed, robot, filter)``, not from the harness seed, so
+    the numbers do not depend on ``workers``)."""
+    sid = wanted[index]
+    log, filters, seed = setup.log, setup.filters, setup.seed
+    params, info = _model_for(log, setup.by_source, sid, setup.protocol, setup.estimate_offset)
+    out_part: dict[str, Any] = {"model": info, "runs": None}
+    truth = np.asarray(log.meta["sources"][sid], dtype=float)[:2]
+    trks = [log.track(r) for r in setup.by_source[sid] if setup.run_of[r] in setup.test_runs]
+    trks = [t for t in trks if t.n_readings > 0]
+    if not trks:
+        return out_part
+    every = [log.track(r) for r in setup.by_source[sid]]  # the batch fit sees all runs
+    ok = [np.isfinite(t.snr) for t in every]
+    bls = batch_ls(np.concatenate([t.xy[o] for t, o in zip(every, ok, strict=True)]),
+                   np.concatenate([t.snr[o] for t, o in zip(every, ok, strict=True)]),
+                   d_min=RadioSNR(**params).d_min)
+    batch = {"position": [float(v) for v in bls["position"]], "p1": bls["p1"],
+             "p2": bls["p2"], "rms_db": bls["rms_db"],
+             "error_m": float(np.linalg.norm(bls["position"] - truth))}
+    runs: dict[str, Any] = {}
+    iter_times: dict[str, list[float]] = {f: [] for f in filters}
+    tracks: dict[str, Any] = {}
+    for trk in trks:
+        if setup.transform is not None:
+            trk = setup.transform(trk, truth, track_rng(seed, trk.robot, "transform"), params)
+        model = _track_model(params, trk, setup.estimate_offset)
+        prior = _prior(trk, model, info)
+        res: dict[str, Any] = {}
+        est: dict[str, NDArray] = {}
+        for name in filters:
+            extra = {} if setup.area is None else {"area": setup.area}  # only when asked
+            out = localize_track(trk, name, setup.n_particles, track_rng(seed, trk.robot, name),
+                                 prior, model=model, options=setup.opts[name], **extra)
+            est[name] = out["mean"]
+            res[name] = _errors(out["mean"], truth, out["cov"])
+            it = filter_iterations(out)  # merged rows take no filter time
+            iter_times[name].extend(np.asarray(it, dtype=float).tolist())
+            if out["offset"] is not None:
+                res[name]["final_offset_db"] = float(out["offset"][-1])
+        est["baseline-strongest"] = baseline_strongest(trk, prior[0][:2])
+        est["batch-ls"] = np.repeat(bls["position"][None], len(trk), axis=0)
+        for name in REFERENCE_METHODS:
+            res[name] = _errors(est[name], truth)
+        runs[trk.robot] = res
+        if setup.keep_tracks:
+            tracks[trk.robot] = {"track": trk, "estimates": est, "source": sid}
+    out_part.update(
+        batch=batch, runs=runs, iter_times=iter_times, tracks=tracks,
+        source={m: {k: _mean([r[m][k] for r in runs.values()]) for k in STEP_KEYS}
+                for m in [*filters, *REFERENCE_METHODS]})
+    return out_part
+
+
 def evaluate_dataset(
     dataset: Any,
     filters: Sequence[str] = FILTER_METHODS,
@@ -282,21 +363,31 @@ def evaluate_dataset(
     sources: Sequence[str] | None = None,
     runs: Sequence[str] | None = None,
     keep_tracks: bool = False,
-    progress: Callable[[str], None] | None = None,
+    progress: bool | Callable[[str], None] | None = None,
     *,
     area: Sequence[float] | None = None,
     transform: Callable[..., Track] | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``filters`` and the two references on every source of ``dataset`` (a
     :class:`gmfloc.radio.datasets.Dataset`) under ``protocol`` (module docstring).
 
     Returns the JSON-able report ``{"dataset", "protocol", "estimate_offset",
     "particles", "seed", "sources": {id: {method: {"mean_error_m", "final_error_m",
-    "coverage95", "mean_nees"}}}, "summary": {method: {… the same, "iteration_time_s",
-    "vs_batch_ls"}}, "runs": {id: {run:
+    "coverage95", "mean_nees"}}}, "summary": {method: {… the same, "iteration_time_s"
+    (median over every iteration with a reading), "iteration_time_iqr_s", "vs_batch_ls"}},
+    "runs": {id: {run:
     {method: {...}}}}, "models": {id: {...}}, "batch_ls": {id: {...}}, "elapsed_s",
     ...}``; with ``keep_tracks`` also ``"tracks"`` (estimates per step, for figures;
     not JSON-able).
+
+    The sources are the runs of the Monte Carlo harness
+    (:func:`gmfloc.studies.montecarlo.run_study`): ``workers`` local processes (default
+    1: this process) or a Dask ``scheduler``; ``progress=True`` a tqdm bar (sources done /
+    total, on stderr). The numbers are the same whatever ``workers`` (each filter's
+    generator is :func:`~gmfloc.radio.localize.track_rng` of the seed, robot and filter);
+    only ``elapsed_s`` and the iteration times differ.
     """
     if protocol not in PROTOCOLS:
         raise GmflocError(f"protocol: expected one of {list(PROTOCOLS)}, got {protocol!r}")
@@ -322,65 +413,44 @@ def evaluate_dataset(
         raise GmflocError(f"no readings at all from the sources {wanted} in the runs "
                           f"{test_runs}: nothing to evaluate")
     t0 = time.perf_counter()
+    setup = _EvalSetup(log=log, by_source=by_source, run_of=run_of, test_runs=test_runs,
+                       filters=filters, n_particles=int(n_particles), seed=int(seed),
+                       protocol=protocol, estimate_offset=bool(estimate_offset), opts=opts,
+                       keep_tracks=bool(keep_tracks), area=area, transform=transform)
+    if callable(progress):  # the former per-source callback: announce each source first
+        for sid in wanted:
+            progress(sid)
+    study = run_study(functools.partial(_evaluate_source, setup, wanted), len(wanted),
+                      int(seed), workers=1 if workers is None else workers,
+                      scheduler=scheduler, progress=progress is True,
+                      desc=f"{getattr(dataset, 'name', 'data set')} sources")
+    if study.failures:
+        first = study.failures[0]
+        raise GmflocError(f"source {wanted[first['run']]!r}: {first['error']}")
     per_source: dict[str, Any] = {}
     per_run: dict[str, Any] = {}
     models: dict[str, Any] = {}
     batch: dict[str, Any] = {}
     iter_times: dict[str, list[float]] = {f: [] for f in filters}
     tracks: dict[str, Any] = {}
-    for sid in wanted:
-        if progress:
-            progress(sid)
-        params, info = _model_for(log, by_source, sid, protocol, estimate_offset)
-        models[sid] = info
-        truth = np.asarray(log.meta["sources"][sid], dtype=float)[:2]
-        trks = [log.track(r) for r in by_source[sid] if run_of[r] in test_runs]
-        trks = [t for t in trks if t.n_readings > 0]
-        if not trks:
+    for i, part in study.ok:
+        sid = wanted[i]
+        models[sid] = part["model"]
+        if part["runs"] is None:  # no test track with a reading
             continue
-        every = [log.track(r) for r in by_source[sid]]  # the batch fit sees all runs
-        ok = [np.isfinite(t.snr) for t in every]
-        bls = batch_ls(np.concatenate([t.xy[o] for t, o in zip(every, ok, strict=True)]),
-                       np.concatenate([t.snr[o] for t, o in zip(every, ok, strict=True)]),
-                       d_min=RadioSNR(**params).d_min)
-        batch[sid] = {"position": [float(v) for v in bls["position"]], "p1": bls["p1"],
-                      "p2": bls["p2"], "rms_db": bls["rms_db"],
-                      "error_m": float(np.linalg.norm(bls["position"] - truth))}
-        runs: dict[str, Any] = {}
-        for trk in trks:
-            if transform is not None:
-                trk = transform(trk, truth, track_rng(seed, trk.robot, "transform"), params)
-            model = _track_model(params, trk, estimate_offset)
-            prior = _prior(trk, model, info)
-            res: dict[str, Any] = {}
-            est: dict[str, NDArray] = {}
-            for name in filters:
-                extra = {} if area is None else {"area": area}  # only when asked
-                out = localize_track(trk, name, n_particles, track_rng(seed, trk.robot, name),
-                                     prior, model=model, options=opts[name], **extra)
-                est[name] = out["mean"]
-                res[name] = _errors(out["mean"], truth, out["cov"])
-                it = out["iter_s"][out["measured"]]
-                iter_times[name].append(float(it.mean()))
-                if out["offset"] is not None:
-                    res[name]["final_offset_db"] = float(out["offset"][-1])
-            est["baseline-strongest"] = baseline_strongest(trk, prior[0][:2])
-            est["batch-ls"] = np.repeat(bls["position"][None], len(trk), axis=0)
-            for name in REFERENCE_METHODS:
-                res[name] = _errors(est[name], truth)
-            runs[trk.robot] = res
-            if keep_tracks:
-                tracks[trk.robot] = {"track": trk, "estimates": est, "source": sid}
-        per_run[sid] = runs
-        per_source[sid] = {
-            m: {k: _mean([r[m][k] for r in runs.values()]) for k in STEP_KEYS}
-            for m in [*filters, *REFERENCE_METHODS]
-        }
+        batch[sid] = part["batch"]
+        per_run[sid] = part["runs"]
+        per_source[sid] = part["source"]
+        for name in filters:
+            iter_times[name].extend(part["iter_times"][name])
+        tracks.update(part["tracks"])
     summary = {}
     for m in [*filters, *REFERENCE_METHODS]:
         summary[m] = {k: _mean([s[m][k] for s in per_source.values()]) for k in STEP_KEYS}
-        if m in iter_times:
-            summary[m]["iteration_time_s"] = _mean(iter_times[m])
+        if iter_times.get(m):  # median and IQR: the times are skewed
+            q25, med, q75 = np.percentile(iter_times[m], [25, 50, 75])
+            summary[m]["iteration_time_s"] = float(med)
+            summary[m]["iteration_time_iqr_s"] = float(q75 - q25)
     ref = summary["batch-ls"]["mean_error_m"]
     for m in summary:
         e = summary[m]["mean_error_m"]
@@ -424,3 +494,78 @@ def format_table(report: Mapping[str, Any]) -> str:
     rows.append(["**mean**", *(f"**{cell(report['summary'][m]['mean_error_m'])}**"
                                for m in methods)])
     return markdown_table(rows)
+
+
+def _from_start(track: Track) -> Track:
+    """``track`` with its times counted from its first row (tracks then run side by side)."""
+    return Track(track.robot, track.t - track.t[0], track.xy, track.snr, track.source_xy,
+                 track.z, track.source)
+
+
+def evaluate_fusion(
+    dataset: Any,
+    filters: Sequence[str] = ("gmf", "pf"),
+    n_particles: int = 3000,
+    seed: int = 1,
+    protocol: str = "loo",
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    sources: Sequence[str] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Joint fusion on a real data set: for every source heard along several tracks
+    (runs, walkers or tags: the loader's "robots" of the source, every run), each filter
+    localises it from each track alone (as :func:`evaluate_dataset`: the model of
+    ``protocol`` calibrated without the source, the track's own prior) and from all the
+    tracks at once (:func:`gmfloc.radio.fusion.localize_joint`), the tracks laid side by
+    side — each one's time counted from its first row, as if the platforms had set off
+    together — with the prior of the union of their paths (:func:`track_prior`) and the
+    random walk of the first track's time step.
+
+    Returns ``{"dataset", "protocol", "particles", "seed", "sources": {id: {"tracks",
+    f: {"single_m": {robot: m}, "best_single_m", "joint_m", "joint_wins"}}}, "summary":
+    {f: {"sources", "joint_wins", "mean_joint_m", "mean_best_single_m"}}, "elapsed_s"}``
+    — errors are time averages of ``‖ŝ_k − s‖`` over each run's steps (the joint's over
+    its steps)."""
+    filters = list(filters)
+    opts = validate_setup(filters, n_particles, options, RadioSNR())
+    log: RadioLog = dataset.log
+    by_source = _sources_of_robots(log)
+    wanted = [s for s in (sources or by_source) if len(by_source.get(s, ())) > 1]
+    if not wanted:
+        raise GmflocError("no source of the selection is heard along several tracks")
+    t0 = time.perf_counter()
+    out: dict[str, Any] = {}
+    for sid in wanted:
+        if progress:
+            progress(sid)
+        params, info = _model_for(log, by_source, sid, protocol, False)
+        truth = np.asarray(log.meta["sources"][sid], dtype=float)[:2]
+        trks = [_from_start(t) for t in (log.track(r) for r in by_source[sid]) if t.n_readings]
+        if len(trks) < 2:
+            continue
+        everyone = Track("all", np.zeros(0), np.concatenate([t.xy for t in trks]), np.zeros(0))
+        joint_model = _track_model(params, trks[0], False)
+        res: dict[str, Any] = {"tracks": len(trks)}
+        for name in filters:
+            single = {}
+            for trk in trks:
+                model = _track_model(params, trk, False)
+                r = localize_track(trk, name, n_particles, track_rng(seed, trk.robot, name),
+                                   _prior(trk, model, info), model=model, options=opts[name])
+                single[trk.robot] = float(np.mean(r["error"]))
+            j = localize_joint(trks, name, n_particles, track_rng(seed, "source", sid, name),
+                               track_prior(everyone), joint_model, opts[name])
+            joint = float(np.mean(np.linalg.norm(j["mean"] - truth[None], axis=1)))
+            res[name] = {"single_m": single, "best_single_m": min(single.values()),
+                         "joint_m": joint, "joint_wins": joint < min(single.values())}
+        out[sid] = res
+    summary = {
+        name: {"sources": len(out),
+               "joint_wins": sum(bool(v[name]["joint_wins"]) for v in out.values()),
+               "mean_joint_m": _mean([v[name]["joint_m"] for v in out.values()]),
+               "mean_best_single_m": _mean([v[name]["best_single_m"] for v in out.values()])}
+        for name in filters}
+    return {"dataset": dataset.name, "protocol": protocol, "particles": int(n_particles),
+            "seed": int(seed), "sources": out, "summary": summary,
+            "elapsed_s": time.perf_counter() - t0}
+

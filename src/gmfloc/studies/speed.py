@@ -413,9 +413,16 @@ def format_report(report: dict[str, Any]) -> str:
                 rows.append([r["filter"], str(r["N"]), _fmt(r["median_s"], 1e3),
                              _fmt(r["iqr_s"], 1e3), _fmt(r["floor_ratio"], 1.0, ".0f"),
                              _fmt(r["peak_mib"], 1.0, ".2f")])
-        parts.append(f"## {model}: time per predict+update step\n\n{markdown_table(rows)}")
+        parts.append(f"## {model}: time per predict+update step\n\n{markdown_table(rows)}\n\n"
+                     "× floor: the step's median time over that of one pass reading and "
+                     "writing the belief's arrays once (means (N, n), covariances (N, n, n)) "
+                     "— how many memory passes a step costs.")
         ex = report["exponents"].get(model, {})
-        if ex:
+        if report["config"].get("quick"):  # two tiny sizes: a slope would mean nothing
+            parts.append("scaling exponent: not fitted with --quick (sizes "
+                         f"{', '.join(map(str, report['config']['sizes']))} are too small; "
+                         "run without --quick for the fit over N ≥ 1000)")
+        elif ex:
             lo = report["config"]["exponent_min_n"]
             parts.append(f"scaling exponent (N ≥ {lo}): " + ", ".join(
                 f"{k} {_fmt(v, 1.0, '.2f')}" for k, v in ex.items()))

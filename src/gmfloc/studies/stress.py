@@ -38,8 +38,12 @@ the source is the one with the most readings in that run, the run cut to its fir
    ``z' = z + 0.3 p₁ log10 max(d, d_min)`` with ``p₁`` the model's LOS slope and ``d`` the
    true distance (m).
 
-Per variant, data and method (GMF, PF, PGM-DS, PGM-DU, EKF, the strongest-reading
-baseline): ``final_error_m``, ``mean_error_m``, ``coverage95`` and ``mean_nees``
+Per variant, data and method (GMF, PF, PGM-DS, PGM-DU, EKF, the GMF estimating the
+transmit power's offset — ``gmf+offset``, :class:`gmfloc.models.offset.WithOffset`, the
+offset prior ``N(0, DEFAULT_OFFSET_STD²)`` — and the path-loss slope — ``gmf+slope``,
+:class:`gmfloc.models.slope.WithSlope` (simulator only), the strongest-reading
+baseline; any ``NAME+offset`` / ``NAME+slope`` of a registered filter may be asked
+for): ``final_error_m``, ``mean_error_m``, ``coverage95`` and ``mean_nees``
 (:func:`gmfloc.studies.real.nees_coverage`; ``None`` for the baseline), ``recovery_s``
 for variant 5, averaged over the seeds; a method that raises is reported as
 ``{"status": "not available: …"}``. Each (variant, data, seed) is one job of the Monte
@@ -64,7 +68,9 @@ from numpy.typing import NDArray
 import gmfloc.models.radio as radio_model
 from gmfloc.errors import GmflocError
 from gmfloc.files import finite_or_none
+from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
+from gmfloc.models.slope import WithSlope
 from gmfloc.radio.baselines import baseline_strongest
 from gmfloc.radio.localize import localize_track, validate_setup
 from gmfloc.radio.logs import Track
@@ -83,6 +89,7 @@ __all__ = [
     "resample_with_pauses",
     "run_stress",
     "sim_variant",
+    "split_method",
     "steeper_slope",
     "write_z_log",
 ]
@@ -104,7 +111,9 @@ LOG_VARIANTS = (0, 1, 2, 3, 6, 8)
 SIM_DATASETS = ("los", "nlos")
 REAL_DATASETS = ("kolakowski-ble-flat", "danis-ble-tracks", "powder-frs-walking")
 DEFAULT_DATASETS = SIM_DATASETS + REAL_DATASETS
-DEFAULT_FILTERS = ("gmf", "pf", "pgm-ds", "pgm-du", "ekf")
+DEFAULT_FILTERS = ("gmf", "pf", "pgm-ds", "pgm-du", "ekf", "gmf+offset", "gmf+slope")
+#: the model wrappers a method name may ask for (``NAME+offset``, ``NAME+slope``)
+WRAPPERS = ("offset", "slope")
 BASELINE = "baseline-strongest"
 #: the valid reading range (dB) the junk is drawn from
 JUNK_RANGE: tuple[float, float] = tuple(getattr(radio_model, "SNR_RANGE", (-200.0, 200.0)))
@@ -332,6 +341,24 @@ def _z_track(track: Track, z: NDArray, where: Path) -> tuple[Track | None, str |
 
 
 # --- running the methods ------------------------------------------------------------
+def split_method(method: str) -> tuple[str, str | None]:
+    """``"gmf+offset"`` → ``("gmf", "offset")``, ``"pf"`` → ``("pf", None)``; a
+    :class:`GmflocError` for a suffix other than :data:`WRAPPERS`."""
+    name, plus, wrap = method.partition("+")
+    if plus and wrap not in WRAPPERS:
+        raise GmflocError(f"method {method!r}: expected NAME or NAME+{'|'.join(WRAPPERS)}")
+    return name, (wrap or None)
+
+
+def _wrapped(model: RadioSNR, wrap: str | None, prior: tuple[NDArray, NDArray]
+             ) -> tuple[Any, tuple[NDArray, NDArray]]:
+    """The model and prior of one method: the base ones, or augmented by ``wrap``."""
+    if wrap is None:
+        return model, prior
+    aug = WithOffset(model) if wrap == "offset" else WithSlope(model)
+    return aug, aug.prior(*prior)
+
+
 def _recovery_s(t: NDArray, err: NDArray, move_step: int) -> float | None:
     """Seconds from the move until the error to the new position is back within
     ``max(MOVE_M / 2, mean error over the RECOVERY_WINDOW steps before the move)`` and
@@ -378,20 +405,26 @@ def _run_sim(job: Mapping[str, Any], rng_data: np.random.Generator, seed: int,
         else:
             trk, params = got, {**params, "source_height": 0.0}
     methods: dict[str, Any] = {}
-    opts = validate_setup(job["filters"], job["particles"])
-    for name in job["filters"]:
+    opts = validate_setup(_bases(job["filters"]), job["particles"])
+    for method in job["filters"]:
+        name, wrap = split_method(method)
         try:
-            model = RadioSNR(**params)
+            model, prior = _wrapped(RadioSNR(**params), wrap, data["prior"])
             out = localize_track(trk, name, job["particles"],
-                                 np.random.default_rng([seed, zlib_key(name)]),
-                                 data["prior"], model=model, options=opts[name])
-            methods[name] = _figures(out["mean"], out["cov"], truth, trk.t,
-                                     data.get("move_step"))
+                                 np.random.default_rng([seed, zlib_key(method)]),
+                                 prior, model=model, options=opts[name])
+            methods[method] = _figures(out["mean"], out["cov"], truth, trk.t,
+                                       data.get("move_step"))
         except Exception as exc:  # reported as "not available"
-            methods[name] = _na(exc)
+            methods[method] = _na(exc)
     est = baseline_strongest(trk, data["prior"][0])
     methods[BASELINE] = _figures(est, None, truth, trk.t, data.get("move_step"))
     return {"status": status, "checks": data["checks"], "methods": methods}
+
+
+def _bases(methods: Sequence[str]) -> list[str]:
+    """The registered filters behind ``methods`` (each once, in order)."""
+    return list(dict.fromkeys(split_method(m)[0] for m in methods))
 
 
 def zlib_key(name: str) -> int:
@@ -420,22 +453,36 @@ def _run_real(job: Mapping[str, Any], seed: int) -> dict[str, Any]:
     sid, run = _real_pick(ds)
     methods: dict[str, Any] = {}
     keys = ("final_error_m", "mean_error_m", "coverage95", "mean_nees")
-    try:  # all at once (one calibration); one by one when one of them raises
-        reps = [(job["filters"], evaluate_dataset(ds, job["filters"], job["particles"], seed,
-                                                  sources=[sid], runs=[run],
-                                                  transform=transform))]
-    except Exception:  # isolated below
-        reps = []
-        for name in job["filters"]:
-            try:
-                reps.append(([name], evaluate_dataset(ds, [name], job["particles"], seed,
-                                                      sources=[sid], runs=[run],
-                                                      transform=transform)))
-            except Exception as exc:  # reported as "not available"
-                methods[name] = _na(exc)
-    for names, rep in reps:
-        for name in [*names, BASELINE]:
-            methods[name] = {k: rep["sources"][sid][name][k] for k in keys}
+    groups: dict[str | None, list[str]] = {}
+    for method in job["filters"]:
+        name, wrap = split_method(method)
+        if wrap == "slope":
+            methods[method] = {"status": "not available: the slope state is simulator-only "
+                                         "in this suite"}
+        else:
+            groups.setdefault(wrap, []).append(name)
+
+    def evaluate(names: list[str], wrap: str | None) -> dict[str, Any]:
+        return evaluate_dataset(ds, names, job["particles"], seed, sources=[sid], runs=[run],
+                                transform=transform, estimate_offset=wrap == "offset")
+
+    for wrap, names in groups.items():
+        label = {n: n if wrap is None else f"{n}+{wrap}" for n in names}
+        try:  # all at once (one calibration); one by one when one of them raises
+            reps = [(names, evaluate(names, wrap))]
+        except Exception:  # isolated below
+            reps = []
+            for name in names:
+                try:
+                    reps.append(([name], evaluate([name], wrap)))
+                except Exception as exc:  # reported as "not available"
+                    methods[label[name]] = _na(exc)
+        for done, rep in reps:
+            for name in done:
+                methods[label[name]] = {k: rep["sources"][sid][name][k] for k in keys}
+            if wrap is None or BASELINE not in methods:
+                methods[BASELINE] = {k: rep["sources"][sid][BASELINE][k] for k in keys}
+    methods = {m: methods[m] for m in [*job["filters"], BASELINE] if m in methods}
     return {"status": "ok", "checks": {**checks, "source": sid, "run": run},
             "methods": methods}
 
@@ -509,7 +556,7 @@ def run_stress(
     if unknown or not datasets:
         raise GmflocError(f"datasets: unknown {unknown or list(datasets)}; expected some of "
                           f"{list(DEFAULT_DATASETS)}")
-    validate_setup(list(filters), n_particles)
+    validate_setup(_bases(filters), n_particles)
     jobs = [{"variant": int(v), "dataset": d, "seed": s + 1, "filters": list(filters),
              "particles": int(n_particles), "duration_s": QUICK_S if quick else None,
              "pause_s": QUICK_PAUSE_S if quick else PAUSE_S}

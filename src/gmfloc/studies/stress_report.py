@@ -14,6 +14,12 @@ LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU", "ekf"
          "ukf": "UKF", "baseline-strongest": "strongest reading"}
 
 
+def _label(method: str) -> str:
+    """``"gmf+offset"`` → ``"GMF+offset"``; a plain name by :data:`LABEL`."""
+    name, plus, wrap = method.partition("+")
+    return LABEL.get(name, name) + (plus + wrap)
+
+
 def _f(v: Any, nd: int = 2) -> str:
     return "–" if v is None else f"{v:.{nd}f}"
 
@@ -31,7 +37,7 @@ def variant_table(variant: Mapping[str, Any]) -> str:
     rows = [head + (["recovery (s)"] if recovery else [])]
     for ds, d in variant["data"].items():
         for name, m in d["methods"].items():
-            label = LABEL.get(name, name)
+            label = _label(name)
             if "status" in m:
                 rows.append([ds, label, m["status"][:60], "", "", ""]
                             + ([""] if recovery else []))
@@ -49,7 +55,7 @@ def summary_table(report: Mapping[str, Any], dataset: str) -> str:
     """One row per variant run on ``dataset``, one column per method: ``mean error (m) /
     coverage95`` (``–`` where there is none)."""
     methods = [*report["filters"], "baseline-strongest"]
-    rows = [["variant", *(LABEL.get(m, m) for m in methods)]]
+    rows = [["variant", *(_label(m) for m in methods)]]
     for vid, v in report["variants"].items():
         d = v["data"].get(dataset)
         if d is None:

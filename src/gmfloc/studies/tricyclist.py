@@ -28,10 +28,13 @@ not depend on which other filters run, and any run can be re-run alone.
 
 Metrics over the successful runs (:func:`summarize`): ``RMSE_k =
 sqrt(mean_runs e_k²)``, ARMSE = mean over ``k = 0 … 282`` of ``RMSE_k``,
-terminal RMSE = ``RMSE_282``, mean time per run, time per step = time per run /
-282, mean number of mixtures (over runs and steps), and the fraction of
+terminal RMSE = ``RMSE_282``, the median time per run (and its interquartile range over
+runs: run times are skewed by the first, compiling run and by stragglers), time per step =
+median time per run / 282, mean number of mixtures (over runs and steps), and the fraction of
 ``(run, step)`` pairs whose NEES exceeds ``χ²⁻¹(0.9999, 7)`` (a ``NaN`` NEES,
-i.e. a singular covariance, counts as exceeding).
+i.e. a singular covariance, counts as exceeding); ``log_evidence``, the mean over runs of
+the run's log marginal likelihood ``Σ_k log p(z_k | z_{1:k−1})`` (each run's in its
+``filters[name]["log_evidence"]``), for model comparison.
 
 Per-filter defaults (:data:`DEFAULT_OPTIONS`): PF ``ess_threshold = 5/7`` (the
 reference resampled below 5000 of 7000 effective particles); PGM-DS/DU
@@ -60,7 +63,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import chdtri
 
 import gmfloc
 from gmfloc.errors import GmflocError, check_positive_int
@@ -109,17 +111,20 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
 #: indices of the angles θ, φ1, φ2 in the state: their errors are wrapped for the NEES
 ANGLE_STATES = (2, 3, 4)
 
-#: χ²⁻¹(0.9999, 7): the NEES consistency bound
-NEES_BOUND = float(chdtri(7, 1e-4))
+#: χ²⁻¹(0.9999, 7): the NEES consistency bound (``scipy.special.chdtri(7, 1e-4)``, written
+#: out so that the command line starts without SciPy; a test checks the two agree)
+NEES_BOUND = 29.877503909224902
 
 #: the keys of each entry of ``report["filters"]``
 FILTER_METRICS = (
     "terminal_rmse_m",
     "armse_m",
     "time_per_run_s",
+    "time_per_run_iqr_s",
     "time_per_step_s",
     "mean_mixtures",
     "nees_exceed_frac",
+    "log_evidence",
 )
 
 
@@ -210,6 +215,8 @@ def tricyclist_run(
             "nees": nees(err, covs),
             "n_components": ncomp,
             "time_s": float(elapsed),
+            # Σ_k log p(z_k | z_{1:k−1}): the run's log marginal likelihood (model comparison)
+            "log_evidence": float(np.nansum(run.log_evidence)),
         }
     return {"run": int(run_index), "filters": out}
 
@@ -240,14 +247,17 @@ def summarize(
         t = np.array([r["filters"][name]["time_s"] for r in results])
         rmse_k = np.sqrt(np.mean(e * e, axis=0))
         exceed = ~(v <= NEES_BOUND)  # NaN (singular P̂) counts as exceeding
-        t_run = float(np.mean(t))
+        q25, t_run, q75 = (float(q) for q in np.percentile(t, [25, 50, 75]))
         filters[name] = {
             "terminal_rmse_m": finite_or_none(float(rmse_k[-1])),
             "armse_m": finite_or_none(float(np.mean(rmse_k))),
             "time_per_run_s": t_run,
+            "time_per_run_iqr_s": q75 - q25,
             "time_per_step_s": t_run / N_STEPS,
             "mean_mixtures": finite_or_none(float(np.mean(c))),
             "nees_exceed_frac": float(np.mean(exceed)),
+            "log_evidence": finite_or_none(float(np.mean(
+                [r["filters"][name].get("log_evidence", np.nan) for r in results]))),
         }
         rmse[name] = floats(rmse_k)
         # a NaN NEES (singular P̂) ranks as +inf: the median is inf (JSON null) when
@@ -377,10 +387,18 @@ _COLUMNS = (
     ("filter", None),
     ("terminal RMSE (m)", "terminal_rmse_m"),
     ("ARMSE (m)", "armse_m"),
-    ("time/run (s)", "time_per_run_s"),
+    ("time/run (s): median (IQR)", "time_per_run_s"),
     ("time/step (ms)", "time_per_step_s"),
     ("mixtures", "mean_mixtures"),
-    ("NEES>99.99%", "nees_exceed_frac"),
+    ("NEES>99.99%¹", "nees_exceed_frac"),
+)
+
+#: the footnote under :func:`format_table`
+TABLE_FOOTNOTE = (
+    "¹ the share of (run, step) pairs whose NEES exceeds χ²⁻¹(0.9999, 7) = 29.88, the bound "
+    "a consistent filter exceeds with probability 10⁻⁴ (a singular covariance counts as "
+    "exceeding). Times: the median over runs, its interquartile range in brackets; "
+    "time/step = median time/run ÷ 282."
 )
 
 
@@ -402,8 +420,11 @@ def format_table(report: Mapping[str, Any]) -> str:
     """The report's per-filter metrics as an aligned markdown table."""
     rows = [[title for title, _ in _COLUMNS]]
     for name, m in report["filters"].items():
-        rows.append([name] + [_fmt(key, m[key]) for _, key in _COLUMNS[1:]])
-    return markdown_table(rows)
+        cells = [_fmt(key, m[key]) for _, key in _COLUMNS[1:]]
+        if m.get("time_per_run_iqr_s") is not None:
+            cells[2] += f" ({m['time_per_run_iqr_s']:.3f})"
+        rows.append([name, *cells])
+    return markdown_table(rows) + "\n\n" + TABLE_FOOTNOTE
 
 
 def describe_runs(report: Mapping[str, Any]) -> str:

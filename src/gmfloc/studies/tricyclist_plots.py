@@ -1,6 +1,8 @@
-"""Figures of the blind-tricyclist study: pure functions, data in, PNG file out.
+"""Figures of the blind-tricyclist study: ``draw_*`` data in, ``Figure`` out (into given
+axes when passed: a panel of a paper figure), ``plot_*`` the same written as a PNG.
 
-Drawn on the one figure factory (:mod:`gmfloc.figures`) and written atomically.
+Drawn on the one figure factory (:mod:`gmfloc.figures`) and written atomically; each
+filter in its colour of every gmfloc figure (:func:`gmfloc.radio.plots.style.filter_color`).
 """
 
 from __future__ import annotations
@@ -12,8 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from gmfloc.figures import new_axes, save_figure
+from gmfloc.radio.plots.style import filter_color
 
-__all__ = ["plot_nees", "plot_rmse"]
+__all__ = ["draw_nees", "draw_rmse", "plot_nees", "plot_rmse"]
 
 
 def _values(seq: Sequence[float | None]) -> np.ndarray:
@@ -26,22 +29,36 @@ def plot_rmse(
     dt: float = 0.5,
     title: str = "Blind tricyclist: position RMSE",
 ) -> Path:
-    """Position RMSE (m) against time ``t = dt · k`` (s), one line per filter, log scale.
+    """Position RMSE (m) against time ``t = dt · k`` (s), one line per filter, log scale
+    (:func:`draw_rmse`), written to ``path``.
 
     ``rmse_by_filter[name][k]`` is the RMSE at step ``k`` (``None``/NaN: gap).
     """
-    fig, (ax,) = new_axes()
+    return save_figure(draw_rmse(rmse_by_filter, dt, title), path)
+
+
+def draw_rmse(
+    rmse_by_filter: Mapping[str, Sequence[float | None]],
+    dt: float = 0.5,
+    title: str = "Blind tricyclist: position RMSE",
+    ax=None,
+):
+    """The figure of :func:`plot_rmse`; into ``ax`` when given (returns ``ax.figure``)."""
+    if ax is None:
+        fig, (ax,) = new_axes()
+    else:
+        fig = ax.figure
     for name, values in rmse_by_filter.items():
         y = _values(values)
         y = np.where(y > 0, y, np.nan)  # log axis
-        ax.plot(dt * np.arange(y.size), y, label=name, linewidth=1.4)
+        ax.plot(dt * np.arange(y.size), y, label=name, linewidth=1.4, color=filter_color(name))
     ax.set_yscale("log")
     ax.set_xlabel("time t (s)")
     ax.set_ylabel("position RMSE (m)")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="best")
-    return save_figure(fig, path)
+    return fig
 
 
 def plot_nees(
@@ -61,9 +78,26 @@ def plot_nees(
     legend). Top: the median NEES on a log axis with the ``bound`` and the
     expected value ``dof``; bottom: the exceedance fraction (a consistent
     filter stays near ``1e-4``). Lines of the bottom panel are dashed in turn
-    so that filters stuck at 1 stay visible.
+    so that filters stuck at 1 stay visible. :func:`draw_nees` gives the figure.
     """
-    fig, (top, bottom) = new_axes(nrows=2, height=7.0)
+    return save_figure(draw_nees(nees_stats, bound, dof, dt, title), path)
+
+
+def draw_nees(
+    nees_stats: Mapping[str, Mapping[str, Sequence[float | None]]],
+    bound: float,
+    dof: int = 7,
+    dt: float = 0.5,
+    title: str = "Blind tricyclist: NEES consistency",
+    axes=None,
+):
+    """The figure of :func:`plot_nees`; into ``axes = (top, bottom)`` when given (returns
+    their figure)."""
+    if axes is None:
+        fig, (top, bottom) = new_axes(nrows=2, height=7.0)
+    else:
+        top, bottom = axes
+        fig = top.figure
     styles = ("-", "--", "-.", ":")
     for j, (name, stats) in enumerate(nees_stats.items()):
         med = _values(stats["median"])
@@ -71,7 +105,8 @@ def plot_nees(
         frac = _values(stats["exceed_frac"])
         nan_frac = stats.get("nan_frac") or 0.0
         label = f"{name} (P̂ singular at {100 * nan_frac:.0f}% of steps)" if nan_frac else name
-        (line,) = top.plot(dt * np.arange(med.size), med, label=label, linewidth=1.3)
+        (line,) = top.plot(dt * np.arange(med.size), med, label=label, linewidth=1.3,
+                           color=filter_color(name))
         bottom.plot(dt * np.arange(frac.size), frac, label=name, linewidth=1.3,
                     color=line.get_color(), linestyle=styles[j % len(styles)])
     top.axhline(bound, color="k", linestyle="--", linewidth=1.0,
@@ -86,4 +121,4 @@ def plot_nees(
     bottom.set_xlabel("time t (s)")
     bottom.set_ylabel("fraction of runs with NEES > bound")
     bottom.grid(True, alpha=0.3)
-    return save_figure(fig, path)
+    return fig

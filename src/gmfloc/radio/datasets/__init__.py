@@ -12,6 +12,7 @@ into the one generic form every gmfloc tool reads (:mod:`gmfloc.radio.logs`)::
     ds = load_dataset("kolakowski-ble-flat")      # from data_root() by default
     ds.runs(), ds.sources()                       # ['test_robot', 'calibration'], ['anchor1', …]
     tr = ds.track("test_robot", "anchor3")        # a Track: t (s), xy (m), snr (dBm)
+    ds.tracks_of("anchor3")                       # every track hearing it (joint fusion)
     ds.log                                        # the whole data set as one RadioLog
 
 **One robot per (run, source).** Every "robot" id is ``"<run>/<source>"``: the path of the
@@ -34,7 +35,7 @@ name                     sources  runs                        frame (m)
 =======================  =======  ==========================  =========================
 ``kolakowski-ble-flat``  6        test_robot, calibration     LiDAR-SLAM map of a flat
 ``danis-ble-tracks``     12       three tracks                AR-annotated room
-``powder-frs-walking``   29       walking, november_walking   equirectangular, campus
+``powder-frs-walking``   29       walking, november_walking   transverse Mercator, campus
 =======================  =======  ==========================  =========================
 
 The folder holding the data (one sub-folder per data set, files unchanged from their

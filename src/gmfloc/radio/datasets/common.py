@@ -9,7 +9,6 @@ publishers' files into rows with :func:`read_csv` / :func:`read_rows` /
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -28,6 +27,7 @@ __all__ = [
     "RSS_RANGE",
     "Dataset",
     "assemble",
+    "cache_root",
     "clean_rss",
     "count_dropped",
     "data_root",
@@ -85,6 +85,11 @@ class Dataset:
         run_of, source_of = self.log.meta["run"], self.log.meta["assignment"]
         return [(run_of[r], source_of[r]) for r in self.log.robots()]
 
+    def tracks_of(self, source: str) -> list[Track]:
+        """Every track that hears ``source`` (one per run, walker or tag: the "robots"
+        of the source), what joint fusion runs on (:mod:`gmfloc.radio.fusion`)."""
+        return self.log.tracks_of(source)
+
     def track(self, run: str, source: str) -> Track:
         """The track of ``source`` heard during ``run`` (a :class:`~gmfloc.radio.logs.Track`)."""
         robot = robot_id(run, source)
@@ -101,23 +106,35 @@ def robot_id(run: str, source: str) -> str:
     return f"{run}/{source}"
 
 
-def data_root() -> Path:
-    """The folder holding the data sets.
+def cache_root() -> Path:
+    """Where ``gmfloc data fetch`` puts the data sets: ``$XDG_CACHE_HOME/gmfloc/real``
+    (default ``~/.cache/gmfloc/real``)."""
+    base = os.environ.get("XDG_CACHE_HOME", "").strip() or "~/.cache"
+    return Path(base).expanduser() / "gmfloc" / "real"
 
-    ``$GMFLOC_REAL_DATA`` when set, else the data folder beside the repository:
-    ``shared/data/real`` in the parent folder of the repository root (the nearest parent
-    of this file with a ``pyproject.toml``), or, when that folder is missing and this one
-    exists, ``shared/data/real`` in the current directory's parent folder.
+
+def data_root() -> Path:
+    """The folder holding the data sets, the first of:
+
+    1. ``$GMFLOC_REAL_DATA`` when set;
+    2. the data folder beside the repository: ``shared/data/real`` in the parent folder of
+       the repository root (the nearest parent of this file with a ``pyproject.toml``),
+       or in the current directory's parent folder, whichever exists;
+    3. the user cache that ``gmfloc data fetch`` fills (:func:`cache_root`) — also when
+       it does not exist yet (the loaders then name the command).
     """
     env = os.environ.get(ENV_VAR, "").strip()
     if env:
         return Path(env).expanduser()
-    fallback = Path.cwd().parent / "shared" / "data" / "real"
+    candidates = [Path.cwd().parent / "shared" / "data" / "real"]
     for parent in Path(__file__).resolve().parents:
         if (parent / "pyproject.toml").is_file():
-            found = parent.parent / "shared" / "data" / "real"
-            return found if found.is_dir() or not fallback.is_dir() else fallback
-    return fallback
+            candidates.insert(0, parent.parent / "shared" / "data" / "real")
+            break
+    for folder in candidates:
+        if folder.is_dir():
+            return folder
+    return cache_root()
 
 
 def load_dataset(name: str, root: str | os.PathLike | None = None) -> Dataset:
@@ -133,31 +150,40 @@ def load_dataset(name: str, root: str | os.PathLike | None = None) -> Dataset:
     folder = base / name
     if not folder.is_dir():
         raise LogFormatError(
-            f"{folder}: data set folder not found (set {ENV_VAR} to the folder holding "
-            f"{', '.join(registered())})"
+            f"{folder}: data set folder not found (run 'gmfloc data fetch {name}', or set "
+            f"{ENV_VAR} to the folder holding {', '.join(registered())})"
         )
     return loader(folder)
 
 
 def lonlat_to_local(lat: Any, lon: Any, lat0: float, lon0: float) -> NDArray:
-    """Latitude/longitude (degrees) → local metric coordinates ``(N, 2)`` m, east and north.
+    """Latitude/longitude (degrees, WGS84) → local metric coordinates ``(N, 2)`` m, east and
+    north of the origin ``(lat0, lon0)``.
 
-    Equirectangular projection about the origin ``(lat0, lon0)``::
-
-        x = R · (λ − λ0) · cos φ0,    y = R · (φ − φ0),
-
-    with φ, λ the latitude and longitude in radians (λ − λ0 wrapped to [−π, π)) and
-    R = :data:`EARTH_RADIUS_M` = 6 371 008.8 m. Over a few kilometres the error against a
-    conformal projection is far below a metre (0.001° of latitude is 111.19 m).
+    A transverse Mercator projection on the WGS84 ellipsoid centred on the origin (scale 1
+    on its meridian), by ``pyproj`` (PROJ): conformal, and its scale error at a distance
+    ``d`` from the central meridian is ``d² / 2R²`` — 1.2·10⁻⁸ (12 µm per km) at 1 km, so
+    distances across a campus agree with the geodesic ones to well below a millimetre. (The
+    equirectangular approximation on a sphere erred by up to 3 m over POWDER's 1.9 × 1.7 km.)
+    Needs the optional package ``pyproj`` (``pip install 'gmfloc[data]'``).
     """
-    phi = np.radians(np.asarray(lat, dtype=float).reshape(-1))
-    lam = np.radians(np.asarray(lon, dtype=float).reshape(-1))
+    phi = np.asarray(lat, dtype=float).reshape(-1)
+    lam = np.asarray(lon, dtype=float).reshape(-1)
     if phi.shape != lam.shape:
         raise GmflocError(f"lonlat_to_local: lat {phi.shape} and lon {lam.shape} differ in shape")
-    dlam = (lam - math.radians(lon0) + math.pi) % (2 * math.pi) - math.pi
-    x = EARTH_RADIUS_M * dlam * math.cos(math.radians(lat0))
-    y = EARTH_RADIUS_M * (phi - math.radians(lat0))
-    return np.column_stack([x, y])
+    try:
+        from pyproj import Transformer
+    except ImportError:
+        raise GmflocError("lonlat_to_local: needs the optional package pyproj "
+                          "(pip install 'gmfloc[data]')") from None
+    to_local = Transformer.from_crs(
+        "EPSG:4326",
+        f"+proj=tmerc +lat_0={float(lat0)!r} +lon_0={float(lon0)!r} +k=1 +x_0=0 +y_0=0 "
+        "+ellps=WGS84 +units=m",
+        always_xy=True,
+    )
+    x, y = to_local.transform(lam, phi)
+    return np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
 
 
 # --------------------------------------------------------------------------- registry

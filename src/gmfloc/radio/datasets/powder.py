@@ -11,7 +11,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.radio.datasets.common import (
-    EARTH_RADIUS_M,
     Dataset,
     assemble,
     clean_rss,
@@ -189,10 +188,9 @@ def _load_powder(folder: Path) -> Dataset:
         sources=sources,
         dropped=dropped,
         frame={
-            "projection": "equirectangular",
+            "projection": "transverse Mercator, WGS84 (pyproj)",
             "lat0": lat0,
             "lon0": lon0,
-            "R": EARTH_RADIUS_M,
             "x": "east, m",
             "y": "north, m",
             "origin": "mean lat/lon of the fixed receivers",

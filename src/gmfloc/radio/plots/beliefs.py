@@ -322,7 +322,10 @@ def draw_belief_snapshots(
                     _draw_component_ellipses(ax, mix, color)
                     what = f"{len(mix)} component{'s' if len(mix) > 1 else ''}"
                 else:
-                    _draw_density(ax, mix, view, grid_n, color)
+                    im = _draw_density(ax, mix, view, grid_n, color)
+                    bar = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.02)
+                    bar.set_label("density (1/m²)", fontsize="x-small")
+                    bar.ax.tick_params(labelsize="x-small")
                     what = f"density of {len(mix)} components"
             _draw_scene(ax, W, s)
             ax.set_xlim(view[0], view[2])

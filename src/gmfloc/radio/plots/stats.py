@@ -24,7 +24,11 @@ from gmfloc.figures import new_figure, save_figure
 from gmfloc.radio.plots.checks import check_mapping, is_numeric
 from gmfloc.radio.plots.style import ellipse_points, filter_color, filter_marker
 
+#: :func:`draw_violins` draws a density only from at least this many values (a box below)
+MIN_VIOLIN = 10
+
 __all__ = [
+    "MIN_VIOLIN",
     "draw_error_time_scatter",
     "draw_error_vs_time",
     "draw_violins",
@@ -69,13 +73,21 @@ def draw_error_vs_time(
     t0: float = 0.0,
     title: str = "Radio source localisation: position error over time",
     log: bool = False,
+    unit: str = "run",
+    ax=None,
 ):
+    """The figure of :func:`plot_error_vs_time`, drawn into ``ax`` when given (a panel of
+    a larger figure: returns ``ax.figure``) or into a new figure (returned). ``unit``
+    names what one row of ``errors`` is in the legend's counts ("run", "track", …)."""
     if not (np.isfinite(dt) and dt > 0):
         raise GmflocError(f"dt: expected a positive time step in s, got {dt!r}")
     data = {str(f): _runs_matrix(f"errors[{f!r}]", e)
             for f, e in check_mapping("errors", errors).items()}
-    fig = new_figure(8.5, 4.8)
-    ax = fig.add_subplot()
+    if ax is None:
+        fig = new_figure(8.5, 4.8)
+        ax = fig.add_subplot()
+    else:
+        fig = ax.figure
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN steps: a gap
         for name, E in data.items():
@@ -86,7 +98,7 @@ def draw_error_vs_time(
             avg = np.nanmean(E)
             ax.fill_between(t, lo, hi, color=c, alpha=0.2, linewidth=0)
             ax.plot(t, mean, color=c, linewidth=1.5,
-                    label=f"{name} (mean {avg:.1f} m, {_runs(E.shape[0])})")
+                    label=f"{name} (mean {avg:.1f} m, {_runs(E.shape[0], unit)})")
     if log:
         ax.set_yscale("log")
     else:
@@ -95,7 +107,7 @@ def draw_error_vs_time(
     ax.set_ylabel("position error ‖ŝ − s‖ (m)")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small", title="mean over runs, band: 25–75 %",
+    ax.legend(loc="best", fontsize="small", title=f"mean over {unit}s, band: 25–75 %",
               title_fontsize="small")
     return fig
 
@@ -108,6 +120,7 @@ def plot_error_vs_time(
     t0: float = 0.0,
     title: str = "Radio source localisation: position error over time",
     log: bool = False,
+    unit: str = "run",
 ) -> Path:
     """Position error (m) against time (s) per filter.
 
@@ -116,9 +129,11 @@ def plot_error_vs_time(
     "no value" throughout). Column ``k`` is at time ``t0 + dt · k`` (s). Per
     filter: the mean over runs (line) and the 25–75 % band of the runs; the
     legend gives each filter's overall mean and number of runs. ``log``: log
-    error axis. Returns ``path``.
+    error axis; ``unit`` what a row is ("run", "track"). Returns ``path``
+    (:func:`draw_error_vs_time` gives the figure, or draws into a given ``ax``).
     """
-    return save_figure(draw_error_vs_time(errors, dt=dt, t0=t0, title=title, log=log), path)
+    return save_figure(draw_error_vs_time(errors, dt=dt, t0=t0, title=title, log=log,
+                                          unit=unit), path)
 
 
 def draw_violins(
@@ -127,8 +142,10 @@ def draw_violins(
     ylabel: str,
     title: str,
     log: bool = False,
+    ax=None,
 ):
-    from matplotlib.patches import Patch
+    """The figure of :func:`plot_violins`, into ``ax`` when given (returns ``ax.figure``)."""
+    from matplotlib.patches import Patch, Rectangle
 
     data: dict[str, NDArray] = {}
     for f, v in check_mapping("values", values).items():
@@ -142,14 +159,17 @@ def draw_violins(
             raise GmflocError(f"values[{f!r}]: has no {what} value to plot")
         data[str(f)] = arr
     names = list(data)
-    fig = new_figure(max(5.0, 1.3 * len(names) + 3.0), 4.8)
-    ax = fig.add_subplot()
+    if ax is None:
+        fig = new_figure(max(5.0, 1.3 * len(names) + 3.0), 4.8)
+        ax = fig.add_subplot()
+    else:
+        fig = ax.figure
     rng = np.random.default_rng(0)  # jitter of the dots only
     handles = []
     for i, name in enumerate(names, start=1):
         v, c = data[name], filter_color(name)
         y = np.log10(v) if log else v
-        if np.unique(y).size >= 2:
+        if y.size >= MIN_VIOLIN and np.unique(y).size >= 2:
             parts = ax.violinplot([y], positions=[i], widths=0.8, showmedians=True,
                                   showextrema=True)
             for body in parts["bodies"]:
@@ -159,8 +179,11 @@ def draw_violins(
             for key in ("cmedians", "cmins", "cmaxes", "cbars"):
                 if key in parts:
                     parts[key].set_color("k" if key == "cmedians" else c)
-        else:  # a single value (or all equal): no density to draw, only the median
-            ax.plot([i - 0.3, i + 0.3], [y[0], y[0]], color="k", linewidth=1.5)
+        else:  # too few values for a density: the 25–75 % box and the median
+            q25, q50, q75 = np.percentile(y, [25.0, 50.0, 75.0])
+            ax.add_patch(Rectangle((i - 0.25, q25), 0.5, q75 - q25, facecolor=c, alpha=0.55,
+                                   edgecolor="k"))
+            ax.plot([i - 0.3, i + 0.3], [q50, q50], color="k", linewidth=1.5)
         ax.plot(i + rng.uniform(-0.08, 0.08, v.size), y, ".", color=c, markersize=3,
                 alpha=0.5, markeredgecolor="none")
         handles.append(Patch(facecolor=c, edgecolor="k", alpha=0.55,
@@ -174,8 +197,10 @@ def draw_violins(
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, axis="y", alpha=0.3)
-    ax.legend(handles=handles, loc="best", fontsize="small", title="black line: median",
-              title_fontsize="small")
+    few = any(v.size < MIN_VIOLIN for v in data.values())
+    note = f"; box: 25–75 %, fewer than {MIN_VIOLIN} values" if few else ""
+    ax.legend(handles=handles, loc="best", fontsize="small",
+              title=f"black line: median{note}", title_fontsize="small")
     return fig
 
 
@@ -193,7 +218,8 @@ def plot_violins(
     or mean iteration time (ms) — say which in ``ylabel`` with its unit.
     Non-finite entries are dropped. Each violin is the kernel density of the
     runs with its median (black) and extremes, the runs themselves as jittered
-    dots; a filter with a single distinct value gets its median line only. With
+    dots; a filter with fewer than :data:`MIN_VIOLIN` values (or all equal) gets a box of
+    its 25–75 % range and its median line instead of a density. With
     ``log`` the densities are those of ``log10(value)`` (non-positive values
     dropped) and the axis is labelled in values. Returns ``path``.
     """
@@ -215,8 +241,8 @@ def _log_ticks(ax) -> None:
     ax.yaxis.set_major_formatter(FixedFormatter([f"{t:g}" for t in ticks]))
 
 
-def _runs(R: int) -> str:
-    return f"{R} run" if R == 1 else f"{R} runs"
+def _runs(R: int, unit: str = "run") -> str:
+    return f"{R} {unit}" if R == 1 else f"{R} {unit}s"
 
 
 def _point_cloud(name: str, value: object) -> NDArray:
@@ -260,15 +286,22 @@ def draw_error_time_scatter(
         raise GmflocError("points: a log time axis needs positive iteration times")
 
     ncols = len(panels)
-    fig = new_figure(4.3 * ncols + 0.5, 4.6)
+    fig = new_figure(max(4.3 * ncols + 0.5, 8.0), 4.8)  # wide enough for the 2-line title
     axes = fig.subplots(1, ncols, sharey=True, squeeze=False)[0]
     for ax, (panel, per_filter) in zip(axes, panels.items(), strict=True):
         for name, p in per_filter.items():
             c, mk = filter_color(name), filter_marker(name)
-            # statistics of (error, time), or of (error, log10 time) on a log axis
-            q = np.column_stack([p[:, 0], np.log10(p[:, 1])]) if log_time else p
-            m = q.mean(axis=0)
-            back = (lambda e: np.column_stack([e[:, 0], 10.0 ** e[:, 1]])) if log_time else None
+            # the mean marker: the arithmetic mean of (error, time) (geometric in time on a
+            # log axis); the ellipse: of (log10 error, time | log10 time), so that it stays
+            # at positive errors (and times)
+            q = np.column_stack([np.log10(np.maximum(p[:, 0], 1e-12)),
+                                 np.log10(p[:, 1]) if log_time else p[:, 1]])
+            m = np.array([p[:, 0].mean(), q[:, 1].mean()])
+            mq = q.mean(axis=0)
+
+            def back(e):
+                return np.column_stack([10.0 ** e[:, 0],
+                                        10.0 ** e[:, 1] if log_time else e[:, 1]])
             ax.plot(p[:, 0], p[:, 1], mk, color=c, markersize=3.5, alpha=0.35,
                     markeredgecolor="none", linestyle="none")
             mean_xy = (m[0], 10.0 ** m[1]) if log_time else (m[0], m[1])
@@ -277,8 +310,7 @@ def draw_error_time_scatter(
             if q.shape[0] >= 2:
                 C = np.cov(q.T)
                 if np.all(np.isfinite(C)) and np.max(np.diag(C)) > 0:
-                    e = ellipse_points(m[None], C[None], nsig, 121)[0]
-                    e = back(e) if back else e
+                    e = back(ellipse_points(mq[None], C[None], nsig, 121)[0])
                     ax.plot(e[:, 0], e[:, 1], color=c, linewidth=1.3, zorder=4)
         ax.set_title(panel)
         ax.set_xlabel("average position error (m)")
@@ -286,9 +318,10 @@ def draw_error_time_scatter(
         ax.legend(loc="best", fontsize="small")
     if log_time:
         axes[0].set_yscale("log")
-    what = "geometric mean, ellipse in log time" if log_time else "mean"
+    what = "mean (geometric in time)" if log_time else "mean"
     axes[0].set_ylabel("average iteration time (ms)")
-    fig.suptitle(f"{title}\n(dots: runs; big marker: {what}; line: {nsig:g}σ ellipse)")
+    fig.suptitle(f"{title}\n(dots: runs; big marker: {what}; line: {nsig:g}σ ellipse "
+                 "of log error)")
     return fig
 
 
@@ -309,9 +342,10 @@ def plot_error_time_scatter(
     small transparent markers, their mean as a big marker and the ``nsig``-σ
     covariance ellipse of the points (none for a single run; a flat one for a
     degenerate covariance). ``log_time`` (``None``: when the times span more
-    than a factor 30) draws the time axis in log scale; then the mean and the
-    ellipse are computed on ``(error, log10 time)`` (a geometric mean of the
-    times, an ellipse that stays positive). Returns ``path``.
+    than a factor 30) draws the time axis in log scale (the mean of the times is then
+    geometric). The ellipse is that of ``(log10 error, time)`` (``log10 time`` on a log
+    axis), drawn back in error and time: it stays at positive errors, where an ellipse of
+    the errors themselves reaches below 0 m for a spread-out filter. Returns ``path``.
     """
     fig = draw_error_time_scatter(points, title=title, log_time=log_time, nsig=nsig)
     return save_figure(fig, path)

@@ -218,56 +218,28 @@ class FloorPlan:
 
 # ---------------------------------------------------------------------- ROS maps
 def _read_pgm(path: Path) -> NDArray[np.float64]:
-    """Pixel values of a PGM (P5 binary or P2 ASCII) as float ``(rows, cols)``, scaled to
-    0…255 (16-bit images are rescaled)."""
+    """Pixel values of a ROS map image as float ``(rows, cols)`` on 0…255, read by Pillow:
+    PGM (P5 binary or P2 ASCII, any ``maxval``: Pillow scales it to the full 8- or 16-bit
+    range), or any greyscale/colour image Pillow reads (PNG, …; colour is converted to
+    luminance). 16-bit images are rescaled to 0…255."""
+    from PIL import Image, UnidentifiedImageError
+
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise GmflocError(f"{path}: cannot read map image ({exc.strerror or exc})") from None
-    magic = data[:2]
-    if magic not in (b"P5", b"P2"):
-        raise GmflocError(f"{path}: not a PGM image (expected magic P5 or P2, got {magic!r})")
-    # Header tokens: magic, width, height, maxval; '#' starts a comment to end of line.
-    tokens: list[bytes] = []
-    pos = 2
-    n = len(data)
-    while len(tokens) < 3 and pos < n:
-        c = data[pos:pos + 1]
-        if c == b"#":
-            nl = data.find(b"\n", pos)
-            pos = n if nl < 0 else nl + 1
-        elif c.isspace():
-            pos += 1
-        else:
-            end = pos
-            while end < n and not data[end:end + 1].isspace() and data[end:end + 1] != b"#":
-                end += 1
-            tokens.append(data[pos:end])
-            pos = end
-    try:
-        width, height, maxval = (int(tok) for tok in tokens)
-    except ValueError:
-        raise GmflocError(f"{path}: malformed PGM header {tokens!r}") from None
-    if width <= 0 or height <= 0 or not 0 < maxval < 65536:
-        raise GmflocError(f"{path}: bad PGM size {width}x{height} / maxval {maxval}")
-    count = width * height
-    if magic == b"P5":
-        pos += 1  # exactly one whitespace byte after maxval
-        dtype = np.dtype(">u2") if maxval > 255 else np.dtype(np.uint8)
-        raw = data[pos:pos + count * dtype.itemsize]
-        if len(raw) < count * dtype.itemsize:
-            raise GmflocError(f"{path}: truncated PGM data (expected {width}x{height} pixels)")
-        pix = np.frombuffer(raw, dtype=dtype).astype(float)
-    else:
-        text = b" ".join(line.split(b"#")[0] for line in data[pos:].splitlines())
-        try:
-            pix = np.array([int(v) for v in text.split()], dtype=float)
-        except ValueError:
-            raise GmflocError(f"{path}: malformed P2 pixel data") from None
-        if pix.size < count:
-            raise GmflocError(f"{path}: truncated PGM data (expected {width}x{height} pixels)")
-        pix = pix[:count]
-    return pix.reshape(height, width) * (255.0 / maxval)
+        with Image.open(path) as im:
+            im.load()
+            mode = im.mode
+            if mode in ("I", "I;16", "I;16B", "I;16L"):
+                pix = np.asarray(im, dtype=np.float64) * (255.0 / 65535.0)
+            else:
+                pix = np.asarray(im.convert("L"), dtype=np.float64)
+    except UnidentifiedImageError:
+        raise GmflocError(f"{path}: not a PGM image (P5, P2) nor another image Pillow "
+                          "reads") from None
+    except (OSError, ValueError, SyntaxError) as exc:  # truncated or malformed
+        raise GmflocError(f"{path}: cannot read map image ({exc})") from None
+    if pix.ndim != 2 or pix.size == 0:
+        raise GmflocError(f"{path}: expected a 2-D greyscale image, got shape {pix.shape}")
+    return pix
 
 
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int, int]]:

@@ -38,7 +38,6 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage
 
 from gmfloc.errors import GmflocError
 from gmfloc.radio.sim.floorplan import FloorPlan
@@ -183,6 +182,8 @@ def exploration_route(
         poly_pts = [centres([(i0, j0)])[0]]
     else:
         poly_pts = [start, centres([(i0, j0)])[0]]
+    from scipy import ndimage  # SciPy loads on first use (fast start)
+
     labels, _ = ndimage.label(free)
     ri, rj = np.nonzero(labels == labels[i0, j0])
     reach = np.column_stack([ri, rj])

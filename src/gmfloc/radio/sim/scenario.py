@@ -16,7 +16,8 @@ metres, seconds, dB; ``[xmin, ymin, xmax, ymax]`` rectangles)::
     area: [xmin, ymin, xmax, ymax]     # allowed exploration rectangle
     start_box: [xmin, ymin, xmax, ymax]
     robots: [{id: "r1", start: [x, y]}, ...]    # starts inside start_box
-    sources: [{id: "s1", xy: [x, y]}, ...]
+    sources: [{id: "s1", xy: [x, y]}, ...]   # + optional tx_power_db (default 0): the
+                                       #   source's transmit power relative to snr_1m_db
     assignment: {"r1": "s1", ...}      # robot → the source it localises (every robot)
     duration_s: 300                    # optional; run length (K = duration_s · rate_hz rows
     speed_mps: 1.0                     #   per robot, t = 0, 1/rate_hz, …)
@@ -41,7 +42,14 @@ covariance ``diag((w/2)², (h/2)²)`` for an area ``w × h``.
 exploration route (:func:`gmfloc.radio.sim.route.exploration_route`), the SNR of its assigned
 source along it (:func:`gmfloc.radio.sim.propagation.snr_db`, the travelled distance driving
 the shadowing correlation) and the reported pose ``xy = true + N(0, pose_noise_m² I)``.
-All draws come from the one generator passed in, so a seed fixes the whole run. With
+All draws come from the one generator passed in, so a seed fixes the whole run.
+
+``every_source=True`` makes every robot read every source (on its own channel: each
+pair its own shadowing field and fading, each source at its own ``tx_power_db``), the
+log then naming the source of each row (the ``source`` column, see
+:mod:`gmfloc.radio.logs`). The assigned pairs are drawn first, exactly as without it,
+so their rows are the same; the other pairs come from a generator spawned from one
+draw of ``rng`` after them. With
 ``receiver_height_m`` the distances are 3-D (the receiver that height above its source)
 and the log carries the ``z`` column (the height, exact), to be localised with the
 radio model's ``source_height = 0``; without it the log has no ``z`` column.
@@ -53,7 +61,7 @@ import json
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -123,7 +131,8 @@ def _inside(xy: tuple[float, ...], rect: tuple[float, ...]) -> bool:
     return rect[0] <= xy[0] <= rect[2] and rect[1] <= xy[1] <= rect[3]
 
 
-def _id_list(where: str, key: str, v: Any, entry: str) -> dict[str, XY]:
+def _id_list(where: str, key: str, v: Any, entry: str,
+             optional: tuple[str, ...] = ()) -> dict[str, XY]:
     if not isinstance(v, list) or not v:
         raise _fail(where, key, f"expected a non-empty list of {{id, {entry}}} entries")
     out: dict[str, XY] = {}
@@ -131,7 +140,7 @@ def _id_list(where: str, key: str, v: Any, entry: str) -> dict[str, XY]:
         k = f"{key}[{i}]"
         if not isinstance(item, Mapping):
             raise _fail(where, k, f"expected {{id: ..., {entry}: [x, y]}}, got {item!r}")
-        extra = set(item) - {"id", entry}
+        extra = set(item) - {"id", entry, *optional}
         if extra:
             raise _fail(where, f"{k}.{sorted(extra)[0]}", "unknown key")
         if "id" not in item or not isinstance(item["id"], str) or not item["id"]:
@@ -191,8 +200,9 @@ class Scenario:
     """A validated scenario (see the module docstring for the schema and units).
 
     ``robots`` maps robot id → start ``(x, y)``; ``sources`` maps source id → ``(x, y)``;
-    ``assignment`` maps robot id → source id. ``floorplan_spec`` is the normalised
-    ``floorplan`` entry (used by :meth:`to_dict`).
+    ``assignment`` maps robot id → source id; ``tx_power_db`` maps source id → its
+    transmit power (dB, added to ``propagation.snr_1m_db``; default 0). ``floorplan_spec``
+    is the normalised ``floorplan`` entry (used by :meth:`to_dict`).
     """
 
     name: str
@@ -212,6 +222,7 @@ class Scenario:
     propagation: PropagationParams = field(default_factory=PropagationParams)
     prior: dict[str, Any] | None = None
     receiver_height_m: float | None = None
+    tx_power_db: dict[str, float] = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, d: Any, where: str = "scenario", base_dir: str | os.PathLike | None = None
@@ -232,7 +243,9 @@ class Scenario:
         fp, fspec = _floorplan(where, d["floorplan"], area, start_box,
                                Path(base_dir) if base_dir is not None else None)
         robots = _id_list(where, "robots", d["robots"], "start")
-        sources = _id_list(where, "sources", d["sources"], "xy")
+        sources = _id_list(where, "sources", d["sources"], "xy", ("tx_power_db",))
+        power = {item["id"]: _number(where, f"sources[{i}].tx_power_db", item["tx_power_db"])
+                 for i, item in enumerate(d["sources"]) if "tx_power_db" in item}
         for rid, start in robots.items():
             if not _inside(start, start_box):
                 raise _fail(where, "robots", f"start {list(start)} of robot {rid!r} is outside "
@@ -285,7 +298,7 @@ class Scenario:
             assignment={str(k): str(v) for k, v in assignment.items()}, floorplan_spec=fspec,
             description=opt["description"], pose_noise_m=pose_noise, n_waypoints=nwp,
             clearance_m=clearance, propagation=prop, prior=prior, receiver_height_m=height,
-            **nums,
+            tx_power_db=power, **nums,
         )
 
     def prior_mean(self) -> NDArray[np.float64]:
@@ -317,7 +330,9 @@ class Scenario:
             "area": list(fp.area),
             "start_box": list(fp.start_box),
             "robots": [{"id": r, "start": list(xy)} for r, xy in self.robots.items()],
-            "sources": [{"id": s, "xy": list(xy)} for s, xy in self.sources.items()],
+            "sources": [{"id": s, "xy": list(xy),
+                         **({"tx_power_db": self.tx_power_db[s]} if s in self.tx_power_db
+                            else {})} for s, xy in self.sources.items()],
             "assignment": dict(self.assignment),
             "duration_s": self.duration_s,
             "speed_mps": self.speed_mps,
@@ -382,7 +397,8 @@ class SimResult:
     ``log`` the :class:`gmfloc.radio.logs.RadioLog` (reported poses, whole-dB SNR, NaN = no
     reading; rows sorted by ``t`` then robot id); per row of the log: ``true_xy`` (K, 2)
     the robot's true position, ``los`` (K,) True where robot and its source see each other,
-    ``snr_clean`` (K,) the SNR before rounding and the noise floor.
+    ``snr_clean`` (K,) the SNR before rounding and the noise floor (``los`` and
+    ``snr_clean`` of the row's own source with ``every_source``).
     """
 
     log: Any
@@ -391,9 +407,11 @@ class SimResult:
     snr_clean: NDArray[np.float64]
 
 
-def simulate(scenario: Scenario | str, rng: np.random.Generator) -> SimResult:
+def simulate(scenario: Scenario | str, rng: np.random.Generator,
+             every_source: bool = False) -> SimResult:
     """Simulate one run of ``scenario`` (a :class:`Scenario` or a name/path for
-    :func:`load_scenario`) with every draw from ``rng`` (module docstring)."""
+    :func:`load_scenario`) with every draw from ``rng`` (module docstring);
+    ``every_source``: every robot reads every source (the log's ``source`` column)."""
     from gmfloc.radio.logs import RadioLog
 
     if not isinstance(rng, np.random.Generator):
@@ -402,8 +420,23 @@ def simulate(scenario: Scenario | str, rng: np.random.Generator) -> SimResult:
     fp = sc.floorplan
     K = sc.n_steps()
     t_one = np.arange(K) / sc.rate_hz
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in
-                                          ("t", "robot", "xy", "snr", "true", "los", "clean")}
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "robot", "xy", "snr", "true",
+                                                          "los", "clean", "source")}
+    routes: dict[str, tuple[NDArray, NDArray, NDArray]] = {}  # true, travelled, reported
+
+    def read(rid: str, sid: str, gen: np.random.Generator) -> None:
+        true, travelled, _ = routes[rid]
+        src = np.array(sc.sources[sid], dtype=float)
+        prop = sc.propagation
+        if sc.tx_power_db.get(sid, 0.0) != 0.0:
+            prop = replace(prop, snr_1m_db=prop.snr_1m_db + sc.tx_power_db[sid])
+        snr, clean, los = snr_db(fp, src, true, travelled, gen, prop,
+                                 height_m=sc.receiver_height_m or 0.0)
+        for key, v in (("t", t_one), ("robot", np.full(K, rid, dtype=object)),
+                       ("source", np.full(K, sid, dtype=object)), ("snr", snr),
+                       ("true", true), ("los", los), ("clean", clean)):
+            parts[key].append(v)
+
     for rid, start in sc.robots.items():
         true = exploration_route(
             fp, start, rng, n_waypoints=sc.n_waypoints, speed_mps=sc.speed_mps,
@@ -411,19 +444,21 @@ def simulate(scenario: Scenario | str, rng: np.random.Generator) -> SimResult:
             resolution=sc.grid_resolution_m, clearance=sc.clearance_m,
         )
         travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(true, axis=0).T))])
-        src = np.array(sc.sources[sc.assignment[rid]], dtype=float)
-        snr, clean, los = snr_db(fp, src, true, travelled, rng, sc.propagation,
-                                 height_m=sc.receiver_height_m or 0.0)
+        routes[rid] = (true, travelled, true)
+        read(rid, sc.assignment[rid], rng)
         reported = true + rng.normal(0.0, sc.pose_noise_m, size=true.shape)
-        parts["t"].append(t_one)
-        parts["robot"].append(np.full(K, rid, dtype=object))
+        routes[rid] = (true, travelled, reported)
         parts["xy"].append(reported)
-        parts["snr"].append(snr)
-        parts["true"].append(true)
-        parts["los"].append(los)
-        parts["clean"].append(clean)
+    if every_source:  # the other pairs, after every draw of the assigned ones
+        others = np.random.default_rng(int(rng.integers(2**63)))
+        for rid in sc.robots:
+            for sid in sc.sources:
+                if sid != sc.assignment[rid]:
+                    read(rid, sid, others)
+                    parts["xy"].append(routes[rid][2])
     cat = {k: np.concatenate(v) for k, v in parts.items()}
-    order = np.lexsort((cat["robot"].astype(str), cat["t"]))
+    keys = (cat["source"].astype(str), cat["robot"].astype(str), cat["t"])
+    order = np.lexsort(keys if every_source else keys[1:])
     meta = {
         "scenario": sc.to_dict(),
         "sources": {s: list(xy) for s, xy in sc.sources.items()},
@@ -432,6 +467,7 @@ def simulate(scenario: Scenario | str, rng: np.random.Generator) -> SimResult:
     }
     z = None if sc.receiver_height_m is None else np.full(order.shape, sc.receiver_height_m)
     log = RadioLog(t=cat["t"][order], robot=cat["robot"][order].astype(str),
-                   xy=cat["xy"][order], snr=cat["snr"][order], meta=meta, z=z)
+                   xy=cat["xy"][order], snr=cat["snr"][order], meta=meta, z=z,
+                   source=cat["source"][order].astype(str) if every_source else None)
     return SimResult(log=log, true_xy=cat["true"][order], los=cat["los"][order],
                      snr_clean=cat["clean"][order])
