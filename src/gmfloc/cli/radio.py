@@ -12,7 +12,7 @@
         [--out DIR] [--json]                                              # real data
     gmfloc radio bench --scenario both --runs 20 --particles 3000 \\
         --filters gmf,pgm-ds,pgm-du,pf --out DIR [--json] \\
-        [--fusion independent|joint|decentralised --link-drop P --link-delay S]
+        [--fusion independent|joint|decentralised --link-drop P --link-delay S] [--bound]
     gmfloc radio track --filter gmf [--model FILE] [--area ...] < lines.jsonl  # online
     gmfloc radio track --map FILE --policy info < lines.jsonl      # + "next_waypoint"
     gmfloc radio search --scenario both --policy info,greedy,explore --robots 2 \\
@@ -541,6 +541,9 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     b.add_argument("--link-delay", type=float, default=0.0, metavar="S",
                    help="decentralised: largest link delay (s; uniform), also the latency "
                         "window")
+    b.add_argument("--bound", action="store_true",
+                   help="add each scenario's posterior Cramér-Rao bound (results.json "
+                        "bound.*, a '× bound' column, the curve in SCENARIO_error.png)")
     add_study_arguments(b, runs=20, out=None)
     b.set_defaults(_radio=run_bench_action)
     tr = sub.add_parser(

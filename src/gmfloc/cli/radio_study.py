@@ -80,6 +80,8 @@ def _bench_resume_config(
     if not (isinstance(fusion, dict) and isinstance(fusion.get("mode"), str)):
         raise UsageError(f"--resume: {path} is not a usable study manifest (bad 'fusion')")
     cfg["fusion"] = fusion
+    meta = manifest.get("meta")
+    cfg["bound"] = isinstance(meta, dict) and meta.get("bound") is True
     given = explicit_options(args, argv)
     conflicts = []
     if "scenario" in given and scenarios != cfg["scenarios"]:
@@ -141,6 +143,7 @@ def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         options, model_params = cfg["options"], cfg["model_params"]
         fusion = (cfg["fusion"]["mode"], cfg["fusion"].get("link_drop", 0.0),
                   cfg["fusion"].get("link_delay", 0.0))
+        bound = cfg["bound"] or getattr(args, "bound", False)
     else:
         require_positive("particles", args.particles)
         require_positive("runs", args.runs)
@@ -155,12 +158,16 @@ def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         command = command_line(argv)
         fusion = (getattr(args, "fusion", "independent"), getattr(args, "link_drop", 0.0),
                   getattr(args, "link_delay", 0.0))
+        bound = getattr(args, "bound", False)
     check_out_dir(out)
     try:
         for s in scenarios:
             load_scenario(s)
         options = validate_setup(filters, particles, options, model)
         check_fusion(*fusion)
+        if bound and fusion[0] != "independent":
+            raise GmflocError(f"--bound: the bound is computed for the independent study only "
+                              f"(not --fusion {fusion[0]})")
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     ckpt = out / CHECKPOINT_DIR
@@ -179,8 +186,8 @@ def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
             scenarios, filters, n_particles=particles, n_runs=runs, seed=seed,
             workers=workers, scheduler=args.scheduler, options=options,
             model_params=model_params, progress=not args.no_progress,
-            checkpoint_dir=ckpt, checkpoint_meta={"command": command},
-            fusion=fusion[0], link_drop=fusion[1], link_delay=fusion[2],
+            checkpoint_dir=ckpt, checkpoint_meta={"command": command, "bound": bound},
+            fusion=fusion[0], link_drop=fusion[1], link_delay=fusion[2], bound=bound,
         ), ckpt, out, me, made, resume)
     if status is not None:
         return status

@@ -10,9 +10,14 @@ Runs :func:`gmfloc.studies.tricyclist.run_tricyclist_study`, writes the report f
 ``rmse.png``, ``nees.png``) and prints the table (``--json``: the JSON report).
 Exit status 1 when every run failed or the results could not be written.
 
+``--bound`` adds the posterior Cramér–Rao bound on the position
+(:func:`gmfloc.studies.tricyclist.tricyclist_bound`): ``bound`` in ``results.json``, a
+"× bound" column and a PCRB row in the table, the bound's curve in ``rmse.png``.
+
 ``--resume OUT`` continues an interrupted study with its saved settings (see
-:mod:`gmfloc.cli.common`); only ``--workers``, ``--scheduler``, ``--json`` and
-``--no-progress`` may be given with it. The study holds the lock of ``OUT/.runs``
+:mod:`gmfloc.cli.common`); only ``--workers``, ``--scheduler``, ``--json``,
+``--no-progress`` and ``--bound`` may be given with it (a study started with ``--bound``
+keeps it). The study holds the lock of ``OUT/.runs``
 from its start to its end; a run that cannot be written (a full disk) stops it with
 exit status 1 and keeps the finished runs for ``--resume``.
 """
@@ -95,6 +100,10 @@ def add_tricyclist_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
                    help="filter option override, repeatable (VALUE parsed as JSON if it can "
                         "be), e.g. --option gmf.mi_bound=project")
+    p.add_argument("--bound", action="store_true",
+                   help="add the posterior Cramér-Rao bound on the position to results.json "
+                        "(bound.terminal_m, bound.time_avg_m), a '× bound' column to the "
+                        "table and the bound's curve to rmse.png (may be given with --resume)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(_study_parser=p)
 
@@ -118,8 +127,10 @@ def _resume_config(
         raise UsageError(f"--resume: {path} is not a checkpoint of this gmfloc (format "
                          f"{str(manifest.get('format'))[:40]!r}, not {MANIFEST_FORMAT!r}); "
                          f"delete {path.parent} and start again")
+    meta = manifest.get("meta")
     cfg = {"filters": fp["filters"], "particles": fp["particles"], "runs": top["n_runs"],
-           "seed": top["master_seed"], "options": fp["options"]}
+           "seed": top["master_seed"], "options": fp["options"],
+           "bound": isinstance(meta, dict) and meta.get("bound") is True}
     check_saved_setup(cfg, path)
     given = explicit_options(args, argv)
     conflicts = run_conflicts(args, given, cfg)
@@ -172,6 +183,7 @@ def _run(args: argparse.Namespace, argv: list[str], held: contextlib.ExitStack) 
                "options": filter_options_from_cli(args.option)}
         out = Path(args.out)
         command = command_line(argv)
+    bound = bool(args.bound or cfg.get("bound"))
     check_out_dir(out)
     try:
         options = validate_setup(cfg["filters"], cfg["particles"], cfg["options"])
@@ -198,7 +210,8 @@ def _run(args: argparse.Namespace, argv: list[str], held: contextlib.ExitStack) 
             options=options,
             progress=not args.no_progress,
             checkpoint_dir=ckpt,
-            checkpoint_meta={"command": command},
+            checkpoint_meta={"command": command, "bound": bound},
+            bound=bound,
         )
     except CheckpointWriteError as exc:  # a full disk: the finished runs stay
         return write_failed(exc, ckpt, out, _ME)

@@ -410,12 +410,18 @@ class RadioSNR(Model):
     def noise_var(self, z: NDArray, context: object = None) -> float:
         """The reading's variance ``R_k · r_scale`` (dB²) of the LOS/NLOS branches: the
         adaptive blend by ``z`` (module docstring) times the context's ``r_scale``."""
-        z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
-        a = min(max((z0 - self.z_lo) / (self.z_hi - self.z_lo), 0.0), 1.0)
-        R = self.R_max - (self.R_max - self.R_min) * a
+        R = self.adaptive_var(float(np.asarray(z, dtype=float).reshape(-1)[0]))
         if isinstance(context, RadioContext) and context.r_scale != 1.0:
             R = R * context.r_scale
         return R
+
+    def adaptive_var(self, z: Any) -> Any:
+        """The adaptive blend ``R_k`` (dB²) of a reading ``z`` (a float, or an array:
+        elementwise): ``R_max − (R_max − R_min) · clip((z − z_lo)/(z_hi − z_lo), 0, 1)``."""
+        a = (z - self.z_lo) / (self.z_hi - self.z_lo)
+        # a float per step on the filters' hot path (np.clip of a scalar costs ~10 µs)
+        a = min(max(a, 0.0), 1.0) if isinstance(a, float) else np.clip(a, 0.0, 1.0)
+        return self.R_max - (self.R_max - self.R_min) * a
 
     def outlier_density(self, z: NDArray) -> float:
         """``U(z)``: ``1 / (hi − lo)`` inside :data:`SNR_RANGE`, 0 outside (1/dB)."""
@@ -520,6 +526,53 @@ class RadioSNR(Model):
         terms = [br.log_prior + log_gaussian(z - (br.zhat + b), R)
                  for br in self.branches(x, k, context)]
         return self.mix_outlier(np.logaddexp.reduce(np.stack(terms), axis=0), z)
+
+    # --- the Fisher information of a reading (gmfloc.metrics.pcrb) ---------------
+    def sample_readings(
+        self, x: NDArray, k: int, context: object, rng: np.random.Generator
+    ) -> NDArray:
+        """One reading (N, 1) dB per row of ``x`` (N, n) (each row a source position),
+        drawn from this model at the receiver ``context``: an outlier, uniform over
+        :data:`SNR_RANGE`, with probability ``outlier_prob``; else the branch by its prior
+        ``π_b`` and ``N(ẑ_b, R(ẑ_b) · r_scale)`` (as :meth:`simulate_readings`)."""
+        los, nlos = self.branches(x, k, context)
+        N = x.shape[0]
+        pick_los = rng.random(N) < np.exp(los.log_prior)
+        zhat = np.where(pick_los, los.zhat[:, 0], nlos.zhat[:, 0])
+        var = self.adaptive_var(zhat) * self._robot(context)[1]
+        z = zhat + np.sqrt(var) * rng.standard_normal(N)
+        if self.outlier_prob > 0.0:
+            junk = rng.random(N) < self.outlier_prob
+            z[junk] = rng.uniform(*SNR_RANGE, size=int(junk.sum()))
+        return z[:, None]
+
+    def score(self, z: NDArray, x: NDArray, k: int, context: object = None) -> NDArray:
+        """``∂ log p(z_i | x_i) / ∂x_i`` (N, n): the gradient of :meth:`log_likelihood`
+        for row ``i`` of ``x`` with its own reading ``z_i`` (``z`` (N,) or (N, 1)),
+
+            ∇ log p = (1 − ε) p_clean / p · Σ_b r_b H_bᵀ (z − ẑ_b) / R(z),
+
+        ``r_b = π_b N(z; ẑ_b, R) / p_clean`` the branch's responsibility and ``ε U`` the
+        outlier part (``R`` depends on the reading, not on ``x``). ``π_b`` is treated as
+        locally constant (its step at ``d_th`` has zero gradient almost everywhere)."""
+        N = x.shape[0]
+        z = np.asarray(z, dtype=float).reshape(N)
+        R = self.adaptive_var(z) * self._robot(context)[1]
+        log_R = np.log(R)
+        br = self.branches(x, k, context)
+        terms = [b.log_prior - 0.5 * ((z - b.zhat[:, 0]) ** 2 / R + log_R + LOG_2PI)
+                 for b in br]
+        ll = np.logaddexp.reduce(np.stack(terms), axis=0)
+        g = np.zeros((N, self.n))
+        for b, t in zip(br, terms, strict=True):
+            g += (np.exp(t - ll) * (z - b.zhat[:, 0]) / R)[:, None] * b.H[:, 0, :]
+        eps = self.outlier_prob
+        if eps > 0.0:  # the clean part's share of log((1 − ε) p + ε U(z))
+            lo, hi = SNR_RANGE
+            clean = ll + math.log1p(-eps)
+            junk = np.where((z >= lo) & (z <= hi), math.log(eps / (hi - lo)), -np.inf)
+            g *= np.exp(clean - np.logaddexp(clean, junk))[:, None]
+        return g
 
     def distance(self, x: NDArray, context: object = None) -> NDArray:
         """The distance ``d`` (N,) m from each row of ``x`` to the receiver, clamped at

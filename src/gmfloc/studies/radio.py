@@ -69,7 +69,7 @@ from gmfloc.numerics.gaussian import cholesky, sample_gaussian
 from gmfloc.radio.localize import filter_iterations, localize_track, validate_setup
 from gmfloc.studies.checkpoints import claim_manifest, has_pickled_runs, locked
 from gmfloc.studies.common import data_seed, filter_seed, markdown_table
-from gmfloc.studies.montecarlo import default_workers, run_study
+from gmfloc.studies.montecarlo import default_workers, run_seed, run_study
 from gmfloc.studies.radio_fusion import check_fusion, fusion_run
 
 __all__ = [
@@ -362,6 +362,7 @@ def run_radio_bench(
     fusion: str = "independent",
     link_drop: float = 0.0,
     link_delay: float = 0.0,
+    bound: bool = False,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run the study for each scenario on the Monte Carlo harness.
 
@@ -370,7 +371,9 @@ def run_radio_bench(
     scenario, run 0's capture (tracks, sources, beliefs) for the figures.
     ``checkpoint_dir``: write each finished run there and resume from the runs
     already there (``checkpoint_meta``: free JSON data kept in its manifest).
-    ``fusion``, ``link_drop``, ``link_delay``: the module docstring. Raises
+    ``fusion``, ``link_drop``, ``link_delay``: the module docstring. ``bound``: add each
+    scenario's posterior Cramér–Rao bound (:mod:`gmfloc.studies.radio_bound`; independent
+    fusion only). Raises
     :class:`GmflocError` for bad input or a checkpoint of another study, before any run.
     """
     from gmfloc.radio.sim import load_scenario
@@ -386,6 +389,9 @@ def run_radio_bench(
     model = RadioSNR(**dict(model_params or {}))
     resolved = validate_setup(filters, n_particles, options, model)
     check_fusion(fusion, link_drop, link_delay)
+    if bound and fusion != "independent":
+        raise GmflocError("bound: the bound is computed for the independent study only "
+                          f"(not --fusion {fusion})")
     fusion_cfg = None if fusion == "independent" else {
         "mode": fusion, "link_drop": float(link_drop), "link_delay": float(link_delay)}
     if checkpoint_dir is not None:
@@ -454,6 +460,11 @@ def run_radio_bench(
                 f"{study.failures[0]['error'] if study.failures else '?'}"
             )
         summary = _summarize_scenario(ok, filters)
+        if bound:
+            from gmfloc.studies.radio_bound import add_scenario_bound
+
+            add_scenario_bound(summary, s, [(r["run"], run_seed(seed, r["run"])) for r in ok],
+                               model_params)
         summary["n_runs_ok"] = len(ok)
         summary["name"] = loaded[s].name
         report["scenarios"][s] = summary
@@ -486,12 +497,21 @@ def run_radio_bench(
 
 
 # --- presentation ------------------------------------------------------------------
+#: the footnote of the "× bound" column (a report with the bound)
+BOUND_FOOTNOTE = (
+    "¹ the filter's terminal RMSE / time-averaged RMSE over the posterior Cramér–Rao "
+    "bound's (row PCRB: the bound on the position RMSE of a static source under the "
+    "filters' model, gmfloc.studies.radio_bound); the error columns are mean errors, the "
+    "ratios RMSE."
+)
+
+
 def format_table(report: Mapping[str, Any]) -> str:
     """Tables V/VI: one markdown table per scenario (errors in m, times in ms)."""
     out = []
     for s, sc in report["scenarios"].items():
         rows = [["filter", "avg error (m)", "final error (m)", "iteration (ms): median (IQR)",
-                 "mixtures"]]
+                 "mixtures"] + (["× bound¹"] if "bound" in sc else [])]
         for name, m in sc["filters"].items():
             rows.append([
                 name,
@@ -499,7 +519,9 @@ def format_table(report: Mapping[str, Any]) -> str:
                 f"{m['final_error_m']:.2f}",
                 f"{1e3 * m['iteration_time_s']:.3f} ({1e3 * m['iteration_time_iqr_s']:.3f})",
                 f"{m['mean_mixtures']:.1f}",
-            ])
+            ] + ([" / ".join("nan" if m.get(k) is None else f"{m[k]:.2f}"
+                             for k in ("terminal_x_bound", "armse_x_bound"))]
+                 if "bound" in sc else []))
         robots = len(sc["pairs"]) // max(sc["n_runs_ok"], 1)
         mode = report.get("config", {}).get("fusion", {}).get("mode", "independent")
         unit = {"joint": "sources (joint fusion)",
@@ -508,6 +530,12 @@ def format_table(report: Mapping[str, Any]) -> str:
             f"scenario {s}: {sc['n_runs_ok']} runs × {robots} {unit}, "
             f"LOS {100 * sc['los_frac']:.0f} %, no reading {100 * sc['missing_frac']:.0f} %"
         )
+        if "bound" in sc:
+            b = sc["bound"]
+            rows.append(["PCRB", f"{b['time_avg_m']:.2f}", f"{b['terminal_m']:.2f}", "", "",
+                         "1 / 1"])
         out.append(markdown_table(rows))
         out.append("")
+    if any("bound" in sc for sc in report["scenarios"].values()):
+        out.append(BOUND_FOOTNOTE)
     return "\n".join(out).rstrip()

@@ -84,6 +84,7 @@ def write_report(
         n_tracks = len(sc["pairs"])
         rp.plot_error_vs_time(
             tracks, out / f"{name_s}_error.png", unit="track",
+            bound=sc["bound"]["rmse_m"] if "bound" in sc else None,
             title=f"{s}: position error over time ({sc['n_runs_ok']} runs × "
                   f"{n_tracks // max(sc['n_runs_ok'], 1)} robots = {n_tracks} tracks)",
         )

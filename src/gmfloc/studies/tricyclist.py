@@ -70,19 +70,22 @@ from gmfloc.files import finite_or_none, floats
 from gmfloc.filters.registry import check_setup, make_filter
 from gmfloc.filters.registry import resolve_options as filters_resolve_options
 from gmfloc.filters.run import run_filter
+from gmfloc.metrics.pcrb import pcrb
 from gmfloc.models.protocol import wrap_angle
-from gmfloc.models.tricyclist import DT, N_STEPS, P0, Tricyclist
+from gmfloc.models.tricyclist import DT, N_STEPS, P0, X0, Tricyclist
 from gmfloc.numerics import kernels
 from gmfloc.studies.common import data_seed, filter_seed, markdown_table
 from gmfloc.studies.montecarlo import StudyResult, default_workers, run_study
 
 __all__ = [
     "ANGLE_STATES",
+    "BOUND_TRAJECTORIES",
     "DEFAULT_FILTERS",
     "DEFAULT_OPTIONS",
     "FILTER_METRICS",
     "NEES_BOUND",
     "AllRunsFailed",
+    "add_bound",
     "build_report",
     "describe_runs",
     "filter_seed",
@@ -92,6 +95,7 @@ __all__ = [
     "run_tricyclist_study",
     "study_fingerprint",
     "summarize",
+    "tricyclist_bound",
     "tricyclist_run",
     "validate_setup",
 ]
@@ -279,6 +283,38 @@ def summarize(
     }
 
 
+#: the true trajectories the bound's expectations are taken over (``tricyclist_bound``'s
+#: default)
+BOUND_TRAJECTORIES = 1000
+
+#: the spawn key of the bound's generator (apart from every run's ``(run,)`` keys)
+_BOUND_KEY = 2**31 - 1
+
+
+def tricyclist_bound(seed: int, n_trajectories: int | None = None) -> dict[str, Any]:
+    """The posterior Cramér–Rao bound on the position (:func:`gmfloc.metrics.pcrb`) over
+    the study's scenario: true trajectories from ``N(x0, P0)`` and the process noise, the
+    bearings of every measured step. Returns ``{"rmse_m": [283], "terminal_m",
+    "time_avg_m", "trajectories", "seed"}`` (``time_avg_m``: the mean over ``k = 0 … 282``,
+    as ARMSE). Generator: ``SeedSequence(seed, spawn_key=(2³¹ − 1,))``."""
+    n_trajectories = BOUND_TRAJECTORIES if n_trajectories is None else int(n_trajectories)
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(_BOUND_KEY,)))
+    r = pcrb(Tricyclist(), X0, P0, N_STEPS, rng, n_trajectories=n_trajectories).rmse([0, 1])
+    return {"rmse_m": floats(r), "terminal_m": float(r[-1]), "time_avg_m": float(np.mean(r)),
+            "trajectories": int(n_trajectories), "seed": int(seed)}
+
+
+def add_bound(report: dict[str, Any], bound: Mapping[str, Any]) -> dict[str, Any]:
+    """``report`` with ``bound`` (:func:`tricyclist_bound`) and each filter's
+    ``terminal_x_bound`` / ``armse_x_bound`` (its RMSE over the bound's)."""
+    report["bound"] = dict(bound)
+    for m in report["filters"].values():
+        for key, ref, out in (("terminal_rmse_m", "terminal_m", "terminal_x_bound"),
+                              ("armse_m", "time_avg_m", "armse_x_bound")):
+            m[out] = None if m[key] is None else finite_or_none(m[key] / bound[ref])
+    return report
+
+
 def build_report(
     study: StudyResult,
     filters: Sequence[str],
@@ -340,8 +376,12 @@ def run_tricyclist_study(
     on_failure=None,
     checkpoint_dir: str | os.PathLike | None = None,
     checkpoint_meta: Any = None,
+    bound: bool = False,
 ) -> dict[str, Any]:
     """Validate, run the study on the harness and return :func:`build_report`'s dict.
+
+    ``bound``: add the posterior Cramér–Rao bound (:func:`tricyclist_bound`, seeded by
+    ``seed``; :func:`add_bound`).
 
     ``checkpoint_dir``: write each finished run there and resume from the runs
     already there (``checkpoint_meta``: free JSON data kept in its manifest).
@@ -371,7 +411,8 @@ def run_tricyclist_study(
     )
     if study.n_ok == 0:
         raise AllRunsFailed(study)
-    return build_report(study, filters, n_particles, resolved, workers)
+    report = build_report(study, filters, n_particles, resolved, workers)
+    return add_bound(report, tricyclist_bound(seed)) if bound else report
 
 
 class AllRunsFailed(GmflocError):
@@ -416,15 +457,31 @@ def _fmt(key: str, value: float | None) -> str:
     return f"{value:.4f}"
 
 
+#: the footnote of the "× bound" column (a report with the bound)
+BOUND_FOOTNOTE = (
+    "² the filter's terminal RMSE / ARMSE over the posterior Cramér–Rao bound's (row PCRB: "
+    "the bound on the position RMSE, gmfloc.metrics.pcrb, {trajectories} true trajectories)."
+)
+
+
 def format_table(report: Mapping[str, Any]) -> str:
-    """The report's per-filter metrics as an aligned markdown table."""
-    rows = [[title for title, _ in _COLUMNS]]
+    """The report's per-filter metrics as an aligned markdown table; with the bound
+    (:func:`add_bound`) a "× bound" column and a PCRB row."""
+    bound = report.get("bound")
+    rows = [[title for title, _ in _COLUMNS] + (["× bound²"] if bound else [])]
     for name, m in report["filters"].items():
         cells = [_fmt(key, m[key]) for _, key in _COLUMNS[1:]]
         if m.get("time_per_run_iqr_s") is not None:
             cells[2] += f" ({m['time_per_run_iqr_s']:.3f})"
+        if bound:
+            cells.append(" / ".join("nan" if m.get(k) is None else f"{m[k]:.2f}"
+                                    for k in ("terminal_x_bound", "armse_x_bound")))
         rows.append([name, *cells])
-    return markdown_table(rows) + "\n\n" + TABLE_FOOTNOTE
+    if bound:
+        rows.append(["PCRB", f"{bound['terminal_m']:.4f}", f"{bound['time_avg_m']:.4f}"]
+                    + [""] * (len(_COLUMNS) - 3) + ["1 / 1"])
+    notes = TABLE_FOOTNOTE + ("\n" + BOUND_FOOTNOTE.format(**bound) if bound else "")
+    return markdown_table(rows) + "\n\n" + notes
 
 
 def describe_runs(report: Mapping[str, Any]) -> str:

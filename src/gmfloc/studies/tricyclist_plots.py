@@ -28,13 +28,15 @@ def plot_rmse(
     path: str | os.PathLike,
     dt: float = 0.5,
     title: str = "Blind tricyclist: position RMSE",
+    bound: Sequence[float | None] | None = None,
 ) -> Path:
     """Position RMSE (m) against time ``t = dt · k`` (s), one line per filter, log scale
     (:func:`draw_rmse`), written to ``path``.
 
-    ``rmse_by_filter[name][k]`` is the RMSE at step ``k`` (``None``/NaN: gap).
+    ``rmse_by_filter[name][k]`` is the RMSE at step ``k`` (``None``/NaN: gap); ``bound``:
+    the posterior Cramér–Rao bound per step, drawn dashed black.
     """
-    return save_figure(draw_rmse(rmse_by_filter, dt, title), path)
+    return save_figure(draw_rmse(rmse_by_filter, dt, title, bound=bound), path)
 
 
 def draw_rmse(
@@ -42,16 +44,22 @@ def draw_rmse(
     dt: float = 0.5,
     title: str = "Blind tricyclist: position RMSE",
     ax=None,
+    bound: Sequence[float | None] | None = None,
 ):
     """The figure of :func:`plot_rmse`; into ``ax`` when given (returns ``ax.figure``)."""
     if ax is None:
         fig, (ax,) = new_axes()
     else:
         fig = ax.figure
-    for name, values in rmse_by_filter.items():
+    curves = dict(rmse_by_filter)
+    for name, values in curves.items():
         y = _values(values)
         y = np.where(y > 0, y, np.nan)  # log axis
         ax.plot(dt * np.arange(y.size), y, label=name, linewidth=1.4, color=filter_color(name))
+    if bound is not None:
+        y = _values(bound)
+        ax.plot(dt * np.arange(y.size), np.where(y > 0, y, np.nan), "--", color="black",
+                linewidth=1.2, label="PCRB")
     ax.set_yscale("log")
     ax.set_xlabel("time t (s)")
     ax.set_ylabel("position RMSE (m)")

@@ -5,7 +5,8 @@
 - ``results.json`` — the report of :func:`gmfloc.studies.tricyclist.run_tricyclist_study`;
 - ``table.md`` — the table (:func:`gmfloc.studies.tricyclist.format_table`) with the
   NEES bound, the command that produced it and the failed runs, if any;
-- ``rmse.png`` — position RMSE against time, one line per filter;
+- ``rmse.png`` — position RMSE against time, one line per filter (and the posterior
+  Cramér–Rao bound, dashed, when the report has it);
 - ``nees.png`` — NEES median and exceedance fraction against time.
 """
 
@@ -50,6 +51,7 @@ def write_report(out: str | Path, report: Mapping[str, Any], table: str, command
     plot_rmse(
         report["rmse_m"], out / "rmse.png", dt=DT,
         title=f"Blind tricyclist: position RMSE ({m} runs, N = {c['particles']})",
+        bound=report["bound"]["rmse_m"] if report.get("bound") else None,
     )
     stats = {
         name: {"median": p["nees_median_k"], "exceed_frac": p["nees_exceed_frac_k"],

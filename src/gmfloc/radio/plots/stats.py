@@ -75,10 +75,12 @@ def draw_error_vs_time(
     log: bool = False,
     unit: str = "run",
     ax=None,
+    bound: ArrayLike | None = None,
 ):
     """The figure of :func:`plot_error_vs_time`, drawn into ``ax`` when given (a panel of
     a larger figure: returns ``ax.figure``) or into a new figure (returned). ``unit``
-    names what one row of ``errors`` is in the legend's counts ("run", "track", …)."""
+    names what one row of ``errors`` is in the legend's counts ("run", "track", …);
+    ``bound`` (K,): the posterior Cramér–Rao bound on the RMSE per column, dashed black."""
     if not (np.isfinite(dt) and dt > 0):
         raise GmflocError(f"dt: expected a positive time step in s, got {dt!r}")
     data = {str(f): _runs_matrix(f"errors[{f!r}]", e)
@@ -99,6 +101,10 @@ def draw_error_vs_time(
             ax.fill_between(t, lo, hi, color=c, alpha=0.2, linewidth=0)
             ax.plot(t, mean, color=c, linewidth=1.5,
                     label=f"{name} (mean {avg:.1f} m, {_runs(E.shape[0], unit)})")
+    if bound is not None:
+        b = np.asarray([np.nan if v is None else v for v in bound], dtype=float)
+        ax.plot(t0 + dt * np.arange(b.size), b, "--", color="black", linewidth=1.2,
+                label="PCRB (bound on the RMSE)")
     if log:
         ax.set_yscale("log")
     else:
@@ -121,6 +127,7 @@ def plot_error_vs_time(
     title: str = "Radio source localisation: position error over time",
     log: bool = False,
     unit: str = "run",
+    bound: ArrayLike | None = None,
 ) -> Path:
     """Position error (m) against time (s) per filter.
 
@@ -129,11 +136,12 @@ def plot_error_vs_time(
     "no value" throughout). Column ``k`` is at time ``t0 + dt · k`` (s). Per
     filter: the mean over runs (line) and the 25–75 % band of the runs; the
     legend gives each filter's overall mean and number of runs. ``log``: log
-    error axis; ``unit`` what a row is ("run", "track"). Returns ``path``
+    error axis; ``unit`` what a row is ("run", "track"); ``bound``: the posterior
+    Cramér–Rao bound per column (dashed). Returns ``path``
     (:func:`draw_error_vs_time` gives the figure, or draws into a given ``ax``).
     """
     return save_figure(draw_error_vs_time(errors, dt=dt, t0=t0, title=title, log=log,
-                                          unit=unit), path)
+                                          unit=unit, bound=bound), path)
 
 
 def draw_violins(
