@@ -58,15 +58,19 @@ __all__ = [
 #: dimensions, ``P`` point pairs within ``eps`` (:func:`expected_pairs`) and ``Q`` pairs of
 #: occupied grid cells close enough to be compared (:func:`neighbouring_cells`),
 #:
-#: - grid:    ``grid_q · Q + grid_n · N`` (a Python-level loop over cell pairs),
-#: - pairs:   ``(pairs_p + pairs_pd · d) · P + pairs_n · N``,
-#: - sklearn: ``sk_p · (1 + (d − 2) / 2.5) · P + sk_n · (d / 2) · N`` (fitted from below:
-#:   an underestimate of scikit-learn's cost only makes ``"auto"`` choose it more often).
+#: - grid:    ``grid_0 + grid_q · Q + grid_n · N`` (a Python-level loop over cell pairs),
+#: - pairs:   ``pairs_0 + (pairs_p + pairs_pd · d) · P + pairs_n · N``,
+#: - sklearn: ``sk_0 + sk_p · (1 + (d − 2) / 2.5) · P + sk_n · (d / 2) · N`` (fitted from
+#:   below: an underestimate of scikit-learn's cost only makes ``"auto"`` choose it more
+#:   often).
 #:
 #: Fitted to timings of the three on Gaussian clouds (2-D, N = 3000, eps = 1, σ = 0.5 … 16;
-#: 7-D, N = 7000, eps = 5, σ = 0.5 … 4): the sweep of the closing note of this change.
-COSTS = {"grid_q": 2e-5, "grid_n": 1e-6, "pairs_p": 3e-7, "pairs_pd": 9e-8, "pairs_n": 2e-6,
-         "sk_p": 9e-8, "sk_n": 1e-5}
+#: 7-D, N = 7000, eps = 5, σ = 0.5 … 4; ``python scripts/dbscan_sweep.py``); the fixed
+#: per-call costs ``*_0`` from 2-D clouds of N = 30 … 300 (scikit-learn's input checks and
+#: estimator set-up: 4–5 ms a call even for 30 points, against 1–2 ms for the other two).
+COSTS = {"grid_0": 1.5e-3, "grid_q": 2e-5, "grid_n": 1e-6,
+         "pairs_0": 1e-3, "pairs_p": 3e-7, "pairs_pd": 9e-8, "pairs_n": 2e-6,
+         "sk_0": 3e-3, "sk_p": 9e-8, "sk_n": 1e-5}
 
 #: :func:`dbscan` ``"auto"`` takes the grid or the pairs variant only when its predicted
 #: cost is at most this fraction of scikit-learn's (a margin for the model's error: the
@@ -252,10 +256,10 @@ def predicted_costs(x: NDArray, eps: float, tree=None) -> dict[str, float]:
     _, Q = neighbouring_cells(x, eps)
     c = COSTS
     return {
-        "grid": c["grid_q"] * Q + c["grid_n"] * N,
-        "pairs": (c["pairs_p"] + c["pairs_pd"] * d) * P + c["pairs_n"] * N
+        "grid": c["grid_0"] + c["grid_q"] * Q + c["grid_n"] * N,
+        "pairs": c["pairs_0"] + (c["pairs_p"] + c["pairs_pd"] * d) * P + c["pairs_n"] * N
         if P <= MAX_PAIRS else float("inf"),
-        "sklearn": c["sk_p"] * (1 + (d - 2) / 2.5) * P + c["sk_n"] * (d / 2) * N,
+        "sklearn": c["sk_0"] + c["sk_p"] * (1 + (d - 2) / 2.5) * P + c["sk_n"] * (d / 2) * N,
     }
 
 

@@ -393,7 +393,31 @@ def build_animation(
     max_frames: int = 60,
     filter_name: str = "gmf",
 ):
+    """``(fig, anim, n_frames)``: the animation of :func:`animate_belief` as a
+    :class:`matplotlib.animation.FuncAnimation` (to show or save with any writer)."""
     from matplotlib.animation import FuncAnimation
+
+    fig, update, n = _animation_frames(frames, walls=walls, fps=fps, title=title, box=box,
+                                       grid_n=grid_n, max_frames=max_frames,
+                                       filter_name=filter_name)
+    anim = FuncAnimation(fig, update, frames=n, interval=1000.0 / fps, blit=False,
+                         repeat=False, cache_frame_data=False)
+    return fig, anim, n
+
+
+def _animation_frames(
+    frames: Sequence[Mapping[str, Any]],
+    *,
+    walls: ArrayLike | None,
+    fps: float,
+    title: str,
+    box: Sequence[float] | None,
+    grid_n: int,
+    max_frames: int,
+    filter_name: str,
+):
+    """``(fig, update, n_frames)``: the laid-out figure and ``update(i)``, which draws
+    frame ``i``'s belief into it and returns the artists it changed."""
     from matplotlib.colors import PowerNorm
     from matplotlib.ticker import FixedLocator
 
@@ -463,9 +487,7 @@ def build_animation(
         heading.set_text(f"{title}\nt = {s['time']:g} s, {what}")
         return im, scat, track, robot, source, heading
 
-    anim = FuncAnimation(fig, update, frames=len(snaps), interval=1000.0 / fps, blit=False,
-                         repeat=False, cache_frame_data=False)
-    return fig, anim, len(snaps)
+    return fig, update, len(snaps)
 
 
 def animate_belief(
@@ -490,16 +512,42 @@ def animate_belief(
     particles (``covs`` None) as a scatter, in the colour of ``filter_name``.
     At most ``max_frames`` frames are drawn (evenly subsampled, first and last
     kept), at ``fps`` frames per second, in one fixed view box (as in
-    :func:`plot_belief_snapshots`). Drawn with
-    :class:`matplotlib.animation.FuncAnimation` on an Agg Figure and written by
-    :class:`~matplotlib.animation.PillowWriter` to a temporary file
-    next to ``path``, which then replaces ``path``. Returns ``path``.
+    :func:`plot_belief_snapshots`). Drawn on an Agg figure by blitting (the ticks and
+    labels are drawn once; each frame redraws the belief, the track, the robot, the source,
+    the title and what lies over the belief) and written by Pillow to a temporary file next
+    to ``path``, which then replaces ``path``. Returns ``path``.
     """
-    from matplotlib.animation import PillowWriter
+    from PIL import Image
 
-    _fig, anim, _ = build_animation(frames, walls=walls, fps=fps, title=title, box=box,
-                                     grid_n=grid_n, max_frames=max_frames,
-                                     filter_name=filter_name)
+    fig, update, n = _animation_frames(frames, walls=walls, fps=fps, title=title, box=box,
+                                       grid_n=grid_n, max_frames=max_frames,
+                                       filter_name=filter_name)
+    from matplotlib.axis import Axis
+
+    canvas = fig.canvas
+    (ax,) = fig.axes
+    dynamic = update(0)
+    image = dynamic[0]
+    # redrawn per frame: what changes, and what lies over the belief image (walls, spines,
+    # legend), in drawing order; everything else is the background, drawn once
+    dynamic = sorted((a for a in ax.get_children()
+                      if a is not ax.patch and not isinstance(a, Axis)
+                      and (a in dynamic or a.get_zorder() > image.get_zorder())),
+                     key=lambda a: a.get_zorder())
+    for artist in dynamic:
+        artist.set_animated(True)  # left out of the background
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    size = canvas.get_width_height()
+    images = []
+    for i in range(n):
+        update(i)
+        canvas.restore_region(background)
+        for artist in dynamic:
+            fig.draw_artist(artist)
+        images.append(Image.frombuffer("RGBA", size, bytes(canvas.buffer_rgba()),
+                                       "raw", "RGBA", 0, 1).convert("RGB"))
     with atomic_path(path, suffix=".gif") as tmp:
-        anim.save(str(tmp), writer=PillowWriter(fps=fps))
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
+                       duration=round(1000.0 / fps), loop=0)
     return Path(path)
