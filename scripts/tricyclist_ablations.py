@@ -2,9 +2,10 @@
 
 Runs the ``gmfloc tricyclist`` study once per GMF variant — ``mi_bound``
 replace / project / off, ``init_cov`` identity / prior, ``mean_noise`` on / off,
-``weight_cov`` R / S — with the same master seed (so every variant sees the
-same truths and measurements), and writes a table of terminal RMSE, ARMSE and
-time per run to ``docs/results/tricyclist_ablations.md`` plus the raw JSON.
+``weight_cov`` R / S, the iterated EKF (``iterations``), Silverman's bandwidth — with
+the same master seed (so every variant sees the same truths and measurements), and
+writes a table of terminal RMSE, ARMSE and time per run to
+``docs/results/tricyclist_ablations.md`` plus the raw JSON.
 
     python scripts/tricyclist_ablations.py --runs 20 --particles 7000 --workers 2
 """
@@ -26,6 +27,10 @@ VARIANTS: dict[str, dict[str, object]] = {
     "init_cov=prior": {"init_cov": "prior"},
     "mean_noise=false": {"mean_noise": False},
     "weight_cov=S": {"weight_cov": "S"},
+    "iterations=2": {"iterations": 2},
+    "iterations=3": {"iterations": 3},
+    "iterations=5": {"iterations": 5},
+    "bandwidth=0.415": {"bandwidth": 0.415},
 }
 
 

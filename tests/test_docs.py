@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import runpy
 from pathlib import Path
@@ -11,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/radio.md"])
+@pytest.mark.parametrize("doc", ["README.md", "docs/radio.md", "docs/bound.md"])
 def test_python_blocks_run(doc):
     text = (ROOT / doc).read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
@@ -130,3 +131,30 @@ def test_committed_search_results_match_the_docs():
         for p, m in report["scenarios"][s]["policies"].items():
             row = f"| {s} | {p} | {100 * m['success_rate']:.0f} % |"
             assert row in doc and row in readme, row
+
+
+def test_bound_doc_quotes_bound_json():
+    """docs/bound.md's table is docs/results/tricyclist/bound.json, whose filters are the
+    committed study's (results.json) over the bound."""
+    bound = json.loads((ROOT / "docs/results/tricyclist/bound.json").read_text())
+    study = json.loads((ROOT / "docs/results/tricyclist/results.json").read_text())
+    doc = (ROOT / "docs/bound.md").read_text()
+    b = bound["bound"]
+    assert f"**{b['terminal_m']:.3f}** | **{b['time_avg_m']:.3f}**" in doc
+    for name, m in bound["filters"].items():
+        s = study["filters"][name]
+        assert m["terminal_rmse_m"] == s["terminal_rmse_m"] and m["armse_m"] == s["armse_m"]
+        assert m["terminal_x_bound"] == pytest.approx(s["terminal_rmse_m"] / b["terminal_m"])
+        assert (f"| {name} | {m['terminal_rmse_m']:.2f} | {m['armse_m']:.2f} | "
+                f"{m['terminal_x_bound']:.2f} | {m['armse_x_bound']:.2f} |") in doc
+
+
+def test_bound_doc_quotes_the_radio_bound_json():
+    bound = json.loads((ROOT / "docs/results/radio/bound.json").read_text())
+    doc = (ROOT / "docs/bound.md").read_text()
+    for s, sc in bound["scenarios"].items():
+        b = sc["bound"]
+        assert f"| {s} | **PCRB** | **{b['terminal_m']:.2f}** | **{b['time_avg_m']:.2f}** |" in doc
+        for name, m in sc["filters"].items():
+            assert (f"| {s} | {name} | {m['terminal_rmse_m']:.2f} | {m['armse_m']:.2f} | "
+                    f"{m['terminal_x_bound']:.2f} | {m['armse_x_bound']:.2f} |") in doc

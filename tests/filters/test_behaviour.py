@@ -318,3 +318,43 @@ def test_linear_gaussian_validates_matrices():
         LinearGaussian(F2, Q2, H2, np.array([[0.0]]))
     with pytest.raises(ValueError, match="Q"):
         LinearGaussian(F2, -np.eye(2), H2, R2)
+
+
+def test_gmf_iterated_update_is_the_plain_one_on_a_linear_model(linear2d):
+    model, zs, _, _ = linear2d
+    out = []
+    for it in (1, 4):
+        filt = make("gmf", model, N=30, iterations=it)
+        filt.initialize(MU0, P0)
+        for k in range(1, 6):
+            filt.predict(k)
+            filt.update(k, zs[k])
+        out.append(filt.belief)
+    np.testing.assert_allclose(out[1].means, out[0].means, atol=1e-10)
+    np.testing.assert_allclose(out[1].covs, out[0].covs, atol=1e-10)
+
+
+def test_gmf_iterated_update_reaches_each_component_s_map():
+    """On a range measurement (the radio model) the iterated EKF is Gauss–Newton on each
+    component's MAP cost: at its fixed point P⁻¹(x⁺ − x) = H(x⁺)ᵀ R⁻¹ (z − h(x⁺)); the plain
+    EKF (one iteration) is far from it."""
+    from gmfloc.models import RadioSNR
+
+    model = RadioSNR(outlier_prob=0.0)
+    robot = np.array([0.0, 0.0])
+    z = np.array([20.0])
+    gap = {}
+    for it in (1, 12):
+        filt = make("gmf", model, N=40, iterations=it, mi_bound="off", resample=None,
+                    mean_noise=False, init_cov="prior")
+        filt.initialize([6.0, 4.0], 4.0 * np.eye(2))
+        filt.predict(1)
+        before = filt.belief
+        filt.update(1, z, robot)
+        x_post = filt.belief.means
+        H = model.H(x_post, 1, robot)[:, 0, :]
+        R = model.R(1, z, robot)[0, 0]
+        lhs = np.linalg.solve(before.covs, (x_post - before.means)[..., None])[..., 0]
+        rhs = H * ((z[0] - model.h(x_post, 1, robot)[:, 0]) / R)[:, None]
+        gap[it] = float(np.max(np.abs(lhs - rhs)))
+    assert gap[12] < 1e-4 * gap[1] and gap[1] > 1e-2, gap

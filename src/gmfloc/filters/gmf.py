@@ -23,7 +23,9 @@ the steps below say which option switches what.
    literal order, which on a random-walk model resets every component to
    ``h² Ĉ`` and so reports a far smaller covariance than the model implies).
 4. **Measurement update** (eq. 9–13): per component, an EKF step in Joseph
-   form; weight (eq. 11) ``log w_i += log p(z | x_i)`` with the model's full
+   form (``iterations`` > 1: the iterated EKF, ``iterations − 1`` Gauss–Newton
+   relinearisations of ``h`` at the updated mean; the weights stay the predicted
+   mean's); weight (eq. 11) ``log w_i += log p(z | x_i)`` with the model's full
    likelihood at the predicted mean (for a Gaussian model ``log N(ν_i; 0, R)``,
    the paper's literal form) or ``log N(ν_i; 0, S_i)`` (``weight_cov``, the
    Gaussian-sum textbook form; for a model with several likelihood branches,
@@ -119,9 +121,6 @@ class GMFOptions(FilterOptions):
     iterations: int = option(
         1, "EKF updates per component: 1 the paper's; more: an iterated EKF (Gauss–Newton "
         "relinearisation of h at the updated mean)", within=Range(1, 20))
-    weight_at: Literal["prior", "posterior"] = option(
-        "prior", "linearisation point of the S-weight N(ν; 0, S_i): the predicted mean (the "
-        "paper) or the updated one (ν = z − h(x⁺) − H⁺(x⁻ − x⁺), S = H⁺ P H⁺ᵀ + R)")
 
 
 @register("gmf")
@@ -194,10 +193,9 @@ class GMF(Filter):
         R = model.R(k, z, context)
         nu = model.residual(z, terms.zhat)
         x_new, P_new, S = ekf_update(x, P, nu, terms.H, R)  # eq. (9), (10), (12), (13)
-        opts = self.options
-        if opts.iterations > 1 or opts.weight_at == "posterior":
-            x_new, P_new, nu_post, S_post = _relinearised(
-                model, z, k, context, x, P, R, x_new, P_new, opts.iterations)
+        if self.options.iterations > 1:  # the iterated EKF: relinearised at the update
+            x_new, P_new = _iterated(model, z, k, context, x, P, R, x_new,
+                                     self.options.iterations)
         if by_r:  # eq. (11): full likelihood at the predicted mean
             log_lik = terms.log_lik
             if terms.branches is not None and len(terms.branches) > 1:
@@ -206,10 +204,6 @@ class GMF(Filter):
                 log_pred = log_gaussian(nu, S)
         else:
             log_lik = log_pred = _log_likelihood_of_branches(model, z, P, terms.branches, R)
-        if opts.weight_at == "posterior":
-            log_lik = log_gaussian(nu_post, S_post)
-            if not by_r:
-                log_pred = log_lik
         outlier = outlier_terms(model, z, k, context)
         if outlier is not None:  # each component's update weighed by how clean z is for it
             x_new, P_new, log_pred = outlier_gated(x, P, x_new, P_new, log_pred, outlier)
@@ -271,24 +265,22 @@ class GMF(Filter):
         self._log_w = uniform_log_w(self.N)
 
 
-def _relinearised(
+def _iterated(
     model: Model, z: NDArray, k: int, context: object, x: NDArray, P: NDArray, R: NDArray,
-    x_new: NDArray, P_new: NDArray, iterations: int,
-) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """The iterated EKF (``iterations − 1`` more Gauss–Newton steps from the first update
-    ``x_new``): at the iterate ``x⁺`` with ``H⁺ = H(x⁺)``, ``ν = z − h(x⁺) − H⁺(x − x⁺)``
-    and ``x⁺ ← x + K ν``, ``P⁺`` in Joseph form with ``H⁺``. Returns ``(x⁺, P⁺, ν, S)`` with
-    ``ν, S`` linearised at the final ``x⁺`` (the posterior-linearised weight)."""
-    def linearised(xi: NDArray) -> tuple[NDArray, NDArray]:
-        H = model.H(xi, k, context)
-        nu = model.residual(z, model.h(xi, k, context)) + np.einsum("nmi,ni->nm", H, xi - x)
-        return nu, H
-
+    x_new: NDArray, iterations: int,
+) -> tuple[NDArray, NDArray]:
+    """The iterated EKF update of every component: ``iterations − 1`` Gauss–Newton steps
+    from the first update ``x_new``. At the iterate ``x⁺``, with ``H⁺ = H(x⁺)``, the
+    innovation ``ν = z − h(x⁺) − H⁺(x − x⁺)`` gives ``x⁺ ← x + K ν`` (eq. 10, 12 with
+    ``H⁺``) and the last ``P⁺`` in Joseph form (eq. 13). The weights (eq. 11) stay those of
+    the predicted mean."""
+    P_new = P
     for _ in range(iterations - 1):
-        nu, H = linearised(x_new)
+        H = model.H(x_new, k, context)
+        nu = model.residual(z, model.h(x_new, k, context)) + np.einsum(
+            "nmi,ni->nm", H, x_new - x)
         x_new, P_new, _ = ekf_update(x, P, nu, H, R)
-    nu, H = linearised(x_new)
-    return x_new, P_new, nu, innovation_covariance(H, P, R)
+    return x_new, P_new
 
 
 def _distinct(a: NDArray) -> tuple[NDArray, NDArray]:
