@@ -439,3 +439,20 @@ def test_interrupt_before_any_run_finished_leaves_nothing(tmp_path, monkeypatch)
     rc, _, err = _main(["tricyclist", *SMALL, "--out", out])
     assert rc == 130 and err.strip() == "gmfloc: error: interrupted"
     assert not out.exists()
+
+
+def test_tricyclist_bound_survives_an_interruption(tmp_path, monkeypatch):
+    """A study started with --bound keeps it when resumed; --bound may also be added by
+    the resume (the runs do not depend on it)."""
+    monkeypatch.setattr(tri, "BOUND_TRAJECTORIES", 20)
+    for first, again in ((["--bound"], []), ([], ["--bound"])):
+        out = tmp_path / f"res{len(first)}"
+        monkeypatch.setattr(tri, "tricyclist_run", _interrupting)
+        rc, _, _ = _main(["tricyclist", *SMALL, "--out", out, *first])
+        assert rc == 130
+        monkeypatch.setattr(tri, "tricyclist_run", _REAL_TRI)
+        rc, _, err = _main(["tricyclist", "--resume", out, *again])
+        assert rc == 0, err
+        report = _results(out)
+        assert report["bound"]["trajectories"] == 20 and report["bound"]["terminal_m"] > 0
+        assert "× bound" in (out / "table.md").read_text()
