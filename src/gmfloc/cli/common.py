@@ -95,7 +95,8 @@ RESUME_COMMAND = {"tricyclist": f"{PROG} tricyclist", "radio": f"{PROG} radio be
 MAX_PARTICLES = 10_000_000
 
 #: options that may accompany --resume (they do not change the results)
-_RESUME_FREE = "--workers, --scheduler, --json and --no-progress"
+_RESUME_FREE = ("--workers, --scheduler, --json, --no-progress and, where the command has it, "
+                "--bound")
 
 
 class UsageError(Exception):
