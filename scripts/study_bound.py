@@ -5,7 +5,8 @@ A tricyclist study: the bound of the study's scenario
 true trajectories; what ``gmfloc tricyclist --bound`` adds), and for several other seeds
 (its Monte Carlo spread), added to the study's report in memory
 (:func:`gmfloc.studies.tricyclist.add_bound`); ``bound.json`` next to it holds the bound
-and the filters' ratios, and the table with the "× bound" column is printed.
+and the filters' ratios, ``rmse_bound.png`` the study's RMSE curves with the bound's, and
+the table with the "× bound" column is printed.
 
 A radio study (``gmfloc radio bench``): the bound of every (run, robot) pair of every
 scenario (:func:`gmfloc.studies.radio_bound.add_scenario_bound`: the runs' seeds and the
@@ -31,6 +32,7 @@ from gmfloc.studies.montecarlo import run_seed
 from gmfloc.studies.radio import format_table as radio_table
 from gmfloc.studies.radio_bound import add_scenario_bound
 from gmfloc.studies.tricyclist import add_bound, format_table, tricyclist_bound
+from gmfloc.studies.tricyclist_plots import plot_rmse
 
 _KEYS = ("terminal_rmse_m", "armse_m", "terminal_x_bound", "armse_x_bound")
 
@@ -96,6 +98,9 @@ def main() -> int:
                    f"{args.trajectories} --spread-seeds {args.spread_seeds}",
     }
     _write(folder, out)
+    plot_rmse(report["rmse_m"], folder / "rmse_bound.png", bound=bound["rmse_m"],
+              title=f"Blind tricyclist: position RMSE and the PCRB ({report['n_runs_ok']} "
+                    f"runs, N = {report['config']['particles']})")
     print(format_table(report))
     print(f"\nbound: {seconds:.1f} s; Monte Carlo spread over seeds {out['spread']['seeds']}: "
           f"terminal ±{100 * out['spread']['terminal_rel_std']:.1f} %, time-averaged "
