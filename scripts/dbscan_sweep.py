@@ -2,7 +2,7 @@
 
     PYTHONPATH=src python scripts/dbscan_sweep.py [--quick]
 
-Per case (2-D: N = 3000, eps = 1, min_pts = 4, the radio PGM filters' clouds; 7-D:
+Per case (2-D: N = 100, 300 and 3000, eps = 1, min_pts = 4, the radio PGM filters' clouds; 7-D:
 N = 7000 / 3000, eps = 5, min_pts = 8, the tricyclist's, axes scaled as its state) and σ:
 the variant ``auto`` chooses (:func:`gmfloc.numerics.dbscan.choose_method`), the best of
 two wall times of ``auto`` (choice included) and of scikit-learn's, and their ratio.
@@ -31,7 +31,9 @@ def best(f, reps: int = 2) -> float:
 
 def main() -> None:
     quick = "--quick" in sys.argv
-    cases = [(2, 3000, 1.0, 4, [0.5, 1, 2, 4, 8, 16]),
+    cases = [(2, 100, 1.0, 4, [0.2, 1, 4]),  # small clouds: the fixed per-call costs
+             (2, 300, 1.0, 4, [0.2, 1, 4]),
+             (2, 3000, 1.0, 4, [0.5, 1, 2, 4, 8, 16]),
              (7, 3000, 5.0, 8, [0.5, 1, 2, 3]),
              (7, 7000, 5.0, 8, [0.5, 0.75, 1, 1.5, 2, 3, 4])]
     if quick:
