@@ -31,6 +31,8 @@ VARIANTS: dict[str, dict[str, object]] = {
     "iterations=3": {"iterations": 3},
     "iterations=5": {"iterations": 5},
     "bandwidth=0.415": {"bandwidth": 0.415},
+    "bandwidth=0.22": {"bandwidth": 0.22},
+    "bandwidth=0.28": {"bandwidth": 0.28},
 }
 
 
