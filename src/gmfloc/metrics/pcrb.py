@@ -59,7 +59,11 @@ from gmfloc.errors import GmflocError, NotPositiveDefiniteError, ShapeError, che
 from gmfloc.models.protocol import Model
 from gmfloc.numerics.gaussian import sqrt_psd, symmetrize
 
-__all__ = ["PCRB", "measurement_information", "pcrb", "prediction_information"]
+__all__ = ["DEFAULT_TRAJECTORIES", "PCRB", "measurement_information", "pcrb",
+           "prediction_information"]
+
+#: the default number of true trajectories the expectations are taken over
+DEFAULT_TRAJECTORIES = 1000
 
 #: the largest relative part of ``ΔF`` outside the range of ``Q̃`` accepted (module docstring)
 _RANGE_TOL = 1e-8
@@ -168,7 +172,7 @@ def pcrb(
     n_steps: int,
     rng: np.random.Generator,
     *,
-    n_trajectories: int = 1000,
+    n_trajectories: int = DEFAULT_TRAJECTORIES,
     contexts: Sequence[object] | Callable[[int], object] | None = None,
     measured: Sequence[bool] | None = None,
     n_readings: int = 1,

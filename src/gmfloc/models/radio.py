@@ -360,9 +360,7 @@ class RadioSNR(Model):
                 np.multiply(g, unit[:, j], out=H_dom[:, 0, j])
         ll = None
         if z0 is not None:
-            lR = math.log(R)
-            ll = np.logaddexp(*[b.log_prior - 0.5 * ((z0 - b.zhat[:, 0]) ** 2 / R + lR + LOG_2PI)
-                                for b in out])
+            ll = np.logaddexp(*_branch_log_densities(out, z0, R, math.log(R)))
         return zhat_dom, H_dom, out, ll
 
     def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
@@ -558,10 +556,8 @@ class RadioSNR(Model):
         N = x.shape[0]
         z = np.asarray(z, dtype=float).reshape(N)
         R = self.adaptive_var(z) * self._robot(context)[1]
-        log_R = np.log(R)
         br = self.branches(x, k, context)
-        terms = [b.log_prior - 0.5 * ((z - b.zhat[:, 0]) ** 2 / R + log_R + LOG_2PI)
-                 for b in br]
+        terms = _branch_log_densities(br, z, R, np.log(R))
         ll = np.logaddexp.reduce(np.stack(terms), axis=0)
         g = np.zeros((N, self.n))
         for b, t in zip(br, terms, strict=True):
@@ -596,3 +592,10 @@ class RadioSNR(Model):
             zhat = b.zhat[0, 0]
             out[j] = zhat + math.sqrt(self.noise_var(np.array([zhat]), p)) * rng.standard_normal()
         return out
+
+
+def _branch_log_densities(branches: list[Branch], z: Any, R: Any, log_R: Any) -> list[NDArray]:
+    """``log π_b + log N(z; ẑ_b, R)`` (N,) of each branch (eq. 17's two terms); ``z``,
+    ``R``, ``log R`` a float each or one per row (N,)."""
+    return [b.log_prior - 0.5 * ((z - b.zhat[:, 0]) ** 2 / R + log_R + LOG_2PI)
+            for b in branches]

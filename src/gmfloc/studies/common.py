@@ -6,6 +6,10 @@
 - :func:`data_seed` / :func:`filter_seed` — the child seeds of one run: the data
   get ``spawn_key + (0,)``, filter ``name`` gets ``spawn_key + (1, crc32(name))``,
   so a filter's draws do not depend on which other filters run;
+- :func:`bound_seed` — the seed of a study's posterior Cramér–Rao bound: ``spawn_key +
+  (2³¹ − 1,)``, apart from every run's and filter's;
+- :func:`add_bound_ratios` / :func:`bound_cell` — a filter's RMSE over the bound's, and
+  the table cell showing it;
 - :func:`markdown_table` — an aligned markdown table (first column left-aligned).
 """
 
@@ -16,7 +20,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["data_seed", "filter_seed", "markdown_table"]
+from gmfloc.files import finite_or_none
+
+__all__ = ["add_bound_ratios", "bound_cell", "bound_seed", "data_seed", "filter_seed",
+           "markdown_table"]
+
+#: the spawn key of the bound's seed (no run or filter seed ends with it)
+_BOUND_KEY = 2**31 - 1
 
 
 def filter_seed(seed_seq: np.random.SeedSequence, name: str) -> np.random.SeedSequence:
@@ -28,6 +38,26 @@ def filter_seed(seed_seq: np.random.SeedSequence, name: str) -> np.random.SeedSe
 def data_seed(seed_seq: np.random.SeedSequence) -> np.random.SeedSequence:
     """The seed of a run's simulated data: ``spawn_key + (0,)``."""
     return np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, 0))
+
+
+def bound_seed(seed_seq: np.random.SeedSequence) -> np.random.SeedSequence:
+    """The seed of the bound beside the runs of ``seed_seq``: ``spawn_key + (2³¹ − 1,)``."""
+    return np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, _BOUND_KEY))
+
+
+def add_bound_ratios(m: dict, terminal_m: float, time_avg_m: float) -> dict:
+    """``m`` (one filter's metrics, with ``terminal_rmse_m`` and ``armse_m``) with
+    ``terminal_x_bound`` / ``armse_x_bound``: each over the bound's (``None`` if not finite)."""
+    for key, ref, out in (("terminal_rmse_m", terminal_m, "terminal_x_bound"),
+                          ("armse_m", time_avg_m, "armse_x_bound")):
+        m[out] = None if m[key] is None else finite_or_none(m[key] / ref)
+    return m
+
+
+def bound_cell(m: dict) -> str:
+    """The "× bound" table cell of one filter's metrics: ``terminal / ARMSE`` ratios."""
+    return " / ".join("nan" if m.get(k) is None else f"{m[k]:.2f}"
+                      for k in ("terminal_x_bound", "armse_x_bound"))
 
 
 def markdown_table(rows: Sequence[Sequence[str]]) -> str:

@@ -68,7 +68,7 @@ from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import cholesky, sample_gaussian
 from gmfloc.radio.localize import filter_iterations, localize_track, validate_setup
 from gmfloc.studies.checkpoints import claim_manifest, has_pickled_runs, locked
-from gmfloc.studies.common import data_seed, filter_seed, markdown_table
+from gmfloc.studies.common import bound_cell, data_seed, filter_seed, markdown_table
 from gmfloc.studies.montecarlo import default_workers, run_seed, run_study
 from gmfloc.studies.radio_fusion import check_fusion, fusion_run
 
@@ -519,9 +519,7 @@ def format_table(report: Mapping[str, Any]) -> str:
                 f"{m['final_error_m']:.2f}",
                 f"{1e3 * m['iteration_time_s']:.3f} ({1e3 * m['iteration_time_iqr_s']:.3f})",
                 f"{m['mean_mixtures']:.1f}",
-            ] + ([" / ".join("nan" if m.get(k) is None else f"{m[k]:.2f}"
-                             for k in ("terminal_x_bound", "armse_x_bound"))]
-                 if "bound" in sc else []))
+            ] + ([bound_cell(m)] if "bound" in sc else []))
         robots = len(sc["pairs"]) // max(sc["n_runs_ok"], 1)
         mode = report.get("config", {}).get("fusion", {}).get("mode", "independent")
         unit = {"joint": "sources (joint fusion)",

@@ -26,21 +26,18 @@ from typing import Any
 
 import numpy as np
 
-from gmfloc.files import finite_or_none, floats
-from gmfloc.metrics.pcrb import pcrb
+from gmfloc.files import floats
+from gmfloc.metrics.pcrb import DEFAULT_TRAJECTORIES, pcrb
 from gmfloc.models.radio import RadioSNR
-from gmfloc.studies.common import data_seed
+from gmfloc.studies.common import add_bound_ratios, bound_seed, data_seed
 
 __all__ = ["BOUND_TRAJECTORIES", "STATIC_Q_VAR", "add_scenario_bound", "pair_bounds"]
 
 #: true source positions the expectations are taken over, per pair
-BOUND_TRAJECTORIES = 1000
+BOUND_TRAJECTORIES = DEFAULT_TRAJECTORIES
 
 #: the random walk of a static source (the smallest ``q_var`` the model accepts), m²
 STATIC_Q_VAR = 1e-12
-
-#: the bound's generator: the run's seed sequence spawned with this key
-_BOUND_KEY = 2**31 - 1
 
 
 def pair_bounds(
@@ -57,8 +54,7 @@ def pair_bounds(
     sc = load_scenario(scenario)
     log = simulate(sc, np.random.default_rng(data_seed(seed_seq))).log
     model = RadioSNR(**{**dict(model_params or {}), "q_var": STATIC_Q_VAR})
-    rng = np.random.default_rng(np.random.SeedSequence(
-        seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, _BOUND_KEY)))
+    rng = np.random.default_rng(bound_seed(seed_seq))
     out = {}
     for robot in log.robots():
         track = log.track(robot)
@@ -115,6 +111,5 @@ def add_scenario_bound(
         f_curve, f_terminal = _rms_over_pairs(tracks)
         m["terminal_rmse_m"] = f_terminal
         m["armse_m"] = float(np.nanmean(f_curve))
-        m["terminal_x_bound"] = finite_or_none(f_terminal / terminal)
-        m["armse_x_bound"] = finite_or_none(m["armse_m"] / time_avg)
+        add_bound_ratios(m, terminal, time_avg)
     return summary

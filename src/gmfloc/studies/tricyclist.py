@@ -70,11 +70,18 @@ from gmfloc.files import finite_or_none, floats
 from gmfloc.filters.registry import check_setup, make_filter
 from gmfloc.filters.registry import resolve_options as filters_resolve_options
 from gmfloc.filters.run import run_filter
-from gmfloc.metrics.pcrb import pcrb
+from gmfloc.metrics.pcrb import DEFAULT_TRAJECTORIES, pcrb
 from gmfloc.models.protocol import wrap_angle
 from gmfloc.models.tricyclist import DT, N_STEPS, P0, X0, Tricyclist
 from gmfloc.numerics import kernels
-from gmfloc.studies.common import data_seed, filter_seed, markdown_table
+from gmfloc.studies.common import (
+    add_bound_ratios,
+    bound_cell,
+    bound_seed,
+    data_seed,
+    filter_seed,
+    markdown_table,
+)
 from gmfloc.studies.montecarlo import StudyResult, default_workers, run_study
 
 __all__ = [
@@ -285,10 +292,7 @@ def summarize(
 
 #: the true trajectories the bound's expectations are taken over (``tricyclist_bound``'s
 #: default)
-BOUND_TRAJECTORIES = 1000
-
-#: the spawn key of the bound's generator (apart from every run's ``(run,)`` keys)
-_BOUND_KEY = 2**31 - 1
+BOUND_TRAJECTORIES = DEFAULT_TRAJECTORIES
 
 
 def tricyclist_bound(seed: int, n_trajectories: int | None = None) -> dict[str, Any]:
@@ -296,9 +300,10 @@ def tricyclist_bound(seed: int, n_trajectories: int | None = None) -> dict[str, 
     the study's scenario: true trajectories from ``N(x0, P0)`` and the process noise, the
     bearings of every measured step. Returns ``{"rmse_m": [283], "terminal_m",
     "time_avg_m", "trajectories", "seed"}`` (``time_avg_m``: the mean over ``k = 0 … 282``,
-    as ARMSE). Generator: ``SeedSequence(seed, spawn_key=(2³¹ − 1,))``."""
+    as ARMSE). Generator: :func:`~gmfloc.studies.common.bound_seed` of ``SeedSequence(seed)``,
+    i.e. ``SeedSequence(seed, spawn_key=(2³¹ − 1,))``."""
     n_trajectories = BOUND_TRAJECTORIES if n_trajectories is None else int(n_trajectories)
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(_BOUND_KEY,)))
+    rng = np.random.default_rng(bound_seed(np.random.SeedSequence(int(seed))))
     r = pcrb(Tricyclist(), X0, P0, N_STEPS, rng, n_trajectories=n_trajectories).rmse([0, 1])
     return {"rmse_m": floats(r), "terminal_m": float(r[-1]), "time_avg_m": float(np.mean(r)),
             "trajectories": int(n_trajectories), "seed": int(seed)}
@@ -309,9 +314,7 @@ def add_bound(report: dict[str, Any], bound: Mapping[str, Any]) -> dict[str, Any
     ``terminal_x_bound`` / ``armse_x_bound`` (its RMSE over the bound's)."""
     report["bound"] = dict(bound)
     for m in report["filters"].values():
-        for key, ref, out in (("terminal_rmse_m", "terminal_m", "terminal_x_bound"),
-                              ("armse_m", "time_avg_m", "armse_x_bound")):
-            m[out] = None if m[key] is None else finite_or_none(m[key] / bound[ref])
+        add_bound_ratios(m, bound["terminal_m"], bound["time_avg_m"])
     return report
 
 
@@ -474,8 +477,7 @@ def format_table(report: Mapping[str, Any]) -> str:
         if m.get("time_per_run_iqr_s") is not None:
             cells[2] += f" ({m['time_per_run_iqr_s']:.3f})"
         if bound:
-            cells.append(" / ".join("nan" if m.get(k) is None else f"{m[k]:.2f}"
-                                    for k in ("terminal_x_bound", "armse_x_bound")))
+            cells.append(bound_cell(m))
         rows.append([name, *cells])
     if bound:
         rows.append(["PCRB", f"{bound['terminal_m']:.4f}", f"{bound['time_avg_m']:.4f}"]
