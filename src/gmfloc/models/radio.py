@@ -595,7 +595,6 @@ class RadioSNR(Model):
 
 
 def _branch_log_densities(branches: list[Branch], z: Any, R: Any, log_R: Any) -> list[NDArray]:
-    """``log π_b + log N(z; ẑ_b, R)`` (N,) of each branch (eq. 17's two terms); ``z``,
-    ``R``, ``log R`` a float each or one per row (N,)."""
+    """``log π_b + log N(z; ẑ_b, R)`` (N,) per branch (eq. 17); ``z, R``: floats or (N,)."""
     return [b.log_prior - 0.5 * ((z - b.zhat[:, 0]) ** 2 / R + log_R + LOG_2PI)
             for b in branches]
