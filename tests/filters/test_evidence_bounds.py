@@ -223,6 +223,32 @@ def test_rejuvenate_replaces_the_lowest_weight_fraction(name, linear2d):
     assert filt.rng.bit_generator.state != state  # drawn with the filter's own generator
 
 
+@pytest.mark.parametrize("name", ["pf", "gmf", "pgm-ds"])
+def test_rejuvenate_with_a_weight(name, linear2d):
+    """``weight=w``: the re-drawn components share ``w`` of the weight and the others keep
+    their proportions in ``1 − w`` (PGM: a share ``w`` of its equal particles)."""
+    model, zs, _, _ = linear2d
+    filt = gmfloc.make_filter(name, model, n_particles=200, rng=np.random.default_rng(4),
+                              **({"eps": 0.5} if name == "pgm-ds" else {}))
+    filt.initialize(MU0, P0)
+    filt.step(1, zs[1])
+    before = filt.belief
+    filt.rejuvenate(0.5, np.array([10.0, 10.0]), 0.01 * np.eye(2), weight=0.05)
+    after = filt.belief
+    far = np.linalg.norm(after.means - 10.0, axis=1) < 1.0
+    w = np.exp(after.log_w)
+    assert abs(w.sum() - 1.0) < 1e-12
+    np.testing.assert_allclose(w[far].sum(), 0.05, rtol=1e-9 if name != "pgm-ds" else 0.05)
+    if name != "pgm-ds":
+        assert far.sum() == 100
+        kept = ~far
+        wb = np.exp(before.log_w[kept] - np.logaddexp.reduce(before.log_w[kept]))
+        np.testing.assert_allclose(w[kept], 0.95 * wb, rtol=1e-9)
+    for bad in (0.0, 1.0, -0.1, True, "x"):
+        with pytest.raises(GmflocError, match="weight"):
+            filt.rejuvenate(0.5, MU0, P0, weight=bad)
+
+
 def test_rejuvenate_is_reproducible_and_pgm_mixes_in_the_prior(linear2d):
     model, zs, _, _ = linear2d
     out = []
@@ -243,17 +269,23 @@ def test_rejuvenate_is_reproducible_and_pgm_mixes_in_the_prior(linear2d):
     np.testing.assert_array_equal(out[0], out[1])
 
 
-def test_single_gaussian_rejuvenate_widens_the_covariance(linear2d):
+def test_single_gaussian_rejuvenate_takes_the_mixture_s_moments(linear2d):
+    """EKF/UKF: ``(1 − f) N(x, P) + f N(m, C)`` moment-matched, ``f`` the weight or else
+    the fraction."""
     model, zs, _, _ = linear2d
     for name in ("ekf", "ukf"):
-        filt = gmfloc.make_filter(name, model)
-        filt.initialize(MU0, P0)
-        filt.step(1, zs[1])
-        m0, P = filt.estimate()
-        filt.rejuvenate(0.5, np.zeros(2), 2 * np.eye(2))
-        m1, P1 = filt.estimate()
-        np.testing.assert_array_equal(m0, m1)
-        np.testing.assert_allclose(P1, P + np.eye(2))
+        for weight, f in ((None, 0.5), (0.1, 0.1)):
+            filt = gmfloc.make_filter(name, model)
+            filt.initialize(MU0, P0)
+            filt.step(1, zs[1])
+            x, P = filt.estimate()
+            m, C = np.array([3.0, -1.0]), 2 * np.eye(2)
+            filt.rejuvenate(0.5, m, C, weight=weight)
+            x1, P1 = filt.estimate()
+            d = m - x
+            np.testing.assert_allclose(x1, (1 - f) * x + f * m)
+            np.testing.assert_allclose(P1, (1 - f) * P + f * C + f * (1 - f) * np.outer(d, d))
+            assert np.all(np.linalg.eigvalsh(P1) > 0)
 
 
 def test_rejuvenate_bad_input(linear2d):

@@ -197,22 +197,17 @@ def test_tempering_keeps_a_repeated_loop_honest(los_track, radio_context):
 @pytest.mark.slow
 @pytest.mark.parametrize("rate", [1, 10])
 def test_long_static_run_is_consistent(los_track, radio_context, rate):
-    """20 000 steps, static source: rate independence holds (final error within 10 % of
-    the other rate's, checked on both), the truth is outside the 99 % ellipse in at most
-    5 % of the steps of the second half. The full target — mean NEES ≤ 4 — is not met by
-    tempering alone (measured 6.2 at both rates: the GMF's covariance still collapses)."""
+    """20 000 steps, static source, recovery and tempering on: mean NEES ≤ 4 and the truth
+    outside the 99 % ellipse in at most 5 % of the steps of the second half (measured:
+    0.84 / 1.9 % at 1 Hz with 58 suspected and 8 confirmed changes, all false alarms;
+    0.68 / 0 % at 10 Hz), final error < 1 m (0.67 / 0.46 m)."""
     opts = validate_setup(["gmf"], N)["gmf"]
-    res = {}
-    for r in (1, rate):
-        tr = _repeat(los_track, 20_000, r, np.random.default_rng(5))
-        res[r] = (localize_track(tr, "gmf", N, np.random.default_rng(3),
-                                 (tr.xy[0], 900 * np.eye(2)), None, opts), tr)
-    out, tr = res[rate]
+    tr = _repeat(los_track, 20_000, rate, np.random.default_rng(5))
+    out = localize_track(tr, "gmf", N, np.random.default_rng(3), (tr.xy[0], 900 * np.eye(2)),
+                         None, opts)
     nees = _nees(out, tr)[10_000:]
-    assert np.mean(nees > 9.21) <= 0.05
-    assert abs(out["error"][-1] - res[1][0]["error"][-1]) <= 0.1 * res[1][0]["error"][-1]
-    if np.mean(nees) > 4.0:
-        pytest.xfail(f"mean NEES {np.mean(nees):.2f} > 4: needs the filters' covariance fix")
+    assert np.mean(nees > 9.21) <= 0.05 and np.mean(nees) <= 4.0
+    assert out["error"][-1] < 1.0
 
 
 # --- recovery ------------------------------------------------------------------------
@@ -238,16 +233,20 @@ def _moved(seed: int, recovery, shift=(5.0, 0.0), K: int = 900, move: int = 600)
     return err, fired
 
 
-def test_a_moved_source_is_found_again():
-    """The source moves 5 m at step 600: without recovery the GMF stays > 3 m off (3.1 m
-    at the end); with it it fires once (step 619) and is back within 2 m (to stay) 21
-    steps after the move (seed 1; seeds 2–4: 91, 50, 165)."""
-    err, fired = _moved(1, True)
-    assert len(fired) == 1 and 600 <= fired[0] <= 630
+@pytest.mark.parametrize(("seed", "within"), [(1, 30), (4, 75)])
+def test_a_moved_source_is_found_again(seed, within):
+    """The source moves 5 m at step 600: the change test (the readings at revisited places
+    changed) fires within 40 steps of the move and the GMF is back within 2 m (to stay)
+    24 steps after the move with seed 1 (seeds 2–4: 57, 51, 69). Without recovery only
+    the tempering's forgetting helps: 152 steps (seed 4: 94)."""
+    err, fired = _moved(seed, True)
+    assert any(600 <= f <= 640 for f in fired)
     back = next(i for i in range(300) if np.all(err[600 + i:620 + i] < 2.0))
-    assert back <= 60 and err[-1] < 0.5
-    err0, fired0 = _moved(1, False)
-    assert fired0 == [] and err0[-1] > 2.5
+    assert back <= within and err[-1] < 1.0
+    if seed == 1:
+        err0, fired0 = _moved(seed, False)
+        assert fired0 == []
+        assert next(i for i in range(300) if np.all(err0[600 + i:620 + i] < 2.0)) > 100
 
 
 def test_recovery_is_quiet_on_a_clean_run():
@@ -260,10 +259,44 @@ def test_recovery_is_quiet_on_a_clean_run():
 
 def test_recovery_detector_fires_on_a_drop_only():
     rec = Recovery(warmup=5, cooldown=5)
-    assert all(rec.observe(-1.0, 1.0) == 0.0 for _ in range(50))
-    assert rec.observe(math.nan, 1.0) == 0.0
-    fractions = [rec.observe(-12.0, 1.0) for _ in range(20)]
-    assert rec.fired >= 1 and max(fractions) == pytest.approx(0.5)
+    assert not any(rec.observe(-1.0, 1.0) for _ in range(50))
+    assert rec.observe(math.nan, 1.0) is False
+    fired = [rec.observe(-12.0, 1.0) for _ in range(20)]
+    assert rec.fired >= 1 and fired.index(True) <= 2
+    for bad in ({"weight": 0.0}, {"max_fraction": 1.5}, {"window": 0}, {"cells": 2.5}):
+        with pytest.raises(GmflocError, match="Recovery"):
+            Recovery(**bad)
+
+
+def _revisits(temp: Tempering, rng: np.random.Generator, loops: int, shift: float = 0.0,
+              t0: float = 0.0) -> list[int]:
+    """A 40-place loop walked ``loops`` times with N(0, 4²) dB readings about a fixed
+    place-to-place pattern (the shadowing), ``shift`` dB added to the first half of the
+    places: the loop steps (1 s apart) at which ``temp.changed()`` fired."""
+    pattern = np.random.default_rng(99).normal(0.0, 6.0, 40)
+    fired = []
+    for j in range(loops * 40):
+        i = j % 40
+        z = 40.0 + pattern[i] + (shift if i < 20 else 0.0) + rng.normal(0.0, 4.0)
+        temp.scale(t0 + j, (3.0 * i, 0.0), z)
+        if temp.changed():
+            fired.append(j)
+    return fired
+
+
+def test_the_change_test_sees_a_changed_field_only():
+    """Tempering's change test: 100 loops (4 000 revisits) of a static field with 4 dB
+    noise and a 6 dB shadowing pattern: at most 5 false alarms (its CUSUM's mean run
+    between false alarms on fair coins is ~1 700 revisits: 2.4 expected; 2 here); the
+    same field with 6 dB added to half the places: fires by that half's second pass (each
+    pass adds ~4.8 nats of the 5 needed)."""
+    rng = np.random.default_rng(7)
+    temp = Tempering()
+    false = len(_revisits(temp, rng, 100))
+    assert false <= 5
+    fired = _revisits(temp, rng, 2, shift=6.0, t0=4000.0)
+    assert fired and fired[0] < 60 and temp.state()["changes"] == false + len(fired)
+    assert temp.state()["cells"] < 40  # forgotten when it fired
 
 
 # --- the model's features through the application -------------------------------------

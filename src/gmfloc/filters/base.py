@@ -300,7 +300,8 @@ class Filter:
         if self._ready:
             self._apply_bounds()
 
-    def rejuvenate(self, fraction: float, mean: ArrayLike, cov: ArrayLike) -> None:
+    def rejuvenate(self, fraction: float, mean: ArrayLike, cov: ArrayLike,
+                   weight: float | None = None) -> None:
         """Replace the lowest-weight ``fraction`` ∈ (0, 1] of the particles or components
         by draws from ``N(mean, cov)`` (projected into the bounds), with this filter's
         generator; what each filter does exactly is in its ``_rejuvenate``. ``mean``
@@ -322,7 +323,10 @@ class Filter:
         except np.linalg.LinAlgError:
             raise NotPositiveDefiniteError(
                 "cov: expected a symmetric positive definite matrix") from None
-        self._rejuvenate(float(fraction), mean, cov, L)
+        if weight is not None and not (isinstance(weight, int | float | np.floating)
+                                       and 0.0 < weight < 1.0):
+            raise GmflocError(f"weight: expected a number in (0, 1), got {weight!r}")
+        self._rejuvenate(float(fraction), mean, cov, L, weight)
         if self._bounds is not None:
             self._apply_bounds()
 
@@ -340,7 +344,8 @@ class Filter:
         """Project the filter's means / particles into ``self._bounds`` (subclasses)."""
         self._x = self._clip(self._x)  # type: ignore[has-type]
 
-    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray) -> None:
+    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray,
+                    weight: float | None = None) -> None:
         raise NotImplementedError
 
     @property
@@ -407,14 +412,23 @@ class Filter:
         raise NotImplementedError
 
 
-def replace_lowest(log_w: NDArray, M: int) -> tuple[NDArray, NDArray]:
+def replace_lowest(log_w: NDArray, M: int, weight: float | None = None
+                   ) -> tuple[NDArray, NDArray]:
     """The indices of the ``M`` lowest log-weights (ties: the first ones) and the new
-    normalised log-weights with those set to ``log(1/N)`` before renormalising."""
+    normalised log-weights: with ``weight=None`` those ``M`` set to ``log(1/N)`` before
+    renormalising; else the ``M`` share ``weight`` equally and the others keep their
+    proportions in ``1 − weight``."""
     N = log_w.shape[0]
     idx = np.argsort(log_w, kind="stable")[:M]
     lw = log_w.copy()
-    lw[idx] = -np.log(N)
-    lw = lw - float(np.logaddexp.reduce(lw))
+    if weight is None:
+        lw[idx] = -np.log(N)
+        return idx, lw - float(np.logaddexp.reduce(lw))
+    keep = np.ones(N, bool)
+    keep[idx] = False
+    if M < N:
+        lw[keep] += np.log1p(-weight) - float(np.logaddexp.reduce(lw[keep]))
+    lw[idx] = np.log(weight / M) if M < N else -np.log(N)
     return idx, lw
 
 
@@ -431,6 +445,14 @@ class SingleGaussian(Filter):
     def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
         self._x, self._P = mean[None].copy(), cov[None].copy()
 
-    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray) -> None:
-        """Toward the prior: ``P ← P + fraction · cov`` (the mean is kept)."""
-        self._P = self._P + fraction * cov[None]
+    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray,
+                    weight: float | None = None) -> None:
+        """The moments of the mixture ``(1 − f) N(x, P) + f N(mean, cov)`` (``f`` the
+        ``weight`` when given, else ``fraction``): ``x ← x + f d``, ``P ← (1 − f) P +
+        f cov + f (1 − f) d dᵀ`` with ``d = mean − x`` (a single Gaussian cannot hold the
+        alternative beside the belief, so it takes their moments)."""
+        f = fraction if weight is None else weight
+        d = mean - self._x[0]
+        P = (1 - f) * self._P[0] + f * cov + f * (1 - f) * np.outer(d, d)
+        self._x = (self._x[0] + f * d)[None]
+        self._P = (0.5 * (P + P.T))[None]

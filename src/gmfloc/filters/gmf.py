@@ -237,8 +237,9 @@ class GMF(Filter):
         self._resample()  # back to N components
         return float(evidence)
 
-    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray) -> None:
-        idx, self._log_w = replace_lowest(self._log_w, self._n_replaced(fraction))
+    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray,
+                    weight: float | None = None) -> None:
+        idx, self._log_w = replace_lowest(self._log_w, self._n_replaced(fraction), weight)
         x, P = self._x.copy(), self._P.copy()
         x[idx] = sample_gaussian(self.rng, mean, L, size=idx.size)
         P[idx] = self.h**2 * cov

@@ -110,8 +110,9 @@ class PF(Filter):
             self._log_w = uniform_log_w(self.N)
         return float(evidence)
 
-    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray) -> None:
-        idx, self._log_w = replace_lowest(self._log_w, self._n_replaced(fraction))
+    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray,
+                    weight: float | None = None) -> None:
+        idx, self._log_w = replace_lowest(self._log_w, self._n_replaced(fraction), weight)
         x = self._x.copy()
         x[idx] = sample_gaussian(self.rng, mean, L, size=idx.size)
         self._x = x

@@ -294,8 +294,10 @@ class _PGM(Filter):
         m = self._mix
         self._mix = Mixture(m.log_w, self._clip(m.means), m.covs)
 
-    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray) -> None:
-        M = self._n_replaced(fraction)
+    def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray,
+                    weight: float | None = None) -> None:
+        # equally weighted particles: the re-drawn share is their weight
+        M = self._n_replaced(fraction if weight is None else weight)
         idx = self.rng.choice(self.N, size=M, replace=False)
         x = self._x.copy()
         x[idx] = sample_gaussian(self.rng, mean, L, size=M)

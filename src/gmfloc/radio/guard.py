@@ -8,17 +8,19 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gmfloc.errors import GmflocError
 from gmfloc.filters import Filter, filter_step
 from gmfloc.numerics.gaussian import logsumexp
 from gmfloc.radio.tempering import Tempering, radio_context
 
 __all__ = ["AREA_MARGIN_FRACTION", "AREA_MARGIN_M", "Guard", "Recovery", "area_prior",
-           "default_area"]
+           "default_area", "window_posterior"]
 
 #: the detector's evidence is tempered at most this much (module docstring of
 #: :mod:`gmfloc.radio.localize`): a reading at a place visited many times still counts
@@ -46,10 +48,9 @@ def area_prior(area: ArrayLike) -> tuple[NDArray, NDArray]:
     return 0.5 * (a[:2] + a[2:]), np.diag(half**2)
 
 
-def _full_prior(filt: Filter, area: NDArray) -> tuple[NDArray, NDArray]:
-    """The area prior for the whole state: the area's (2-D) position prior, and the
-    current estimate's mean and covariance for the other states (offset, slope)."""
-    mean2, cov2 = area_prior(area)
+def _full_prior(filt: Filter, mean2: NDArray, cov2: NDArray) -> tuple[NDArray, NDArray]:
+    """A prior for the whole state: ``(mean2, cov2)`` for the position, and the current
+    estimate's mean and covariance for the other states (offset, slope)."""
     n = filt.model.n
     if n == 2:
         return mean2, cov2
@@ -59,9 +60,47 @@ def _full_prior(filt: Filter, area: NDArray) -> tuple[NDArray, NDArray]:
     return mean, cov
 
 
+def _grid(lo: NDArray, hi: NDArray, m: int) -> NDArray:
+    """The centres ``(m², 2)`` of an ``m × m`` grid over the box ``[lo, hi]``."""
+    ax = [lo[i] + (hi[i] - lo[i]) / m * (np.arange(m) + 0.5) for i in range(2)]
+    gx, gy = np.meshgrid(*ax, indexing="ij")
+    return np.column_stack([gx.ravel(), gy.ravel()])
+
+
+def window_posterior(model: object, readings: Sequence[tuple[int, NDArray, object]],
+                     area: NDArray, rest: NDArray, cells: int = 48
+                     ) -> tuple[NDArray, NDArray]:
+    """The mean and covariance of ``p(s | readings) ∝ Π_j p(z_j | s)`` over the box
+    ``area`` (a uniform prior there): what the recent readings alone say of the source
+    position, the proposal a recovery re-draws from. ``readings`` ``(k, z, context)``;
+    the other states (offset, slope) at ``rest``. Computed on a ``cells × cells`` grid
+    over the area, then on a second one over the box holding the first grid's
+    likelihood within 30 nats of its maximum (the finer cell's spread added)."""
+    def loglik(pts: NDArray) -> NDArray:
+        x = np.empty((pts.shape[0], 2 + rest.size))
+        x[:, :2], x[:, 2:] = pts, rest
+        return sum((model.log_likelihood(z, x, k, ctx) for k, z, ctx in readings),
+                   np.zeros(pts.shape[0]))
+
+    lo, hi = area[:2], area[2:]
+    pts = _grid(lo, hi, cells)
+    ll = loglik(pts)
+    near = pts[ll > ll.max() - 30.0]
+    step = (hi - lo) / cells
+    lo, hi = np.maximum(near.min(axis=0) - step, lo), np.minimum(near.max(axis=0) + step, hi)
+    pts = _grid(lo, hi, cells)
+    ll = loglik(pts)
+    w = np.exp(ll - ll.max())
+    w /= w.sum()
+    mean = w @ pts
+    d = pts - mean
+    cov = np.einsum("m,mi,mj->ij", w, d, d) + np.diag((hi - lo) ** 2 / (12.0 * cells**2))
+    return mean, 0.5 * (cov + cov.T)
+
+
 def _untempered_evidence(filt: Filter, k: int, z: NDArray, ctx: object) -> tuple[float, float]:
     """``(log Σ_i w_i p(z | x_i), R)``: the reading's predictive log-likelihood at the
-    belief's component means (before the update) and its untempered noise ``R`` (dB²)."""
+    belief's component means (before the update) and its noise ``R`` (dB²) in ``ctx``."""
     b = filt.belief
     lw = b.log_w - logsumexp(b.log_w)
     ell = float(logsumexp(lw + filt.model.log_likelihood(z, b.means, k, ctx)))
@@ -70,27 +109,44 @@ def _untempered_evidence(filt: Filter, k: int, z: NDArray, ctx: object) -> tuple
 
 @dataclass
 class Recovery:
-    """Divergence detection and recovery (module docstring): ``a_fast``, ``a_slow`` the
-    averaging rates per reading, ``threshold`` (nats), ``max_fraction`` of the components
-    re-drawn at most, ``warmup`` readings before the first test, ``cooldown`` readings
-    between firings. :meth:`observe` takes one reading's ``(ℓ_k, R_k)`` and returns the
-    fraction to re-draw (0: none)."""
+    """Divergence detection and recovery (module docstring of
+    :mod:`gmfloc.radio.localize`): ``a_fast``, ``a_slow`` the averaging rates per
+    reading, ``threshold`` (nats), ``warmup`` readings before the first test,
+    ``cooldown`` readings between firings; on a firing — a suspicion — ``max_fraction``
+    of the components are re-drawn from the area prior with ``weight`` of the weight
+    between them; on a change (the tempering's change test) from the last ``window``
+    readings' posterior (:func:`window_posterior` on a ``cells × cells`` grid) with their
+    share. :meth:`observe` takes one reading's ``(ℓ_k, R_k)`` and returns whether the
+    detector fired."""
 
     a_fast: float = 0.1
     a_slow: float = 0.005
     threshold: float = 1.0
     max_fraction: float = 0.5
+    weight: float = 0.05
     warmup: int = 30
     cooldown: int = 30
+    window: int = 20
+    cells: int = 48
     fast: float = math.nan
     slow: float = math.nan
     seen: int = 0
     since: int = 0
     fired: int = 0
 
-    def observe(self, log_evidence: float, R: float) -> float:
+    def __post_init__(self) -> None:
+        for name in ("max_fraction", "weight"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v <= 1:
+                raise GmflocError(f"Recovery {name}: expected a number in (0, 1], got {v!r}")
+        for name in ("warmup", "cooldown", "window", "cells"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise GmflocError(f"Recovery {name}: expected a positive integer, got {v!r}")
+
+    def observe(self, log_evidence: float, R: float) -> bool:
         if not (math.isfinite(log_evidence) and R > 0):
-            return 0.0
+            return False
         u = log_evidence + 0.5 * math.log(2 * math.pi * R)
         if self.seen == 0:
             self.fast = self.slow = u
@@ -99,13 +155,17 @@ class Recovery:
             self.slow += self.a_slow * (u - self.slow)
         self.seen += 1
         self.since += 1
-        gap = self.fast - self.slow
-        if self.seen < self.warmup or self.since < self.cooldown or gap >= -self.threshold:
-            return 0.0
+        if (self.seen < self.warmup or self.since < self.cooldown
+                or self.fast - self.slow >= -self.threshold):
+            return False
+        self.restart()
+        return True
+
+    def restart(self) -> None:
+        """A firing (or a changed field): the cooldown starts, the short average afresh."""
         self.since = 0
         self.fired += 1
-        self.fast = self.slow  # a fresh start for the short average
-        return min(self.max_fraction, 1.0 - math.exp(gap))
+        self.fast = self.slow
 
 
 class Guard:
@@ -127,6 +187,7 @@ class Guard:
         self.tempering = tempering
         self._lo = self._hi = None  # the path's bounding box (a growing area)
         self._last: tuple[NDArray, NDArray] | None = None  # the last estimate
+        self._recent: list[tuple[int, NDArray, object]] = []  # recovery's window
 
     def _bound(self) -> None:
         lo = np.full(self.filt.model.n, -np.inf)
@@ -167,25 +228,41 @@ class Guard:
         recovered, scale = False, 1.0
         temp = self.tempering
         if temp is not None:
-            scale = temp.scale(t, p) if z is not None else (math.inf if temp.hold(t) else 1.0)
+            scale = temp.scale(t, p, z) if z is not None else (math.inf if temp.hold(t) else 1.0)
         if scale == math.inf and self._last is not None:  # merged: the estimate is held
             mean, cov = self._last
             return mean, cov, time.perf_counter() - t0, False, scale
         ctx = radio_context(p, scale)
         watch = None
-        if z is not None and self.recovery is not None:
-            # the detector's evidence is untempered: tempering discounts readings at places
-            # already visited, which is right for a static source but would hide a moved one
-            watch = _untempered_evidence(filt, k, np.array([z]),
-                                         radio_context(p, min(scale, DETECTOR_MAX_R_SCALE)))
+        rec = self.recovery
+        if z is not None and rec is not None:
+            # the detector's evidence is barely tempered: tempering discounts readings at
+            # places already visited, which is right for a static source but would hide a
+            # moved one
+            dctx = radio_context(p, min(scale, DETECTOR_MAX_R_SCALE))
+            watch = _untempered_evidence(filt, k, np.array([z]), dctx)
+            self._recent.append((k, np.array([z]), dctx))
+            del self._recent[:-rec.window]
         filter_step(filt, k, None if z is None else np.array([z]), ctx, estimate=False,
                     predict=predict)
+        changed = temp is not None and z is not None and temp.changed()
         if watch is not None:
-            frac = self.recovery.observe(*watch)
-            if frac > 0:
-                filt.rejuvenate(frac, *_full_prior(filt, self.area))
-                if temp is not None:
-                    temp.forget()
+            suspected = rec.observe(*watch)
+            if changed or suspected:
+                # a changed field (the readings at revisited places differ; the tempering
+                # has forgotten its cells) is a confirmed change: the re-drawn components
+                # get their share of the weight; a detector firing alone is a suspicion,
+                # so they get rec.weight of it, which the next readings confirm or drop
+                if changed:
+                    rec.restart()
+                if changed:
+                    rest = filt.estimate()[0][2:]
+                    prop = window_posterior(filt.model, self._recent, self.area, rest,
+                                            rec.cells)
+                else:
+                    prop = area_prior(self.area)
+                filt.rejuvenate(rec.max_fraction, *_full_prior(filt, *prop),
+                                weight=None if changed else rec.weight)
                 recovered = True
         mean, cov = filt.estimate()
         self._last = (mean, cov)

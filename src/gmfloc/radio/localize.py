@@ -49,11 +49,16 @@ normalised innovation squared for a Gaussian predictive with ``S = R``) is avera
 over a short and a long horizon, ``ū_fast ← ū_fast + a_fast (u_k − ū_fast)`` and
 ``ū_slow`` likewise (augmented MCL's ``w_fast``, ``w_slow``, in the log domain). When
 ``ū_fast < ū_slow − threshold`` (after ``warmup`` readings, at most once every
-``cooldown`` readings) the lowest-weight fraction
-``min(max_fraction, 1 − exp(ū_fast − ū_slow))`` of the components is re-drawn from
-the area prior (:func:`area_prior`: centre, half-extents as 1σ) by
-``filt.rejuvenate``. Each firing is reported (``recovered`` per step, ``recoveries``
-in the summary).
+``cooldown`` readings) — a *suspicion*: a stretch of path whose shadowing the model
+gets wrong does the same — the lowest-weight ``max_fraction`` of the components are
+re-drawn from the area prior (:func:`area_prior`: centre, half-extents as 1σ) by
+``filt.rejuvenate`` with ``weight`` (5 %) of the weight between them, which the next
+readings confirm or drop. A *change* — the tempering's change test
+(:meth:`gmfloc.radio.tempering.Tempering.changed`: the readings at revisited places
+differ from those taken there before) — re-draws them from the last ``window``
+readings' own posterior (:func:`gmfloc.radio.guard.window_posterior`) with their share
+of the weight. Each is reported (``recovered`` per step, ``recoveries`` in the
+summary).
 
 **Tempering** (on by default): each reading's ``R`` is multiplied by its
 :func:`gmfloc.radio.tempering.reading_scales` ``r_scale``, so that the result does not

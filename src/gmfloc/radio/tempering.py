@@ -45,6 +45,14 @@ Hz log is thus stepped like the same walk logged at 1 Hz; a robot faster than
 places. ``window_s = 0``
 switches the merging off.
 
+**The change test** (:meth:`Tempering.changed`). The cells' counts are right only while
+the field is the one they were counted in. A reading close to readings taken before
+in its cell gives ``d = z − z̄``, in which the shadowing (the same at the same place)
+cancels: while the field is unchanged the signs of successive ``d`` are fair coins,
+after a change (the source moved or its power changed) they agree along a stretch of
+path. A CUSUM on the signs fires; the cells are then forgotten, and the recovery of
+:mod:`gmfloc.radio.guard` takes it as a confirmed change.
+
 The scale reaches the model in the reading's context,
 ``RadioContext(position, r_scale)`` (:func:`radio_context`).
 """
@@ -85,6 +93,11 @@ DEFAULT_TAU_S = 1.0
 DEFAULT_WINDOW_S = 0.95
 #: the largest ``r_scale`` given to a reading
 MAX_R_SCALE = 1e6
+#: the change test (:meth:`Tempering.changed`): the probability that successive
+#: differences agree in sign after a change, and the CUSUM threshold (nats)
+CHANGE_AGREE, CHANGE_THRESHOLD = 0.75, 5.0
+#: readings this close (m) are at the same place; a cell keeps its last CHANGE_KEEP
+CHANGE_MATCH_M, CHANGE_KEEP = 0.5, 8
 
 
 def information(n: ArrayLike, rho: float) -> NDArray:
@@ -111,10 +124,14 @@ class Tempering:
     rho: float = DEFAULT_RHO
     tau_s: float = DEFAULT_TAU_S
     window_s: float = DEFAULT_WINDOW_S
-    _cells: dict[tuple[int, int], list[float]] = field(default_factory=dict, repr=False)
+    _cells: dict[tuple[int, int], list[Any]] = field(default_factory=dict, repr=False)
     _last: tuple[float, NDArray] | None = field(default=None, repr=False)
     _stepped: float | None = field(default=None, repr=False)
     merged: int = 0
+    changes: int = 0
+    _cusum: float = field(default=0.0, repr=False)
+    _sign: bool | None = field(default=None, repr=False)
+    _changed: bool = field(default=False, repr=False)
 
     def __post_init__(self) -> None:
         self.cell_m = _check("cell_m", self.cell_m, 1e-3, 1e7)
@@ -131,9 +148,10 @@ class Tempering:
         self._stepped = float(t)
         return False
 
-    def scale(self, t: float, position: ArrayLike) -> float:
+    def scale(self, t: float, position: ArrayLike, z: float | None = None) -> float:
         """``r_scale ≥ 1`` of a reading at time ``t`` (s) and robot ``position`` (m);
-        ``math.inf`` when it is merged into the last reading used (module docstring)."""
+        ``math.inf`` when it is merged into the last reading used (module docstring).
+        With the reading ``z`` (dB) the change test sees it too (:meth:`changed`)."""
         p = np.asarray(position, dtype=float)
         key = (math.floor(p[0] / self.cell_m), math.floor(p[1] / self.cell_m))
         t = float(t)
@@ -146,25 +164,70 @@ class Tempering:
         cell = self._cells.get(key)
         if cell is None:
             dn, n0 = 1.0, 0.0
-            cell = self._cells[key] = [0.0, float(t)]
+            cell = self._cells[key] = [0.0, float(t), []]
         else:
             n0 = cell[0]
             dt = max(float(t) - cell[1], 0.0)
             dn = 1.0 if self.tau_s == 0 else min(1.0, dt / self.tau_s)
         n1 = n0 + dn
         cell[0], cell[1] = n1, float(t)
+        if z is not None and math.isfinite(z):
+            self._see_reading(cell[2], p[:2], float(z))
         alpha = float(information(n1, self.rho) - information(n0, self.rho))
         return 1.0 / alpha if alpha > 1.0 / MAX_R_SCALE else MAX_R_SCALE
 
+    def _see_reading(self, seen: list, xy: NDArray, z: float) -> None:
+        """The change test's bookkeeping: a reading within :data:`CHANGE_MATCH_M` of
+        readings already taken in its cell (the last :data:`CHANGE_KEEP` there) gives the
+        difference ``d = z − z̄`` (``z̄`` their mean); the shadowing, the same at the same
+        place, cancels, so while the field is unchanged the signs of successive ``d`` are
+        independent fair coins, and after a change (the source moved: a stretch of path
+        is now nearer, or farther) they agree. A CUSUM of the log-likelihood ratio of two
+        successive signs agreeing with probability :data:`CHANGE_AGREE` rather than ½,
+        ``S ← max(0, S + log(2 q))`` when they agree, ``S + log(2 (1 − q))`` when not,
+        fires at ``S > CHANGE_THRESHOLD``. The test is blind to the noise level, which
+        differs from place to place. Then the reading joins the cell's list."""
+        near = [q[2] for q in seen if (q[0] - xy[0]) ** 2 + (q[1] - xy[1]) ** 2
+                <= CHANGE_MATCH_M**2]
+        if near:
+            d = z - sum(near) / len(near)
+            if d != 0.0:
+                sign = d > 0
+                if self._sign is not None:
+                    q = CHANGE_AGREE
+                    self._cusum = max(0.0, self._cusum + math.log(
+                        2 * q if sign == self._sign else 2 * (1 - q)))
+                    if self._cusum > CHANGE_THRESHOLD:
+                        self._changed = True
+                self._sign = sign
+        seen.append((float(xy[0]), float(xy[1]), z))
+        if len(seen) > CHANGE_KEEP:
+            del seen[0]
+
+    def changed(self) -> bool:
+        """Whether the change test fired since the last call (:meth:`_see_reading`): the
+        readings at revisited places have changed — the field itself changed (the source
+        moved, its power changed), which no spatial shadowing does. The cells are then
+        forgotten (:meth:`forget`)."""
+        if not self._changed:
+            return False
+        self._changed = False
+        self.changes += 1
+        self.forget()
+        return True
+
     def forget(self) -> None:
-        """Forget the cells' counts (after a recovery: the readings counted there were
-        evidence for the belief that was abandoned, so places count afresh)."""
+        """Forget the cells' counts and readings (after a change or a recovery: the
+        readings counted there were evidence for the belief that was abandoned, so places
+        count afresh); the change test starts again."""
         self._cells.clear()
+        self._cusum, self._sign = 0.0, None
 
     def state(self) -> dict[str, Any]:
         """JSON-able: the settings and the number of cells visited."""
         return {"cell_m": self.cell_m, "rho": self.rho, "tau_s": self.tau_s,
-                "window_s": self.window_s, "cells": len(self._cells), "merged": self.merged}
+                "window_s": self.window_s, "cells": len(self._cells), "merged": self.merged,
+                "changes": self.changes}
 
 
 def reading_scales(
