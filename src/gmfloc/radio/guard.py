@@ -20,7 +20,7 @@ from gmfloc.numerics.gaussian import logsumexp
 from gmfloc.radio.tempering import Tempering, radio_context
 
 __all__ = ["AREA_MARGIN_FRACTION", "AREA_MARGIN_M", "Guard", "Recovery", "area_prior",
-           "default_area", "window_posterior"]
+           "default_area", "predictive_score", "window_posterior"]
 
 #: the detector's evidence is tempered at most this much (module docstring of
 #: :mod:`gmfloc.radio.localize`): a reading at a place visited many times still counts
@@ -98,74 +98,93 @@ def window_posterior(model: object, readings: Sequence[tuple[int, NDArray, objec
     return mean, 0.5 * (cov + cov.T)
 
 
-def _untempered_evidence(filt: Filter, k: int, z: NDArray, ctx: object) -> tuple[float, float]:
-    """``(log Σ_i w_i p(z | x_i), R)``: the reading's predictive log-likelihood at the
-    belief's component means (before the update) and its noise ``R`` (dB²) in ``ctx``."""
+def predictive_score(filt: Filter, k: int, z: NDArray, ctx: object) -> float:
+    """``q = Φ⁻¹(F(z))``, ``F`` the reading's predictive distribution function under the
+    belief before the update: each component ``i`` (weight ``w_i``, mean ``x_i``,
+    covariance ``P_i``; particles have none) and each of the model's branches ``b``
+    contribute ``w_i π_ib Φ((z − ẑ_ib) / √(H_ib P_i H_ibᵀ + R))``, ``R`` the model's noise
+    in ``ctx`` (which the outlier responsibility inflates: a junk reading scores ≈ 0).
+    For an honest filter ``q ~ N(0, 1)`` whatever the belief's spread (the probability
+    integral transform), so the detector needs no calibration to the belief's sharpness
+    (an average of log-likelihoods would: it rises as the belief narrows)."""
+    from scipy.special import ndtr, ndtri
+
     b = filt.belief
-    lw = b.log_w - logsumexp(b.log_w)
-    ell = float(logsumexp(lw + filt.model.log_likelihood(z, b.means, k, ctx)))
-    return ell, float(filt.model.R(k, z, ctx)[0, 0])
+    w = np.exp(b.log_w - logsumexp(b.log_w))
+    R = float(filt.model.R(k, z, ctx)[0, 0])
+    F = 0.0
+    for br in filt.model.branches(b.means, k, ctx):
+        H = br.H[:, 0]
+        S = R if b.covs is None else R + np.einsum("ni,nij,nj->n", H, b.covs, H)
+        F += float(np.sum(w * np.exp(br.log_prior) * ndtr((z[0] - br.zhat[:, 0])
+                                                          / np.sqrt(S))))
+    return float(ndtri(min(max(F, 1e-9), 1.0 - 1e-9)))
 
 
 @dataclass
 class Recovery:
     """Divergence detection and recovery (module docstring of
-    :mod:`gmfloc.radio.localize`): ``a_fast``, ``a_slow`` the averaging rates per
-    reading, ``threshold`` (nats), ``warmup`` readings before the first test,
-    ``cooldown`` readings between firings; on a firing — a suspicion — ``max_fraction``
-    of the components are re-drawn from the area prior with ``weight`` of the weight
-    between them; on a change (the tempering's change test) from the last ``window``
-    readings' posterior (:func:`window_posterior` on a ``cells × cells`` grid) with their
-    share. :meth:`observe` takes one reading's ``(ℓ_k, R_k)`` and returns whether the
-    detector fired."""
+    :mod:`gmfloc.radio.localize`). A CUSUM of the log-likelihood ratio that the readings'
+    predictive scores ``q_k`` (:func:`predictive_score`) have variance ``ratio`` rather
+    than 1, ``S ← max(0, S + ½ u (1 − 1/ratio) − ½ log ratio)`` with ``u = min(q², cap)``,
+    fires at ``S > threshold`` nats (after ``warmup`` readings, at most once every
+    ``cooldown``). A firing is a suspicion: ``max_fraction`` of the components are
+    re-drawn from the area prior with ``weight`` of the weight between them, doubled for
+    each firing that follows the previous one within ``2 · cooldown`` readings (up to
+    ``max_fraction``: a belief that stays wrong is given up step by step). A change (the
+    tempering's change test) re-draws them from the last ``window`` readings' posterior
+    (:func:`window_posterior` on a ``cells × cells`` grid) with their share of the
+    weight. :meth:`observe` takes one score and returns the weight to give, or 0."""
 
-    a_fast: float = 0.1
-    a_slow: float = 0.005
-    threshold: float = 1.0
+    ratio: float = 3.0
+    threshold: float = 6.0
+    cap: float = 9.0
     max_fraction: float = 0.5
     weight: float = 0.05
-    warmup: int = 30
+    warmup: int = 10
     cooldown: int = 30
     window: int = 20
     cells: int = 48
-    fast: float = math.nan
-    slow: float = math.nan
+    cusum: float = 0.0
     seen: int = 0
     since: int = 0
     fired: int = 0
+    streak: int = 0
 
     def __post_init__(self) -> None:
         for name in ("max_fraction", "weight"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v <= 1:
                 raise GmflocError(f"Recovery {name}: expected a number in (0, 1], got {v!r}")
+        for name, lo in (("ratio", 1.0), ("threshold", 0.0), ("cap", 0.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (
+                    math.isfinite(v) and v > lo):
+                raise GmflocError(f"Recovery {name}: expected a number > {lo:g}, got {v!r}")
         for name in ("warmup", "cooldown", "window", "cells"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise GmflocError(f"Recovery {name}: expected a positive integer, got {v!r}")
 
-    def observe(self, log_evidence: float, R: float) -> bool:
-        if not (math.isfinite(log_evidence) and R > 0):
-            return False
-        u = log_evidence + 0.5 * math.log(2 * math.pi * R)
-        if self.seen == 0:
-            self.fast = self.slow = u
-        else:
-            self.fast += self.a_fast * (u - self.fast)
-            self.slow += self.a_slow * (u - self.slow)
+    def observe(self, q: float) -> float:
+        if not math.isfinite(q):
+            return 0.0
+        u = min(q * q, self.cap)  # one fade is not a divergence
+        self.cusum = max(0.0, self.cusum + 0.5 * u * (1.0 - 1.0 / self.ratio)
+                         - 0.5 * math.log(self.ratio))
         self.seen += 1
         self.since += 1
-        if (self.seen < self.warmup or self.since < self.cooldown
-                or self.fast - self.slow >= -self.threshold):
-            return False
+        if self.seen < self.warmup or self.since < self.cooldown or self.cusum <= self.threshold:
+            return 0.0
+        self.streak = self.streak + 1 if self.since <= 2 * self.cooldown and self.fired else 0
         self.restart()
-        return True
+        return min(self.max_fraction, self.weight * 2.0**self.streak)
 
     def restart(self) -> None:
-        """A firing (or a changed field): the cooldown starts, the short average afresh."""
+        """A firing (or a changed field): the cooldown and the CUSUM start afresh."""
         self.since = 0
         self.fired += 1
-        self.fast = self.slow
+        self.cusum = 0.0
 
 
 class Guard:
@@ -240,14 +259,14 @@ class Guard:
             # places already visited, which is right for a static source but would hide a
             # moved one
             dctx = radio_context(p, min(scale, DETECTOR_MAX_R_SCALE))
-            watch = _untempered_evidence(filt, k, np.array([z]), dctx)
+            watch = predictive_score(filt, k, np.array([z]), dctx)
             self._recent.append((k, np.array([z]), dctx))
             del self._recent[:-rec.window]
         filter_step(filt, k, None if z is None else np.array([z]), ctx, estimate=False,
                     predict=predict)
         changed = temp is not None and z is not None and temp.changed()
         if watch is not None:
-            suspected = rec.observe(*watch)
+            suspected = rec.observe(watch)
             if changed or suspected:
                 # a changed field (the readings at revisited places differ; the tempering
                 # has forgotten its cells) is a confirmed change: the re-drawn components
@@ -262,7 +281,7 @@ class Guard:
                 else:
                     prop = area_prior(self.area)
                 filt.rejuvenate(rec.max_fraction, *_full_prior(filt, *prop),
-                                weight=None if changed else rec.weight)
+                                weight=None if changed else suspected)
                 recovered = True
         mean, cov = filt.estimate()
         self._last = (mean, cov)

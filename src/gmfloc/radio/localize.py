@@ -43,22 +43,21 @@ the path's end is still inside.
 
 **Recovery** (:class:`Recovery`, on by default). A filter that has become certain of
 a wrong place (a collapsed covariance, a source that moved) predicts the new readings
-badly. With ``ℓ_k = log p(z_k | z_{1:k−1})`` (``filt.log_evidence``) and the reading's
-(tempered) noise ``R_k``, the score ``u_k = ℓ_k + ½ log(2π R_k)`` (``−½`` of the
-normalised innovation squared for a Gaussian predictive with ``S = R``) is averaged
-over a short and a long horizon, ``ū_fast ← ū_fast + a_fast (u_k − ū_fast)`` and
-``ū_slow`` likewise (augmented MCL's ``w_fast``, ``w_slow``, in the log domain). When
-``ū_fast < ū_slow − threshold`` (after ``warmup`` readings, at most once every
-``cooldown`` readings) — a *suspicion*: a stretch of path whose shadowing the model
-gets wrong does the same — the lowest-weight ``max_fraction`` of the components are
-re-drawn from the area prior (:func:`area_prior`: centre, half-extents as 1σ) by
-``filt.rejuvenate`` with ``weight`` (5 %) of the weight between them, which the next
-readings confirm or drop. A *change* — the tempering's change test
-(:meth:`gmfloc.radio.tempering.Tempering.changed`: the readings at revisited places
-differ from those taken there before) — re-draws them from the last ``window``
-readings' own posterior (:func:`gmfloc.radio.guard.window_posterior`) with their share
-of the weight. Each is reported (``recovered`` per step, ``recoveries`` in the
-summary).
+badly. Each reading's predictive score ``q_k = Φ⁻¹(F_k(z_k))``
+(:func:`gmfloc.radio.guard.predictive_score`: ``F_k`` the predictive distribution
+function under the belief before the update) is ``N(0, 1)`` for an honest filter,
+however sharp its belief; a CUSUM of the log-likelihood ratio that the scores have
+variance ``ratio`` rather than 1 fires at ``threshold`` nats (after ``warmup`` readings,
+at most once every ``cooldown``) — a *suspicion*: a stretch of path whose shadowing the
+model gets wrong does the same — and the lowest-weight ``max_fraction`` of the
+components are re-drawn from the area prior (:func:`area_prior`: centre, half-extents
+as 1σ) by ``filt.rejuvenate`` with ``weight`` (5 %) of the weight between them, doubled
+for each firing that follows the last within ``2 · cooldown`` readings. A *change* — the
+tempering's change test (:meth:`gmfloc.radio.tempering.Tempering.changed`: the readings
+at revisited places differ from those taken there before) — re-draws them from the last
+``window`` readings' own posterior (:func:`gmfloc.radio.guard.window_posterior`) with
+their share of the weight. Each is reported (``recovered`` per step, ``recoveries`` in
+the summary).
 
 **Tempering** (on by default): each reading's ``R`` is multiplied by its
 :func:`gmfloc.radio.tempering.reading_scales` ``r_scale``, so that the result does not
