@@ -179,9 +179,13 @@ prior `N(c, σ² I)` from the run's track bounding box (centre; half-diagonal as
 source's random walk `0.5 m²/s` × the run's median time step, the offset's random walk 0.01
 dB² per step and prior `N(0, σ_b²)` with `σ_b` the spread of the other sources' intercepts.
 
-This page's headline protocol (`loo-offset`) was re-run on the code of its commit (with the
-per-component outlier gating of the Kalman-type updates, `--workers 2`) for
-`kolakowski-ble-flat` and `danis-ble-tracks`; `powder-frs-walking` (whose re-run, with
+This page's headline protocol (`loo-offset`) was re-run on the code of its commit (the
+recovery rule of [../radio.md](../radio.md): a suspicion or a change re-draws half the
+components with 5 % of the weight, doubling while the firings follow one another;
+`--workers 2`) for `kolakowski-ble-flat` and `danis-ble-tracks`. Against the previous
+rule (up to half the weight at once, the tempering forgotten at every firing):
+Kolakowski GMF 2.93 → 3.11 m time-averaged (its change test fires on BLE readings
+correlated over seconds), Daniş unchanged (5.53 m); `powder-frs-walking` (whose re-run, with
 its positions now projected by pyproj, did not finish in the session) and the `loo` and
 `generic-offset` columns of the protocol table are from the previous code and await their
 re-run.

@@ -199,8 +199,8 @@ def test_tempering_keeps_a_repeated_loop_honest(los_track, radio_context):
 def test_long_static_run_is_consistent(los_track, radio_context, rate):
     """20 000 steps, static source, recovery and tempering on: mean NEES ≤ 4 and the truth
     outside the 99 % ellipse in at most 5 % of the steps of the second half (measured:
-    0.80 / 1.4 % at 1 Hz with 146 suspicions and 8 false changes; 0.79 / 0 % at 10 Hz),
-    final error < 1.5 m (0.87 / 1.07 m)."""
+    0.71 / 1.1 % at 1 Hz with 153 suspicions and 8 false changes; 0.75 / 0 % at 10 Hz),
+    final error < 1.5 m (0.56 / 1.03 m)."""
     opts = validate_setup(["gmf"], N)["gmf"]
     tr = _repeat(los_track, 20_000, rate, np.random.default_rng(5))
     out = localize_track(tr, "gmf", N, np.random.default_rng(3), (tr.xy[0], 900 * np.eye(2)),
@@ -233,11 +233,11 @@ def _moved(seed: int, recovery, shift=(5.0, 0.0), K: int = 900, move: int = 600)
     return err, fired
 
 
-@pytest.mark.parametrize(("seed", "within"), [(1, 30), (4, 75)])
+@pytest.mark.parametrize(("seed", "within"), [(1, 35), (4, 75)])
 def test_a_moved_source_is_found_again(seed, within):
     """The source moves 5 m at step 600: the change test (the readings at revisited places
     changed) fires within 40 steps of the move and the GMF is back within 2 m (to stay)
-    24 steps after the move with seed 1 (seeds 2–4: 57, 50, 69). Without recovery only
+    28 steps after the move with seed 1 (seeds 2–4: 91, 65, 69). Without recovery only
     the tempering's forgetting helps: 152 steps (seed 4: 94)."""
     err, fired = _moved(seed, True)
     assert any(600 <= f <= 640 for f in fired)

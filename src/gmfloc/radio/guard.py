@@ -133,8 +133,9 @@ class Recovery:
     each firing that follows the previous one within ``2 · cooldown`` readings (up to
     ``max_fraction``: a belief that stays wrong is given up step by step). A change (the
     tempering's change test) re-draws them from the last ``window`` readings' posterior
-    (:func:`window_posterior` on a ``cells × cells`` grid) with their share of the
-    weight. :meth:`observe` takes one score and returns the weight to give, or 0."""
+    (:func:`window_posterior` on a ``cells × cells`` grid) with the same escalating
+    weight (:meth:`escalate`). :meth:`observe` takes one score and returns the weight to
+    give, or 0."""
 
     ratio: float = 3.0
     threshold: float = 6.0
@@ -176,15 +177,17 @@ class Recovery:
         self.since += 1
         if self.seen < self.warmup or self.since < self.cooldown or self.cusum <= self.threshold:
             return 0.0
-        self.streak = self.streak + 1 if self.since <= 2 * self.cooldown and self.fired else 0
-        self.restart()
-        return min(self.max_fraction, self.weight * 2.0**self.streak)
+        return self.escalate()
 
-    def restart(self) -> None:
-        """A firing (or a changed field): the cooldown and the CUSUM start afresh."""
+    def escalate(self) -> float:
+        """A firing (of this detector, or a changed field): the weight to give the
+        re-drawn components, doubled if the last firing was within ``2 · cooldown``
+        readings; the cooldown and the CUSUM start afresh."""
+        self.streak = self.streak + 1 if self.since <= 2 * self.cooldown and self.fired else 0
         self.since = 0
         self.fired += 1
         self.cusum = 0.0
+        return min(self.max_fraction, self.weight * 2.0**self.streak)
 
 
 class Guard:
@@ -267,21 +270,21 @@ class Guard:
         changed = temp is not None and z is not None and temp.changed()
         if watch is not None:
             suspected = rec.observe(watch)
-            if changed or suspected:
-                # a changed field (the readings at revisited places differ; the tempering
-                # has forgotten its cells) is a confirmed change: the re-drawn components
-                # get their share of the weight; a detector firing alone is a suspicion,
-                # so they get rec.weight of it, which the next readings confirm or drop
-                if changed:
-                    rec.restart()
+            if changed and not suspected:
+                suspected = rec.escalate()
+            if suspected:
+                # a low share of the weight: a badly predicted stretch, or readings that
+                # differ at a revisited place, also come from shadowing or fading the
+                # model gets wrong; the next readings confirm the alternative or drop it.
+                # After a change the tempering has forgotten its cells (the readings count
+                # afresh) and the alternative is what the recent readings alone say.
                 if changed:
                     rest = filt.estimate()[0][2:]
                     prop = window_posterior(filt.model, self._recent, self.area, rest,
                                             rec.cells)
                 else:
                     prop = area_prior(self.area)
-                filt.rejuvenate(rec.max_fraction, *_full_prior(filt, *prop),
-                                weight=None if changed else suspected)
+                filt.rejuvenate(rec.max_fraction, *_full_prior(filt, *prop), weight=suspected)
                 recovered = True
         mean, cov = filt.estimate()
         self._last = (mean, cov)

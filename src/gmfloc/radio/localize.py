@@ -56,7 +56,8 @@ for each firing that follows the last within ``2 · cooldown`` readings. A *chan
 tempering's change test (:meth:`gmfloc.radio.tempering.Tempering.changed`: the readings
 at revisited places differ from those taken there before) — re-draws them from the last
 ``window`` readings' own posterior (:func:`gmfloc.radio.guard.window_posterior`) with
-their share of the weight. Each is reported (``recovered`` per step, ``recoveries`` in
+the same escalating weight (the tempering has forgotten its cells, so the readings
+count afresh). Each is reported (``recovered`` per step, ``recoveries`` in
 the summary).
 
 **Tempering** (on by default): each reading's ``R`` is multiplied by its
