@@ -280,6 +280,8 @@ def test_predictive_score_is_the_probability_integral_transform():
     """predictive_score on an EKF (one Gaussian; the LOS and NLOS branches): Φ⁻¹ of the
     two-branch mixture's CDF at the reading, each branch ``N(ẑ_b, H P Hᵀ + R)``; and
     monotone in the reading, finite far in the tails."""
+    from scipy.special import ndtr, ndtri
+
     from gmfloc.filters import make_filter
     from gmfloc.radio.guard import predictive_score
     from gmfloc.radio.tempering import radio_context
@@ -289,8 +291,6 @@ def test_predictive_score_is_the_probability_integral_transform():
     filt.initialize(np.array([3.0, 4.0]), np.diag([2.0, 1.0]))
     ctx = radio_context([0.0, 0.0])
     z = np.array([35.0])
-    from scipy.special import ndtr, ndtri
-
     R = float(model.R(1, z, ctx)[0, 0])
     F = 0.0
     for br in model.branches(filt.belief.means, 1, ctx):  # LOS and NLOS

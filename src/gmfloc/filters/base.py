@@ -452,7 +452,7 @@ class SingleGaussian(Filter):
         f cov + f (1 − f) d dᵀ`` with ``d = mean − x`` (a single Gaussian cannot hold the
         alternative beside the belief, so it takes their moments)."""
         f = fraction if weight is None else weight
-        d = mean - self._x[0]
-        P = (1 - f) * self._P[0] + f * cov + f * (1 - f) * np.outer(d, d)
-        self._x = (self._x[0] + f * d)[None]
-        self._P = (0.5 * (P + P.T))[None]
+        with np.errstate(divide="ignore"):  # f = 1: the belief's weight is 0
+            log_w = np.log([1.0 - f, f])
+        x, P = mixture_moments(log_w, np.stack([self._x[0], mean]), np.stack([self._P[0], cov]))
+        self._x, self._P = x[None], P[None]

@@ -14,9 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gmfloc.errors import GmflocError
+from gmfloc.errors import GmflocError, check_positive_int
 from gmfloc.filters import Filter, filter_step
-from gmfloc.numerics.gaussian import logsumexp
+from gmfloc.numerics.gaussian import logsumexp, mixture_moments
+from gmfloc.numerics.kalman import innovation_covariance
 from gmfloc.radio.tempering import Tempering, radio_context
 
 __all__ = ["AREA_MARGIN_FRACTION", "AREA_MARGIN_M", "Guard", "Recovery", "area_prior",
@@ -89,13 +90,8 @@ def window_posterior(model: object, readings: Sequence[tuple[int, NDArray, objec
     step = (hi - lo) / cells
     lo, hi = np.maximum(near.min(axis=0) - step, lo), np.minimum(near.max(axis=0) + step, hi)
     pts = _grid(lo, hi, cells)
-    ll = loglik(pts)
-    w = np.exp(ll - ll.max())
-    w /= w.sum()
-    mean = w @ pts
-    d = pts - mean
-    cov = np.einsum("m,mi,mj->ij", w, d, d) + np.diag((hi - lo) ** 2 / (12.0 * cells**2))
-    return mean, 0.5 * (cov + cov.T)
+    mean, cov = mixture_moments(loglik(pts), pts)  # the grid's weighted moments
+    return mean, cov + np.diag((hi - lo) ** 2 / (12.0 * cells**2))
 
 
 def predictive_score(filt: Filter, k: int, z: NDArray, ctx: object) -> float:
@@ -111,11 +107,10 @@ def predictive_score(filt: Filter, k: int, z: NDArray, ctx: object) -> float:
 
     b = filt.belief
     w = np.exp(b.log_w - logsumexp(b.log_w))
-    R = float(filt.model.R(k, z, ctx)[0, 0])
+    R = filt.model.R(k, z, ctx)
     F = 0.0
     for br in filt.model.branches(b.means, k, ctx):
-        H = br.H[:, 0]
-        S = R if b.covs is None else R + np.einsum("ni,nij,nj->n", H, b.covs, H)
+        S = R[0, 0] if b.covs is None else innovation_covariance(br.H, b.covs, R)[:, 0, 0]
         F += float(np.sum(w * np.exp(br.log_prior) * ndtr((z[0] - br.zhat[:, 0])
                                                           / np.sqrt(S))))
     return float(ndtri(min(max(F, 1e-9), 1.0 - 1e-9)))
@@ -163,9 +158,7 @@ class Recovery:
                     math.isfinite(v) and v > lo):
                 raise GmflocError(f"Recovery {name}: expected a number > {lo:g}, got {v!r}")
         for name in ("warmup", "cooldown", "window", "cells"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise GmflocError(f"Recovery {name}: expected a positive integer, got {v!r}")
+            check_positive_int(f"Recovery {name}", getattr(self, name))
 
     def observe(self, q: float) -> float:
         if not math.isfinite(q):
@@ -255,6 +248,7 @@ class Guard:
             mean, cov = self._last
             return mean, cov, time.perf_counter() - t0, False, scale
         ctx = radio_context(p, scale)
+        zk = None if z is None else np.array([z])
         watch = None
         rec = self.recovery
         if z is not None and rec is not None:
@@ -262,11 +256,10 @@ class Guard:
             # places already visited, which is right for a static source but would hide a
             # moved one
             dctx = radio_context(p, min(scale, DETECTOR_MAX_R_SCALE))
-            watch = predictive_score(filt, k, np.array([z]), dctx)
-            self._recent.append((k, np.array([z]), dctx))
+            watch = predictive_score(filt, k, zk, dctx)
+            self._recent.append((k, zk, dctx))
             del self._recent[:-rec.window]
-        filter_step(filt, k, None if z is None else np.array([z]), ctx, estimate=False,
-                    predict=predict)
+        filter_step(filt, k, zk, ctx, estimate=False, predict=predict)
         changed = temp is not None and z is not None and temp.changed()
         if watch is not None:
             suspected = rec.observe(watch)

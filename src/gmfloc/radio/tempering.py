@@ -217,9 +217,9 @@ class Tempering:
         return True
 
     def forget(self) -> None:
-        """Forget the cells' counts and readings (after a change or a recovery: the
-        readings counted there were evidence for the belief that was abandoned, so places
-        count afresh); the change test starts again."""
+        """Forget the cells' counts and readings (after a change: the readings counted
+        there were evidence for a field that is gone, so places count afresh); the change
+        test starts again."""
         self._cells.clear()
         self._cusum, self._sign = 0.0, None
 
