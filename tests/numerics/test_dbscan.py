@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sklearn.cluster import DBSCAN
 
-from gmfloc.numerics.dbscan import MAX_PAIRS, dbscan, expected_pairs, grid_dbscan, pairs_dbscan
+from gmfloc.numerics.dbscan import (
+    CostMeter,
+    dbscan,
+    expected_pairs,
+    grid_dbscan,
+    pairs_dbscan,
+    sklearn_dbscan,
+)
 
 
 def assert_same_clustering(x, eps, min_pts, labels):
@@ -49,28 +58,33 @@ def test_pairs_dbscan_matches_sklearn_and_grid(seed, d, blobs, spread, min_pts):
     x = blob_cloud(seed, d, blobs, spread)
     labels = pairs_dbscan(x, 2.0, min_pts)
     assert_same_clustering(x, 2.0, min_pts, labels)
-    # the same border rule (nearest core point) as the grid variant: identical labels
+    # the same border rule (nearest core point) in all three variants: identical labels
     np.testing.assert_array_equal(labels, grid_dbscan(x, 2.0, min_pts))
+    np.testing.assert_array_equal(labels, sklearn_dbscan(x, 2.0, min_pts))
 
 
-@pytest.mark.parametrize(("scale", "picked"), [(10.0, "pairs_dbscan"), (1.0, "grid_dbscan")])
-def test_auto_picks_grid_for_dense_pairs_for_sparse_and_stays_exact(monkeypatch, scale, picked):
+def test_components_numpy_and_compiled_agree(monkeypatch):
+    """The union–find kernel and SciPy's connected components give the same partition."""
     import gmfloc.numerics.dbscan as mod
+    from gmfloc.numerics import kernels
 
-    rng = np.random.default_rng(5)
-    x = rng.normal(0.0, scale, (3000, 2))
-    assert expected_pairs(x, 1.0) <= MAX_PAIRS
-    called = []
-    real = getattr(mod, picked)
+    rng = np.random.default_rng(3)
+    edges = rng.integers(0, 400, (300, 2))
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    ref = mod._components(500, edges)
+    if not importlib.util.find_spec("numba"):
+        pytest.skip("numba not installed")
+    monkeypatch.setattr(kernels, "ENABLED", True)
+    got = mod._components(500, edges)
+    # the same partition: a bijection between the two numberings
+    pairs = set(zip(ref.tolist(), got.tolist(), strict=True))
+    assert len(pairs) == len(set(ref.tolist())) == len(set(got.tolist()))
+    assert len(pairs) < 500  # the edges joined something
 
-    def spy(*args, **kwargs):
-        called.append(1)
-        return real(*args, **kwargs)
 
-    monkeypatch.setattr(mod, picked, spy)
-    np.testing.assert_array_equal(mod.dbscan(x, 1.0, 4), pairs_dbscan(x, 1.0, 4))
-    assert called, picked
-    np.testing.assert_array_equal(dbscan(x, 1.0, 4, "pairs"), grid_dbscan(x, 1.0, 4))
+def test_a_bad_method_is_named():
+    with pytest.raises(ValueError, match="method must be auto, grid, pairs or sklearn"):
+        dbscan(np.zeros((5, 2)), 1.0, 2, "fast")
 
 
 @pytest.mark.parametrize("method", ["auto", "grid", "pairs", "sklearn"])
@@ -88,20 +102,94 @@ def test_all_noise():
     assert np.all(grid_dbscan(x, 1.0, 3) == -1)
 
 
-def test_auto_chooses_by_predicted_cost():
-    """Dense 2-D clouds (few neighbouring cells) take the grid, sparse ones the pairs,
-    7-D clouds with many neighbouring cells scikit-learn's, never the grid."""
+def test_auto_chooses_by_predicted_cost(monkeypatch):
+    """A fresh meter follows the cost model: dense 2-D clouds (few neighbouring cells) take
+    the grid, sparse ones the pairs, a dense 7-D cloud with many neighbouring cells
+    scikit-learn's, never the grid; the labels are the same whatever the choice."""
+    import gmfloc.numerics.dbscan as mod
     from gmfloc.numerics.dbscan import choose_method, neighbouring_cells, predicted_costs
 
+    monkeypatch.setattr(mod, "METER", CostMeter())
     rng = np.random.default_rng(1)
     dense = rng.normal(0.0, 0.5, (3000, 2))
     sparse = rng.normal(0.0, 16.0, (3000, 2))
-    seven = rng.normal(0.0, 1.0, (3000, 7)) * np.array([1, 1, 0.3, 0.5, 0.5, 0.05, 0.05]) * 4
+    seven = rng.normal(0.0, 0.75, (7000, 7)) * np.array([1, 1, 0.3, 0.5, 0.5, 0.05, 0.05]) * 4
     assert choose_method(dense, 1.0) == "grid"
     assert choose_method(sparse, 1.0) == "pairs"
     assert choose_method(seven, 5.0) == "sklearn"
     _, Q = neighbouring_cells(seven, 5.0)
-    assert Q > 1e5 and predicted_costs(seven, 5.0)["grid"] > 10 * predicted_costs(
-        seven, 5.0)["sklearn"]
-    for x, eps in ((dense, 1.0), (sparse, 1.0)):  # exact whatever the choice
-        np.testing.assert_array_equal(dbscan(x, eps, 4), grid_dbscan(x, eps, 4))
+    cost = predicted_costs(seven, 5.0)
+    assert Q > 1e5 and cost["grid"] > cost["sklearn"] and cost["pairs"] > cost["sklearn"]
+    for x in (dense, sparse):
+        np.testing.assert_array_equal(dbscan(x, 1.0, 4), grid_dbscan(x, 1.0, 4))
+
+
+def test_the_meter_learns_a_variant_is_slower_than_predicted():
+    """Measured costs override the model: a variant that keeps taking 10× its prediction
+    loses the choice; an over-priced grid or pairs variant is tried on an exploring call
+    and wins once measured cheap; scikit-learn is never run just to explore."""
+    meter = CostMeter()
+    key = CostMeter.key(3000, 2, 1e5)
+    cost = {"pairs": 0.01, "sklearn": 0.03, "grid": 0.05}
+    assert meter.choose(cost, key) == "pairs"
+    for _ in range(3):
+        meter.record("pairs", key, cost["pairs"], 0.1)  # 10× its prediction
+    assert meter.choose(cost, key) == "sklearn"
+    # sklearn runs at its prediction; the grid, predicted 0.05 s (×1/MARGIN untried),
+    # is within EXPLORE_WITHIN of it and is run on the next exploring call
+    meter.record("sklearn", key, cost["sklearn"], 0.03)
+    picks = [meter.choose(cost, key) for _ in range(CostMeter.EXPLORE)]
+    assert "grid" in picks and picks.count("sklearn") == CostMeter.EXPLORE - 1
+    meter.record("grid", key, cost["grid"], 0.005)
+    assert meter.choose(cost, key) == "grid"
+    # other dimensions and densities keep their own ratios
+    assert meter.choose(cost, CostMeter.key(3000, 7, 1e5)) == "pairs"
+    assert meter.choose(cost, CostMeter.key(3000, 2, 1e7)) == "pairs"
+    # pairs chosen and right: the exploring calls try the grid, never scikit-learn
+    fresh = CostMeter()
+    cheap = {"pairs": 0.002, "sklearn": 0.006, "grid": 0.005}  # sklearn the runner-up
+    picks = [fresh.choose(cheap, key) for _ in range(2 * CostMeter.EXPLORE)]
+    assert "sklearn" not in picks and picks.count("grid") == 2
+
+
+def test_auto_is_exact_whatever_the_meter_says(monkeypatch):
+    import gmfloc.numerics.dbscan as mod
+
+    x = blob_cloud(7, 3, 3, 1.0)
+    ref = pairs_dbscan(x, 2.0, 4)
+    for method in ("grid", "pairs", "sklearn"):
+        meter = CostMeter()
+        monkeypatch.setattr(meter, "choose", lambda cost, key, m=method: m)
+        monkeypatch.setattr(mod, "METER", meter)
+        np.testing.assert_array_equal(dbscan(x, 2.0, 4), ref)
+        assert (method, CostMeter.key(*x.shape, expected_pairs(x, 2.0))) in meter.ratio
+
+
+@pytest.mark.skipif(not importlib.util.find_spec("numba"), reason="numba not installed")
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), d=st.integers(1, 4), blobs=st.integers(1, 4),
+       spread=st.floats(0.2, 6.0), min_pts=st.integers(2, 10))
+def test_the_compiled_cell_scan_equals_the_kd_tree_path(seed, d, blobs, spread, min_pts):
+    from gmfloc.numerics import kernels
+
+    x = blob_cloud(seed, d, blobs, spread)
+    was = kernels.ENABLED
+    try:
+        kernels.ENABLED = True
+        fast = pairs_dbscan(x, 2.0, min_pts)
+        kernels.ENABLED = False
+        ref = pairs_dbscan(x, 2.0, min_pts)
+    finally:
+        kernels.ENABLED = was
+    np.testing.assert_array_equal(fast, ref)
+
+
+def test_a_cloud_too_wide_for_the_cell_grid_takes_the_kd_tree():
+    """2⁶² cells or more: the cell lists are refused and the KD-tree path runs (same labels)."""
+    import gmfloc.numerics.dbscan as mod
+
+    rng = np.random.default_rng(2)
+    x = np.vstack([rng.normal(0.0, 0.1, (50, 4)), rng.normal(1e16, 0.1, (50, 4))])
+    assert mod._cell_lists(x, 0.5) is None
+    labels = pairs_dbscan(x, 0.5, 3)
+    assert labels.max() == 1 and np.all(labels[:50] == 0) and np.all(labels[50:] == 1)

@@ -6,9 +6,9 @@ are declared once in :class:`PGMDSOptions` and :class:`PGMDUOptions`; the steps
 below name the ones they use.
 
 1. predict the particles as in the PF;
-2. cluster them with DBSCAN (``eps``, ``min_pts``; ``dbscan_method`` picks the
-   exact grid variant of :mod:`gmfloc.numerics.dbscan` on dense clouds and
-   scikit-learn's DBSCAN otherwise, or forces one); noise points (label −1) take
+2. cluster them with DBSCAN (``eps``, ``min_pts``; ``dbscan_method`` ``"auto"`` runs
+   the fastest of the exact variants of :mod:`gmfloc.numerics.dbscan`, which give
+   identical labels, or forces one); noise points (label −1) take
    no part; no cluster at all → one cluster of all particles;
 3. merge, repeatedly, the two clusters whose Mahalanobis distance between
    means under the average of their covariances (+1e-8 I) is smallest and
@@ -114,7 +114,8 @@ class PGMOptions(FilterOptions):
         None, "also try K-means with fewer clusters, keep the likeliest mixture")
     scheme: Scheme = option("systematic", "how the new particles' components are drawn")  # noqa: RUF009
     dbscan_method: Literal["auto", "grid", "pairs", "sklearn"] = option(
-        "auto", "DBSCAN implementation (auto: grid on dense clouds, else scikit-learn)")
+        "auto", "DBSCAN implementation, all with the same labels (auto: the fastest by a "
+        "cost model corrected by measured times)")
 
 
 @dataclass(frozen=True)
@@ -161,8 +162,8 @@ def dbscan_clusters(
 ) -> tuple[NDArray, int]:
     """DBSCAN labels (−1 = noise) and cluster count; all one cluster if none is found.
 
-    ``method`` picks the implementation (:func:`gmfloc.numerics.dbscan.dbscan`): the
-    exact grid variant for dense clouds, scikit-learn's otherwise.
+    ``method`` picks the implementation (:func:`gmfloc.numerics.dbscan.dbscan`; the
+    labels do not depend on it).
     """
     labels = dbscan(x, eps, min_pts, method)
     C = int(labels.max()) + 1

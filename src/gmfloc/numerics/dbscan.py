@@ -24,27 +24,34 @@ order-dependent; here they go to the nearest core point.
 
 :func:`pairs_dbscan` is the same algorithm on the point level: all pairs within
 ``eps`` from a KD-tree, core points by counts, the components of the core–core
-pairs. :func:`dbscan` ``"auto"`` chooses it when few pairs are expected (the
-common case, several times faster than both others), the grid variant for
-dense clouds and scikit-learn's otherwise — by the predicted cost of each
-(:func:`predicted_costs`, a model whose constants were measured on a sweep of cloud
-spreads in 2-D and 7-D: :data:`COSTS`).
+pairs (union–find, compiled with the ``fast`` extra). :func:`sklearn_dbscan` is
+scikit-learn's with the same border rule, so all three give identical labels.
+:func:`dbscan` ``"auto"`` runs the one expected to be fastest: a cost model
+(:func:`predicted_costs`, constants measured on sweeps of cloud spreads in 2-, 3-
+and 7-D: :data:`COSTS`) corrected by the times the variants take in this process
+(:class:`CostMeter`). The choice changes the time, never the labels.
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gmfloc.numerics import kernels
+
 if TYPE_CHECKING:  # SciPy and scikit-learn load on first use: ``import gmfloc`` stays fast
     from scipy.spatial import cKDTree
 
 __all__ = [
+    "CELL_SCAN_MAX_D",
     "COSTS",
     "MARGIN",
     "MAX_PAIRS",
+    "METER",
+    "CostMeter",
     "choose_method",
     "dbscan",
     "expected_pairs",
@@ -52,39 +59,45 @@ __all__ = [
     "neighbouring_cells",
     "pairs_dbscan",
     "predicted_costs",
+    "sklearn_dbscan",
 ]
 
 #: The cost model of :func:`predicted_costs` (seconds): with ``N`` points in ``d``
-#: dimensions, ``P`` point pairs within ``eps`` (:func:`expected_pairs`) and ``Q`` pairs of
-#: occupied grid cells close enough to be compared (:func:`neighbouring_cells`),
+#: dimensions, ``P`` point pairs within ``eps`` (:func:`expected_pairs`), ``C`` occupied grid
+#: cells and ``Q`` pairs of them close enough to be compared (:func:`neighbouring_cells`),
 #:
-#: - grid:    ``grid_0 + grid_q · Q + grid_n · N`` (a Python-level loop over cell pairs),
-#: - pairs:   ``pairs_0 + (pairs_p + pairs_pd · d) · P + pairs_n · N``,
-#: - sklearn: ``sk_0 + sk_p · (1 + (d − 2) / 2.5) · P + sk_n · (d / 2) · N`` (fitted from
-#:   below: an underestimate of scikit-learn's cost only makes ``"auto"`` choose it more
-#:   often).
+#: - grid:    ``grid_0 + grid_q · Q + grid_n · N + grid_c · C`` (a Python-level loop over
+#:   cell pairs, most skipped on dense clouds: the model is rough in between, which
+#:   :class:`CostMeter` corrects),
+#: - pairs:   ``pairs_0 + (pairs_p + pairs_pd · d) · P + pairs_n · N`` (the KD-tree path),
+#:   ``cell_0 + cell_p · P · 3^d / V_d + cell_n · N`` (the compiled cell scan, ``d ≤ 4``:
+#:   ``P · 3^d / V_d`` the distances it evaluates, ``V_d`` the volume of the unit ball),
+#: - sklearn: ``sk_0 + sk_p · (1 + (d − 2) / 2.5) · P + sk_n · (d / 2) · N``.
 #:
-#: Fitted to timings of the three on Gaussian clouds (2-D, N = 3000, eps = 1, σ = 0.5 … 16;
-#: 7-D, N = 7000, eps = 5, σ = 0.5 … 4; ``python scripts/dbscan_sweep.py``); the fixed
-#: per-call costs ``*_0`` from 2-D clouds of N = 30 … 300 (scikit-learn's input checks and
-#: estimator set-up: 4–5 ms a call even for 30 points, against 1–2 ms for the other two).
-COSTS = {"grid_0": 1.5e-3, "grid_q": 2e-5, "grid_n": 1e-6,
-         "pairs_0": 1e-3, "pairs_p": 3e-7, "pairs_pd": 9e-8, "pairs_n": 2e-6,
-         "sk_0": 3e-3, "sk_p": 9e-8, "sk_n": 1e-5}
+#: Fitted (least squares on relative error) to the three variants' times on Gaussian
+#: clouds: 2-D N = 30, 300, 3000, eps = 1, σ = 0.2 … 16; 3-D N = 3000, eps = 1,
+#: σ = 0.5 … 8; 7-D N = 3000 and 7000, eps = 5, σ = 0.5 … 4, axes scaled as the
+#: tricyclist's state (``python scripts/dbscan_sweep.py --fit``). The grid's fit is within
+#: a factor 0.1–2 of its times (its cost depends on how soon the union–find joins the
+#: cells), so its constants are scaled to the median ratio 1.
+COSTS = {"grid_0": 1.3e-3, "grid_q": 2.3e-6, "grid_n": 8.8e-6, "grid_c": 3.1e-5,
+         "pairs_0": 1.5e-4, "pairs_p": 5.5e-8, "pairs_pd": 1.8e-8, "pairs_n": 2.1e-6,
+         "cell_0": 5e-4, "cell_p": 4.4e-9, "cell_n": 1.7e-6,
+         "sk_0": 3.7e-3, "sk_p": 5e-8, "sk_n": 7e-6}
 
-#: :func:`dbscan` ``"auto"`` takes the grid or the pairs variant only when its predicted
-#: cost is at most this fraction of scikit-learn's (a margin for the model's error: the
-#: choice must never be much slower than scikit-learn)
+#: An untried grid or pairs variant counts ``1/MARGIN`` times its predicted cost (a margin
+#: for the model's error until :class:`CostMeter` has measured it)
 MARGIN = 0.67
 
+#: :func:`pairs_dbscan` is not run when more than this many point pairs within ``eps`` are
+#: expected (:func:`expected_pairs`): its memory is 16 B a pair (128 MB here), and beyond a
+#: few million pairs the grid variant (dense clouds) or scikit-learn are faster
+MAX_PAIRS = 8_000_000
 
-#: :func:`dbscan` ``"auto"`` uses :func:`pairs_dbscan` when at most this many point pairs
-#: within ``eps`` are expected (:func:`expected_pairs`): on the radio benchmark's 2-D clouds
-#: (N = 3000, ~10⁵ pairs) it takes ~10 ms where the grid variant and scikit-learn take
-#: 15–18 ms, on the tricyclist's 7-D clouds (N = 7000) ~90 ms against 0.7–2 s; beyond a
-#: few million pairs its memory (16 B a pair) and time grow with N², and the grid variant
-#: (dense clouds) or scikit-learn take over.
-MAX_PAIRS = 3_000_000
+#: :func:`pairs_dbscan` scans neighbouring cells in compiled code up to this dimension
+#: (``3^d`` cells a point: 81 at ``d = 4``); above it, and without numba, a KD-tree lists
+#: the pairs
+CELL_SCAN_MAX_D = 4
 
 def _cells(x: NDArray, eps: float) -> tuple[NDArray, NDArray, NDArray]:
     """Integer cell coordinates of the occupied cells (in lexicographic order), each
@@ -164,44 +177,104 @@ def grid_dbscan(x: NDArray, eps: float, min_pts: int) -> NDArray:
     roots = np.array([_find(parent, c) for c in range(core_cells.size)])
     _, comp = np.unique(roots, return_inverse=True)
     labels[core_idx] = comp[core_cell_of]
-    # border points: nearest core point within eps
-    other = np.flatnonzero(~core)
-    if other.size:
-        dist, nearest = cKDTree(x[core_idx]).query(x[other], k=1)
-        near = dist <= eps
-        labels[other[near]] = labels[core_idx[nearest[near]]]
-    return _relabel_by_first_appearance(labels)
+    return _with_borders(x, labels, core, eps)
 
 
 def pairs_dbscan(
     x: NDArray, eps: float, min_pts: int, tree: cKDTree | None = None
 ) -> NDArray:
-    """DBSCAN labels (−1 = noise) from all point pairs within ``eps`` (a KD-tree's
-    :meth:`~scipy.spatial.cKDTree.query_pairs`): core points by neighbour counts, clusters
-    as the connected components of the core–core pairs
-    (:func:`scipy.sparse.csgraph.connected_components`), border points to their nearest
-    core point (as :func:`grid_dbscan`). Memory and time grow with the number of pairs:
-    :func:`dbscan` uses it only where few are expected (:data:`MAX_PAIRS`)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    """DBSCAN labels (−1 = noise) from all point pairs within ``eps``: core points by
+    neighbour counts, clusters as the connected components of the core–core pairs, border
+    points to their nearest core point (as :func:`grid_dbscan`).
+
+    With the compiled kernels and ``d ≤`` :data:`CELL_SCAN_MAX_D`, the pairs are found by
+    scanning the ``3^d`` neighbouring cells of side ``eps`` of each point and never stored
+    (:func:`gmfloc.numerics.kernels.cell_dbscan`); otherwise a KD-tree lists them
+    (:meth:`~scipy.spatial.cKDTree.query_pairs`, 16 B a pair: :func:`dbscan` uses this
+    path only where at most :data:`MAX_PAIRS` are expected) and SciPy joins them."""
     from scipy.spatial import cKDTree
 
     N = x.shape[0]
+    if kernels.ENABLED and x.shape[1] <= CELL_SCAN_MAX_D:
+        cells = _cell_lists(x, eps)
+        if cells is not None:
+            order, start, end, nptr, nidx = cells
+            lab_sorted, _ = kernels.cell_dbscan(x[order], start, end, nptr, nidx,
+                                                eps * eps, min_pts)
+            labels = np.empty(N, dtype=np.intp)
+            labels[order] = lab_sorted
+            return _relabel_by_first_appearance(labels)
     tree = cKDTree(x) if tree is None else tree
     pairs = tree.query_pairs(eps, output_type="ndarray")
     n_near = 1 + np.bincount(pairs.ravel(), minlength=N)  # itself included, as sklearn
     core = n_near >= min_pts
     labels = np.full(N, -1, dtype=np.intp)
-    core_idx = np.flatnonzero(core)
-    if core_idx.size == 0:
+    if not np.any(core):
         return labels
-    both = core[pairs[:, 0]] & core[pairs[:, 1]]
-    cc = pairs[both]
-    graph = coo_matrix((np.ones(cc.shape[0]), (cc[:, 0], cc[:, 1])), shape=(N, N))
-    _, comp = connected_components(graph, directed=False)
-    labels[core_idx] = comp[core_idx]
-    other = np.flatnonzero(~core)
-    if other.size:
+    comp = _components(N, pairs[core[pairs[:, 0]] & core[pairs[:, 1]]])
+    labels[core] = comp[core]
+    return _with_borders(x, labels, core, eps)
+
+
+def _cell_lists(x: NDArray, eps: float) -> tuple[NDArray, ...] | None:
+    """The grid of :func:`gmfloc.numerics.kernels.cell_dbscan`: the row order that sorts
+    the points by cell (side ``eps``), each occupied cell's rows ``start:end``, and its
+    occupied neighbouring cells (CSR ``nptr``, ``nidx``); ``None`` when the padded grid
+    has 2⁶² cells or more (a cloud far wider than ``eps``: the KD-tree path then)."""
+    import itertools
+
+    N, d = x.shape
+    coords = np.floor((x - x.min(axis=0)) / eps).astype(np.int64) + 1  # a cell of padding
+    dims = coords.max(axis=0) + 2
+    if float(np.prod(dims.astype(float))) >= 2.0**62:
+        return None
+    strides = np.cumprod(np.r_[dims[1:], 1][::-1])[::-1].astype(np.int64)
+    key = coords @ strides
+    order = np.argsort(key, kind="stable")
+    cell_keys, start = np.unique(key[order], return_index=True)
+    end = np.r_[start[1:], N]
+    offsets = np.array(list(itertools.product((-1, 0, 1), repeat=d)), dtype=np.int64) @ strides
+    near = cell_keys[:, None] + offsets[None, :]  # (C, 3^d) keys of the neighbouring cells
+    pos = np.minimum(np.searchsorted(cell_keys, near), cell_keys.size - 1)
+    hit = cell_keys[pos] == near
+    nptr = np.r_[0, np.cumsum(hit.sum(axis=1))]
+    return order, start, end, nptr, pos[hit]
+
+
+def sklearn_dbscan(x: NDArray, eps: float, min_pts: int) -> NDArray:
+    """scikit-learn's :class:`~sklearn.cluster.DBSCAN` with the border rule of the other
+    two variants (a border point joins its nearest core point's cluster, where
+    scikit-learn's gives it to the cluster that reaches it first, which depends on the
+    order of the rows): the three variants give identical labels."""
+    from sklearn.cluster import DBSCAN
+
+    fit = DBSCAN(eps=eps, min_samples=min_pts).fit(x)
+    core = np.zeros(x.shape[0], dtype=bool)
+    core[fit.core_sample_indices_] = True
+    labels = np.where(core, fit.labels_, -1).astype(np.intp)
+    return _with_borders(x, labels, core, eps)
+
+
+def _components(N: int, edges: NDArray) -> NDArray:
+    """A component number for each of ``N`` nodes under the undirected ``edges`` ``(E, 2)``:
+    union–find in a compiled loop when the kernels are enabled, SciPy's otherwise."""
+    if kernels.ENABLED:
+        return kernels.pair_components(N, edges)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(edges.shape[0]), (edges[:, 0], edges[:, 1])), shape=(N, N))
+    return connected_components(graph, directed=False)[1]
+
+
+def _with_borders(x: NDArray, labels: NDArray, core: NDArray, eps: float) -> NDArray:
+    """``labels`` (set on the core points) with each non-core point within ``eps`` of a core
+    point given its nearest core point's cluster (the border points; the rest stay noise),
+    clusters numbered by first appearance."""
+    from scipy.spatial import cKDTree
+
+    core_idx, other = np.flatnonzero(core), np.flatnonzero(~core)
+    if other.size and core_idx.size:
         dist, nearest = cKDTree(x[core_idx]).query(x[other], k=1, distance_upper_bound=eps)
         near = dist <= eps
         labels[other[near]] = labels[core_idx[nearest[near]]]
@@ -223,13 +296,13 @@ def _relabel_by_first_appearance(labels: NDArray) -> NDArray:
 
 def expected_pairs(x: NDArray, eps: float, tree: cKDTree | None = None) -> float:
     """Estimated number of point pairs within ``eps``: ``N/2`` times the mean neighbour
-    count of an evenly strided subset of at most 256 points (deterministic, no random
+    count of an evenly strided subset of 64 to 127 points (deterministic, no random
     numbers drawn), by KD-tree radius counts."""
     from scipy.spatial import cKDTree
 
     N = x.shape[0]
     tree = cKDTree(x) if tree is None else tree
-    sub = x[:: max(1, N // 256)]
+    sub = x[:: max(1, N // 64)]
     n_near = tree.query_ball_point(sub, eps, return_length=True)
     return 0.5 * N * (float(np.mean(n_near)) - 1.0)
 
@@ -237,64 +310,149 @@ def expected_pairs(x: NDArray, eps: float, tree: cKDTree | None = None) -> float
 def neighbouring_cells(x: NDArray, eps: float) -> tuple[int, float]:
     """``(C, Q)``: the number of occupied grid cells of :func:`grid_dbscan` and an estimate
     of the pairs of them it compares (cells whose boxes may hold points within ``eps``):
-    ``C/2`` times the mean neighbour count of an evenly strided subset of at most 256
+    ``C/2`` times the mean neighbour count of an evenly strided subset of 64 to 127
     cells (deterministic, as :func:`expected_pairs`)."""
     from scipy.spatial import cKDTree
 
     cells, _, counts = _cells(x, eps)
     C, d = counts.size, x.shape[1]
-    sub = cells[:: max(1, C // 256)]
+    sub = cells[:: max(1, C // 64)]
     n_near = cKDTree(cells).query_ball_point(sub, 2.0 * np.sqrt(d) + 1e-9, return_length=True)
     return C, 0.5 * C * (float(np.mean(n_near)) - 1.0)
 
 
 def predicted_costs(x: NDArray, eps: float, tree=None) -> dict[str, float]:
     """Predicted seconds of ``"grid"``, ``"pairs"`` (``inf`` beyond :data:`MAX_PAIRS`) and
-    ``"sklearn"`` on ``x`` (the model of :data:`COSTS`)."""
+    ``"sklearn"`` on ``x`` (the model of :data:`COSTS`). The grid's cell pairs are counted
+    only where the grid could be the cheapest (its cost is at least ``grid_0 + grid_n·N``;
+    ``inf`` otherwise)."""
+    return _costs(x, eps, tree)[0]
+
+
+def _costs(x: NDArray, eps: float, tree) -> tuple[dict[str, float], float]:
+    """:func:`predicted_costs` and the expected pairs ``P`` behind them."""
     N, d = x.shape
     P = expected_pairs(x, eps, tree)
-    _, Q = neighbouring_cells(x, eps)
     c = COSTS
-    return {
-        "grid": c["grid_0"] + c["grid_q"] * Q + c["grid_n"] * N,
-        "pairs": c["pairs_0"] + (c["pairs_p"] + c["pairs_pd"] * d) * P + c["pairs_n"] * N
-        if P <= MAX_PAIRS else float("inf"),
+    if kernels.ENABLED and d <= CELL_SCAN_MAX_D:  # the compiled cell scan: no pair stored
+        ball = math.pi ** (d / 2) / math.gamma(d / 2 + 1)
+        pairs = c["cell_0"] + c["cell_p"] * P * 3**d / ball + c["cell_n"] * N
+    elif P <= MAX_PAIRS:
+        pairs = c["pairs_0"] + (c["pairs_p"] + c["pairs_pd"] * d) * P + c["pairs_n"] * N
+    else:
+        pairs = float("inf")
+    cost = {
+        "pairs": pairs,
         "sklearn": c["sk_0"] + c["sk_p"] * (1 + (d - 2) / 2.5) * P + c["sk_n"] * (d / 2) * N,
     }
+    floor = c["grid_0"] + c["grid_n"] * N
+    if floor < min(cost.values()):
+        C, Q = neighbouring_cells(x, eps)
+        cost["grid"] = floor + c["grid_q"] * Q + c["grid_c"] * C
+    else:
+        cost["grid"] = float("inf")
+    return cost, P
+
+
+class CostMeter:
+    """Measured cost of the DBSCAN variants, relative to :func:`predicted_costs`.
+
+    For each variant, dimension ``d`` and density (the octave of the mean neighbour
+    count ``2P/N``: :meth:`key`) it keeps the ratio measured / predicted seconds (an
+    exponential average with weight :attr:`ALPHA`), so ``"auto"`` corrects the model on
+    the machine it runs on, at every density: a variant that runs slower than predicted
+    is chosen less. A variant not yet measured there counts ``1/MARGIN`` times its
+    prediction (scikit-learn's: once), so an untried variant must be predicted clearly
+    cheaper. Every :attr:`EXPLORE`-th call at a density runs the best of the grid and
+    pairs variants not chosen instead when its corrected cost is within
+    :attr:`EXPLORE_WITHIN` times the best, so a variant the model over-prices is measured
+    too (scikit-learn's model fits its times well, and its first call imports it, ~2 s:
+    it is run only when chosen). The variants give identical labels, so the choice changes
+    the time, never the result.
+    """
+
+    ALPHA = 0.3
+    EXPLORE = 25
+    EXPLORE_WITHIN = 3.0
+
+    def __init__(self) -> None:
+        self.ratio: dict[tuple[str, tuple[int, int]], float] = {}
+        self.calls: dict[tuple[int, int], int] = {}
+
+    @staticmethod
+    def key(N: int, d: int, pairs: float) -> tuple[int, int]:
+        """``(d, octave of the mean neighbour count 2P/N)``: the cells the ratios are kept in."""
+        return d, int(np.log2(1.0 + 2.0 * pairs / max(N, 1)))
+
+    def corrected(self, cost: dict[str, float], key: tuple[int, int]) -> dict[str, float]:
+        """Predicted seconds times each variant's measured ratio (or its prior)."""
+        prior = {"sklearn": 1.0}
+        return {m: c * self.ratio.get((m, key), prior.get(m, 1.0 / MARGIN))
+                for m, c in cost.items()}
+
+    def choose(self, cost: dict[str, float], key: tuple[int, int]) -> str:
+        """The variant to run: the cheapest corrected cost, or the runner-up on an
+        exploring call."""
+        adj = self.corrected(cost, key)
+        ranked = sorted(adj, key=lambda m: (adj[m], m))
+        n = self.calls.get(key, 0) + 1
+        self.calls[key] = n
+        if n % self.EXPLORE == 0:
+            other = [m for m in ranked[1:] if m != "sklearn"]
+            if other and adj[other[0]] <= self.EXPLORE_WITHIN * adj[ranked[0]]:
+                return other[0]
+        return ranked[0]
+
+    def record(self, method: str, key: tuple[int, int], predicted: float,
+               seconds: float) -> None:
+        """Fold one measured call into the variant's ratio."""
+        r = seconds / max(predicted, 1e-9)
+        old = self.ratio.get((method, key))
+        self.ratio[(method, key)] = r if old is None else (1 - self.ALPHA) * old + self.ALPHA * r
+
+
+#: The process's :class:`CostMeter` (``"auto"`` learns the machine's costs as it runs)
+METER = CostMeter()
 
 
 def choose_method(x: NDArray, eps: float, tree=None) -> str:
-    """The variant :func:`dbscan` ``"auto"`` runs on ``x``: the cheapest by
-    :func:`predicted_costs`, the grid or pairs variant only when at most :data:`MARGIN`
-    times scikit-learn's cost."""
-    cost = predicted_costs(x, eps, tree)
-    best = min(("grid", "pairs"), key=lambda m: cost[m])
-    return best if cost[best] <= MARGIN * cost["sklearn"] else "sklearn"
+    """The variant :func:`dbscan` ``"auto"`` would run on ``x`` now: the cheapest by
+    :func:`predicted_costs` corrected by the measured costs (:data:`METER`), without
+    counting a call."""
+    cost, pairs = _costs(x, eps, tree)
+    adj = METER.corrected(cost, CostMeter.key(x.shape[0], x.shape[1], pairs))
+    return min(sorted(adj), key=lambda m: adj[m])
 
 
 def dbscan(x: NDArray, eps: float, min_pts: int, method: str = "auto") -> NDArray:
     """DBSCAN labels (−1 = noise): ``method`` ``"pairs"``, ``"grid"``, ``"sklearn"`` or
     ``"auto"``.
 
-    ``"auto"`` runs :func:`choose_method`'s variant: the one with the lowest predicted
-    cost (:func:`predicted_costs`) — the grid variant for dense clouds with few
-    neighbouring cells (its union–find joins whole cells at once, where pair lists grow
-    as ``O(N²)``), :func:`pairs_dbscan` where few pairs are expected, scikit-learn's
-    elsewhere, and scikit-learn's unless another is predicted clearly faster
-    (:data:`MARGIN`). Grid and pairs give identical labels; scikit-learn's differ only in
-    the border points reachable from two clusters.
+    The three variants give identical labels (the same core points, noise and partition
+    as scikit-learn's DBSCAN; each border point in its nearest core point's cluster).
+    ``"auto"`` runs the one expected to be fastest: the cost model of
+    :func:`predicted_costs` (the grid for dense clouds with few neighbouring cells,
+    the pairs where few pairs are expected, scikit-learn's elsewhere), corrected by what
+    the variants measured in this process (:class:`CostMeter`).
     """
-    from scipy.spatial import cKDTree
-    from sklearn.cluster import DBSCAN
+    import time
 
-    tree = None
-    if method == "auto":
-        tree = cKDTree(x)
-        method = choose_method(x, eps, tree)
-    if method == "grid":
-        return grid_dbscan(x, eps, min_pts)
-    if method == "pairs":
-        return pairs_dbscan(x, eps, min_pts, tree)
-    return _relabel_by_first_appearance(
-        DBSCAN(eps=eps, min_samples=min_pts).fit_predict(x).astype(np.intp)
-    )
+    from scipy.spatial import cKDTree
+
+    if method != "auto":
+        if method not in _VARIANTS:
+            raise ValueError(f"dbscan: method must be auto, grid, pairs or sklearn, got "
+                             f"{method!r}")
+        return _VARIANTS[method](x, eps, min_pts)
+    tree = cKDTree(x)
+    cost, pairs = _costs(x, eps, tree)
+    key = CostMeter.key(x.shape[0], x.shape[1], pairs)
+    method = METER.choose(cost, key)
+    t0 = time.perf_counter()
+    labels = pairs_dbscan(x, eps, min_pts, tree) if method == "pairs" else _VARIANTS[method](
+        x, eps, min_pts)
+    METER.record(method, key, cost[method], time.perf_counter() - t0)
+    return labels
+
+
+_VARIANTS = {"grid": grid_dbscan, "pairs": pairs_dbscan, "sklearn": sklearn_dbscan}
