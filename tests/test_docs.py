@@ -51,7 +51,9 @@ def test_committed_tricyclist_results_match_the_docs():
         assert len(report["rmse_m"][name]) == 283
         cells = f"{f['terminal_rmse_m']:.2f} | {f['armse_m']:.2f}"
         assert f"| {label} | {cells} |" in readme, name
-        assert f"| {name} | {cells} | {f['time_per_run_s']:.2f} |" in doc, name
+        times = f"{f['time_per_run_s']:.2f} ({f['time_per_run_iqr_s']:.2f})"  # median (IQR)
+        assert f"| {name} | {cells} | {times} |" in doc, name
+        assert f"| {label} | {cells} | {f['time_per_run_s']:.2f} |" in readme, name
 
 
 def test_committed_radio_results_match_the_docs():

@@ -39,7 +39,7 @@ def write_report(out: str | Path, report: Mapping[str, Any], table: str, command
         f"# Blind tricyclist: {report['n_runs_ok']} of {c['runs']} Monte Carlo runs, "
         f"N = {c['particles']}\n\n{table}\n\n"
         f"NEES bound: χ²⁻¹(0.9999, 7) = {NEES_BOUND:.3f}. "
-        f"Times: filter loop only, mean over runs.\n\n"
+        f"Times: filter loop only.\n\n"
         f"Produced by:\n\n```sh\n{command}\n```\n"
     )
     if report["failed_runs"]:
