@@ -262,8 +262,10 @@ def test_bench_json_structure(bench):
         assert list(sc["filters"]) == FOUR
         for name, m in sc["filters"].items():
             assert BENCH_KEYS <= set(m) and set(FILTER_METRICS) <= set(m)
-            for v in m.values():
-                assert isinstance(v, float) and math.isfinite(v) and v >= 0, (name, m)
+            for key, v in m.items():
+                assert isinstance(v, float) and math.isfinite(v), (name, key, m)
+                # a log density (nats) is negative; every other metric is not
+                assert (v < 0) if key == "log_evidence" else (v >= 0), (name, key, m)
         assert sc["filters"]["gmf"]["mean_mixtures"] == 100.0
         assert sc["filters"]["pf"]["mean_mixtures"] == 100.0
     assert json.loads((out / "results.json").read_text()) == report

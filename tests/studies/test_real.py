@@ -154,7 +154,8 @@ def test_evaluate_report_has_the_issue_keys(danis_report):
     for res in r["sources"].values():
         assert set(res) == {"gmf", "pf", "baseline-strongest", "batch-ls"}
         for m, v in res.items():
-            assert set(v) == {"mean_error_m", "final_error_m", "coverage95", "mean_nees"}
+            keys = {"mean_error_m", "final_error_m", "coverage95", "mean_nees"}
+            assert set(v) == keys | ({"log_evidence"} if m in ("gmf", "pf") else set())
             assert 0 <= v["mean_error_m"] < 30
             if m in ("gmf", "pf"):  # the filters' honesty; the references have no covariance
                 assert 0 <= v["coverage95"] <= 1 and v["mean_nees"] >= 0
@@ -162,6 +163,13 @@ def test_evaluate_report_has_the_issue_keys(danis_report):
                 assert v["coverage95"] is None and v["mean_nees"] is None
     for m in ("gmf", "pf"):
         assert 0 <= r["summary"][m]["coverage95"] <= 1 and r["summary"][m]["mean_nees"] > 0
+        # the marginal likelihood: the runs' totals add up to the source's and the data set's
+        per_source = [r["sources"][s][m]["log_evidence"] for s in r["sources"]]
+        for s in r["sources"]:
+            runs = [v[m]["log_evidence"] for v in r["runs"][s].values()]
+            assert r["sources"][s][m]["log_evidence"] == pytest.approx(sum(runs))
+            assert all(x < 0 for x in runs)  # densities of dB readings with R of several dB²
+        assert r["summary"][m]["log_evidence"] == pytest.approx(sum(per_source))
     assert set(r["summary"]) <= set(METHODS)
     # leave-one-out: the model of a source was calibrated on the others only
     for sid, info in r["models"].items():

@@ -15,7 +15,10 @@ every filter on the same data. Per scenario and filter:
   ``iteration_time_std_s``: their mean / standard deviation;
 - ``mean_mixtures``: mean number of components over pairs and steps;
 - ``ring_circular_variance`` / ``ring_radial_cv``: how ring-shaped the belief is
-  at ``t = RING_STEP`` s (:func:`ring_statistics`), mean over pairs.
+  at ``t = RING_STEP`` s (:func:`ring_statistics`), mean over pairs;
+- ``log_evidence``: the marginal likelihood of each track's readings under the filter,
+  ``Σ_k log p(z_k | z_{1:k−1})`` (nats), mean over pairs (for model comparison: higher
+  is better on the same data; ``None`` for runs checkpointed without it).
 
 Per scenario besides the filters: ``source_mean_error_m`` ``{filter: {source id: m}}``
 (``mean_error_m`` of each source's pairs) and ``late_readings`` ``{filter: count}``
@@ -62,7 +65,7 @@ from numpy.typing import NDArray
 
 import gmfloc
 from gmfloc.errors import GmflocError, check_positive_int
-from gmfloc.files import floats
+from gmfloc.files import finite_or_none, floats
 from gmfloc.filters import Mixture
 from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import cholesky, sample_gaussian
@@ -98,6 +101,7 @@ FILTER_METRICS = (
     "iteration_time_mean_s",
     "iteration_time_std_s",
     "mean_mixtures",
+    "log_evidence",
     "ring_circular_variance",
     "ring_radial_cv",
 )
@@ -200,6 +204,7 @@ def radio_run(
                 "iter_s": filter_iterations(res),
                 "n_components": res["n_components"],
                 "final": res["mean"][-1].tolist(),
+                "log_evidence": float(np.nansum(res["log_evidence"])),
             }
             if capture:
                 for s in snaps:
@@ -241,6 +246,7 @@ def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[
         for (_, _, v), e in zip(pairs, mean_err, strict=True):
             by_source.setdefault(str(v.get("source_id")), []).append(float(e))
         ring = [v["filters"][name]["ring"] for _, _, v in pairs]
+        evidence = [v["filters"][name].get("log_evidence", np.nan) for _, _, v in pairs]
         ring_cv = [r["circular_variance"] for r in ring if np.isfinite(r["circular_variance"])]
         ring_rc = [r["radial_cv"] for r in ring if np.isfinite(r["radial_cv"])]
         per_filter[name] = {
@@ -254,6 +260,7 @@ def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[
             "mean_mixtures": float(np.mean(mix)),
             "ring_circular_variance": float(np.mean(ring_cv)) if ring_cv else 0.0,
             "ring_radial_cv": float(np.mean(ring_rc)) if ring_rc else 0.0,
+            "log_evidence": finite_or_none(float(np.mean(evidence))),
         }
         per_source[name] = {s: float(np.mean(v)) for s, v in by_source.items()}
         late[name] = int(sum(v["filters"][name].get("late", 0) for _, _, v in pairs))

@@ -277,6 +277,11 @@ def _mean(values: Sequence[float | None]) -> float | None:
     return finite_or_none(float(np.mean(v))) if v else None
 
 
+def _sum(values: Sequence[float | None]) -> float | None:
+    """The total, or ``None`` when a term is missing (a partial total would mislead)."""
+    return None if any(x is None for x in values) else finite_or_none(float(np.sum(values)))
+
+
 @dataclass(frozen=True)
 class _EvalSetup:
     """What every source of one :func:`evaluate_dataset` shares (sent to the workers)."""
@@ -334,6 +339,7 @@ def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
                                  prior, model=model, options=setup.opts[name], **extra)
             est[name] = out["mean"]
             res[name] = _errors(out["mean"], truth, out["cov"])
+            res[name]["log_evidence"] = finite_or_none(float(np.nansum(out["log_evidence"])))
             it = filter_iterations(out)  # merged rows take no filter time
             iter_times[name].extend(np.asarray(it, dtype=float).tolist())
             if out["offset"] is not None:
@@ -349,6 +355,9 @@ def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
         batch=batch, runs=runs, iter_times=iter_times, tracks=tracks,
         source={m: {k: _mean([r[m][k] for r in runs.values()]) for k in STEP_KEYS}
                 for m in [*filters, *REFERENCE_METHODS]})
+    for m in filters:  # the source's readings in all its test runs: a sum, not a mean
+        out_part["source"][m]["log_evidence"] = _sum([r[m]["log_evidence"]
+                                                      for r in runs.values()])
     return out_part
 
 
@@ -379,8 +388,11 @@ def evaluate_dataset(
     (median over every iteration with a reading), "iteration_time_iqr_s", "vs_batch_ls"}},
     "runs": {id: {run:
     {method: {...}}}}, "models": {id: {...}}, "batch_ls": {id: {...}}, "elapsed_s",
-    ...}``; with ``keep_tracks`` also ``"tracks"`` (estimates per step, for figures;
-    not JSON-able).
+    ...}``; each filter's entries also hold ``"log_evidence"``, the marginal likelihood
+    ``Σ_k log p(z_k | z_{1:k−1})`` (nats) of the readings they cover: a run's, a
+    source's test runs' (summed), the whole data set's (summed over sources), ``None``
+    where a term is not finite; with ``keep_tracks`` also ``"tracks"`` (estimates per
+    step, for figures; not JSON-able).
 
     The sources are the runs of the Monte Carlo harness
     (:func:`gmfloc.studies.montecarlo.run_study`): ``workers`` local processes (default
@@ -447,6 +459,9 @@ def evaluate_dataset(
     summary = {}
     for m in [*filters, *REFERENCE_METHODS]:
         summary[m] = {k: _mean([s[m][k] for s in per_source.values()]) for k in STEP_KEYS}
+        if m in filters:  # every test reading of the data set
+            summary[m]["log_evidence"] = _sum([s[m]["log_evidence"]
+                                               for s in per_source.values()])
         if iter_times.get(m):  # median and IQR: the times are skewed
             q25, med, q75 = np.percentile(iter_times[m], [25, 50, 75])
             summary[m]["iteration_time_s"] = float(med)
