@@ -127,8 +127,9 @@ def write(results: Path) -> None:
              PROTOCOL_NOTES,
              "## Time\n",
              "Median wall time of one predict + update + estimate on the steps with a reading, "
-             "and the whole evaluation (this 2-core machine; the headline protocol with "
-             "`--workers 2`, the others on one process):\n",
+             "and the whole evaluation (this 2-core machine, `--workers 2`; the machine ran "
+             "about 2.7× slower in December 2026 than when the tricyclist and speed "
+             "benchmarks were timed, see docs/results/tricyclist.md):\n",
              time_table(reports), "", TIME_NOTES]
     for ds, by in reports.items():
         rep = by[HEADLINE]
@@ -165,10 +166,11 @@ then this page:
 
 ```sh
 for ds in kolakowski-ble-flat danis-ble-tracks powder-frs-walking; do
-  gmfloc radio evaluate $ds --estimate-offset --out docs/results/real/$ds/loo-offset
-  gmfloc radio evaluate $ds --filters gmf,pf --out docs/results/real/$ds/loo --no-figures
+  gmfloc radio evaluate $ds --estimate-offset --workers 2 --out docs/results/real/$ds/loo-offset
+  gmfloc radio evaluate $ds --filters gmf,pf --workers 2 --out docs/results/real/$ds/loo \\
+      --no-figures
   gmfloc radio evaluate $ds --filters gmf,pf --protocol generic --estimate-offset \\
-      --out docs/results/real/$ds/generic-offset --no-figures
+      --workers 2 --out docs/results/real/$ds/generic-offset --no-figures
 done
 python scripts/real_report.py        # real.json (keyed by data set) and this page
 ```
@@ -179,16 +181,14 @@ prior `N(c, σ² I)` from the run's track bounding box (centre; half-diagonal as
 source's random walk `0.5 m²/s` × the run's median time step, the offset's random walk 0.01
 dB² per step and prior `N(0, σ_b²)` with `σ_b` the spread of the other sources' intercepts.
 
-This page's headline protocol (`loo-offset`) was re-run on the code of its commit (the
-recovery rule of [../radio.md](../radio.md): a suspicion or a change re-draws half the
-components with 5 % of the weight, doubling while the firings follow one another;
-`--workers 2`) for `kolakowski-ble-flat` and `danis-ble-tracks`. Against the previous
-rule (up to half the weight at once, the tempering forgotten at every firing):
-Kolakowski GMF 2.93 → 3.11 m time-averaged (its change test fires on BLE readings
-correlated over seconds), Daniş unchanged (5.53 m); `powder-frs-walking` (whose re-run, with
-its positions now projected by pyproj, did not finish in the session) and the `loo` and
-`generic-offset` columns of the protocol table are from the previous code and await their
-re-run.
+Every protocol of every data set was re-run on the code of this page's commit
+(`--workers 2`): the recovery rule of [../radio.md](../radio.md) (a suspicion or a change
+re-draws half the components with 5 % of the weight, doubling while the firings follow one
+another) and DBSCAN variants that give identical labels (so only PGM-DU on Kolakowski moved
+in the last digit: 2.97 → 2.99 m). Against the previous recovery rule (up to half the
+weight at once, the tempering forgotten at every firing): Kolakowski GMF 2.93 → 3.11 m
+time-averaged (its change test fires on BLE readings correlated over seconds), Daniş
+unchanged (5.53 m).
 """
 
 PROTOCOL_NOTES = """- `loo`: calibrated on the other sources, no offset state — each radio's
