@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from gmfloc.numerics import kernels
+from gmfloc.numerics import dbscan_kernels, kernels
 
 if TYPE_CHECKING:  # SciPy and scikit-learn load on first use: ``import gmfloc`` stays fast
     from scipy.spatial import cKDTree
@@ -189,7 +189,7 @@ def pairs_dbscan(
 
     With the compiled kernels and ``d ≤`` :data:`CELL_SCAN_MAX_D`, the pairs are found by
     scanning the ``3^d`` neighbouring cells of side ``eps`` of each point and never stored
-    (:func:`gmfloc.numerics.kernels.cell_dbscan`); otherwise a KD-tree lists them
+    (:func:`gmfloc.numerics.dbscan_kernels.cell_dbscan`); otherwise a KD-tree lists them
     (:meth:`~scipy.spatial.cKDTree.query_pairs`, 16 B a pair: :func:`dbscan` uses this
     path only where at most :data:`MAX_PAIRS` are expected) and SciPy joins them."""
     from scipy.spatial import cKDTree
@@ -199,7 +199,7 @@ def pairs_dbscan(
         cells = _cell_lists(x, eps)
         if cells is not None:
             order, start, end, nptr, nidx = cells
-            lab_sorted, _ = kernels.cell_dbscan(x[order], start, end, nptr, nidx,
+            lab_sorted, _ = dbscan_kernels.cell_dbscan(x[order], start, end, nptr, nidx,
                                                 eps * eps, min_pts)
             labels = np.empty(N, dtype=np.intp)
             labels[order] = lab_sorted
@@ -217,7 +217,7 @@ def pairs_dbscan(
 
 
 def _cell_lists(x: NDArray, eps: float) -> tuple[NDArray, ...] | None:
-    """The grid of :func:`gmfloc.numerics.kernels.cell_dbscan`: the row order that sorts
+    """The grid of :func:`gmfloc.numerics.dbscan_kernels.cell_dbscan`: the row order that sorts
     the points by cell (side ``eps``), each occupied cell's rows ``start:end``, and its
     occupied neighbouring cells (CSR ``nptr``, ``nidx``); ``None`` when the padded grid
     has 2⁶² cells or more (a cloud far wider than ``eps``: the KD-tree path then)."""
@@ -259,7 +259,7 @@ def _components(N: int, edges: NDArray) -> NDArray:
     """A component number for each of ``N`` nodes under the undirected ``edges`` ``(E, 2)``:
     union–find in a compiled loop when the kernels are enabled, SciPy's otherwise."""
     if kernels.ENABLED:
-        return kernels.pair_components(N, edges)
+        return dbscan_kernels.pair_components(N, edges)
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
