@@ -99,6 +99,18 @@ MAX_PAIRS = 8_000_000
 #: the pairs
 CELL_SCAN_MAX_D = 4
 
+def _cell_keys(x: NDArray, side: float, pad: int = 0) -> tuple[NDArray, NDArray, NDArray | None]:
+    """``(coords, dims, key)``: each point's integer cell (side ``side``, offset by ``pad``
+    empty cells from the lower edge), the grid's size (``pad`` empty cells on each side)
+    and each point's row-major cell index in it — ``None`` when the grid has 2⁶² cells or
+    more (an int64 index would overflow)."""
+    coords = np.floor((x - x.min(axis=0)) / side).astype(np.int64) + pad
+    dims = coords.max(axis=0) + 1 + pad
+    if float(np.prod(dims.astype(float))) >= 2.0**62:
+        return coords, dims, None
+    return coords, dims, np.ravel_multi_index(coords.T, dims)
+
+
 def _cells(x: NDArray, eps: float) -> tuple[NDArray, NDArray, NDArray]:
     """Integer cell coordinates of the occupied cells (in lexicographic order), each
     point's cell, cell counts.
@@ -107,11 +119,8 @@ def _cells(x: NDArray, eps: float) -> tuple[NDArray, NDArray, NDArray]:
     cell in the bounding grid) when the grid has fewer than 2⁶² cells, which orders the
     cells exactly as ``np.unique(coords, axis=0)`` does at a fraction of its cost.
     """
-    side = eps / np.sqrt(x.shape[1])
-    coords = np.floor((x - x.min(axis=0)) / side).astype(np.int64)
-    dims = coords.max(axis=0) + 1
-    if float(np.prod(dims.astype(float))) < 2.0**62:
-        key = np.ravel_multi_index(coords.T, dims)
+    coords, dims, key = _cell_keys(x, eps / np.sqrt(x.shape[1]))
+    if key is not None:
         ukey, cell_of, counts = np.unique(key, return_inverse=True, return_counts=True)
         cells = np.column_stack(np.unravel_index(ukey, dims)).astype(np.int64)
         return cells, cell_of.ravel(), counts
@@ -199,8 +208,8 @@ def pairs_dbscan(
         cells = _cell_lists(x, eps)
         if cells is not None:
             order, start, end, nptr, nidx = cells
-            lab_sorted, _ = dbscan_kernels.cell_dbscan(x[order], start, end, nptr, nidx,
-                                                eps * eps, min_pts)
+            lab_sorted = dbscan_kernels.cell_dbscan(x[order], start, end, nptr, nidx,
+                                                    eps * eps, min_pts)
             labels = np.empty(N, dtype=np.intp)
             labels[order] = lab_sorted
             return _relabel_by_first_appearance(labels)
@@ -224,12 +233,10 @@ def _cell_lists(x: NDArray, eps: float) -> tuple[NDArray, ...] | None:
     import itertools
 
     N, d = x.shape
-    coords = np.floor((x - x.min(axis=0)) / eps).astype(np.int64) + 1  # a cell of padding
-    dims = coords.max(axis=0) + 2
-    if float(np.prod(dims.astype(float))) >= 2.0**62:
+    _, dims, key = _cell_keys(x, eps, pad=1)  # the padding: every neighbour key is in range
+    if key is None:
         return None
     strides = np.cumprod(np.r_[dims[1:], 1][::-1])[::-1].astype(np.int64)
-    key = coords @ strides
     order = np.argsort(key, kind="stable")
     cell_keys, start = np.unique(key[order], return_index=True)
     end = np.r_[start[1:], N]
@@ -390,11 +397,15 @@ class CostMeter:
         return {m: c * self.ratio.get((m, key), prior.get(m, 1.0 / MARGIN))
                 for m, c in cost.items()}
 
+    def ranked(self, cost: dict[str, float], key: tuple[int, int]) -> tuple[list[str], dict]:
+        """The variants cheapest first by corrected cost (ties by name), and those costs."""
+        adj = self.corrected(cost, key)
+        return sorted(adj, key=lambda m: (adj[m], m)), adj
+
     def choose(self, cost: dict[str, float], key: tuple[int, int]) -> str:
         """The variant to run: the cheapest corrected cost, or the runner-up on an
         exploring call."""
-        adj = self.corrected(cost, key)
-        ranked = sorted(adj, key=lambda m: (adj[m], m))
+        ranked, adj = self.ranked(cost, key)
         n = self.calls.get(key, 0) + 1
         self.calls[key] = n
         if n % self.EXPLORE == 0:
@@ -420,8 +431,7 @@ def choose_method(x: NDArray, eps: float, tree=None) -> str:
     :func:`predicted_costs` corrected by the measured costs (:data:`METER`), without
     counting a call."""
     cost, pairs = _costs(x, eps, tree)
-    adj = METER.corrected(cost, CostMeter.key(x.shape[0], x.shape[1], pairs))
-    return min(sorted(adj), key=lambda m: adj[m])
+    return METER.ranked(cost, CostMeter.key(x.shape[0], x.shape[1], pairs))[0][0]
 
 
 def dbscan(x: NDArray, eps: float, min_pts: int, method: str = "auto") -> NDArray:

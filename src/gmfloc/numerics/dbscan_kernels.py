@@ -156,7 +156,7 @@ def _compiled() -> SimpleNamespace:
                                 best, bj = s2, j
                 if bj >= 0:
                     labels[i] = labels[bj]
-        return labels, core
+        return labels
 
     return SimpleNamespace(cell_dbscan=_cell_dbscan, pair_components=_pair_components)
 
@@ -173,10 +173,10 @@ def pair_components(N: int, edges: NDArray) -> NDArray:
 def cell_dbscan(
     xs: NDArray, start: NDArray, end: NDArray, nptr: NDArray, nidx: NDArray, eps2: float,
     min_pts: int,
-) -> tuple[NDArray, NDArray]:
+) -> NDArray:
     """DBSCAN of ``xs`` ``(N, d)``, ``d ≤ 4``, rows sorted by grid cell (side ``≥ eps``):
     cell ``c`` holds rows ``start[c]:end[c]`` and its neighbouring cells (itself included)
-    are ``nidx[nptr[c]:nptr[c + 1]]``. Returns ``(labels (N,), core (N,))``: each core point's
+    are ``nidx[nptr[c]:nptr[c + 1]]``. Returns the labels ``(N,)``: each core point's
     cluster as the smallest row index in it, a border point its nearest core point's, −1
     noise; ``eps2`` is ``eps²``. The reference is the KD-tree path of
     :func:`gmfloc.numerics.dbscan.pairs_dbscan`."""

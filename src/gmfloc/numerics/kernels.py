@@ -446,4 +446,3 @@ def ekf_update_scalar(
         float(R[0, 0]),
     )
     return xn, Pn, S[:, None, None]
-

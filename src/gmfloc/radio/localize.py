@@ -119,6 +119,7 @@ __all__ = [
     "default_area",
     "filter_iterations",
     "localize_track",
+    "log_evidence_total",
     "position_prior",
     "prior_for",
     "summarize_localization",
@@ -410,6 +411,12 @@ def filter_iterations(res: Mapping[str, Any]) -> NDArray:
     return res["iter_s"][stepped]
 
 
+def log_evidence_total(res: Mapping[str, Any]) -> float:
+    """The log marginal likelihood ``Σ_k log p(z_k | z_{1:k−1})`` (nats) of the readings of
+    a :func:`localize_track` result (steps without a reading contribute nothing)."""
+    return float(np.nansum(res["log_evidence"]))
+
+
 def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
     """The scalar figures of one :func:`localize_track` result (JSON-able)."""
     err = res["error"]
@@ -422,7 +429,7 @@ def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
         "final_error_m": None if err is None else finite_or_none(float(err[-1])),
         "iteration_time_s": finite_or_none(float(np.mean(it))) if it.size else None,
         "mean_mixtures": float(np.mean(res["n_components"])),
-        **({"log_evidence": finite_or_none(float(np.nansum(res["log_evidence"])))}
+        **({"log_evidence": finite_or_none(log_evidence_total(res))}
            if "log_evidence" in res else {}),
         "final_estimate": floats(res["mean"][-1]),
         "recoveries": int(np.sum(res.get("recovered", 0))),

@@ -69,7 +69,12 @@ from gmfloc.files import finite_or_none, floats
 from gmfloc.filters import Mixture
 from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import cholesky, sample_gaussian
-from gmfloc.radio.localize import filter_iterations, localize_track, validate_setup
+from gmfloc.radio.localize import (
+    filter_iterations,
+    localize_track,
+    log_evidence_total,
+    validate_setup,
+)
 from gmfloc.studies.checkpoints import claim_manifest, has_pickled_runs, locked
 from gmfloc.studies.common import bound_cell, data_seed, filter_seed, markdown_table
 from gmfloc.studies.montecarlo import default_workers, run_seed, run_study
@@ -204,7 +209,7 @@ def radio_run(
                 "iter_s": filter_iterations(res),
                 "n_components": res["n_components"],
                 "final": res["mean"][-1].tolist(),
-                "log_evidence": float(np.nansum(res["log_evidence"])),
+                "log_evidence": log_evidence_total(res),
             }
             if capture:
                 for s in snaps:

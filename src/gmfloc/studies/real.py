@@ -94,6 +94,7 @@ from gmfloc.radio.localize import (
     check_track,
     filter_iterations,
     localize_track,
+    log_evidence_total,
     track_rng,
     validate_setup,
 )
@@ -339,7 +340,7 @@ def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
                                  prior, model=model, options=setup.opts[name], **extra)
             est[name] = out["mean"]
             res[name] = _errors(out["mean"], truth, out["cov"])
-            res[name]["log_evidence"] = finite_or_none(float(np.nansum(out["log_evidence"])))
+            res[name]["log_evidence"] = finite_or_none(log_evidence_total(out))
             it = filter_iterations(out)  # merged rows take no filter time
             iter_times[name].extend(np.asarray(it, dtype=float).tolist())
             if out["offset"] is not None:
