@@ -193,3 +193,32 @@ def test_a_cloud_too_wide_for_the_cell_grid_takes_the_kd_tree():
     assert mod._cell_lists(x, 0.5) is None
     labels = pairs_dbscan(x, 0.5, 3)
     assert labels.max() == 1 and np.all(labels[:50] == 0) and np.all(labels[50:] == 1)
+
+
+@pytest.mark.skipif(not importlib.util.find_spec("numba"), reason="numba not installed")
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), d=st.integers(1, 4), blobs=st.integers(1, 3),
+       spread=st.floats(0.2, 6.0))
+def test_the_compiled_cell_lists_are_the_grid_and_the_kd_counts(seed, d, blobs, spread):
+    """Each cell's neighbour list is every occupied cell within one step on every axis
+    (brute force over the cells), and the strided counts are the KD-tree's (so ``auto``
+    chooses on the same density as without the cells)."""
+    from scipy.spatial import cKDTree
+
+    import gmfloc.numerics.dbscan as mod
+
+    x = blob_cloud(seed, d, blobs, spread)
+    eps = 2.0
+    order, start, end, nptr, nidx, n_near, xs = mod.dbscan_kernels.cell_lists(x, eps, 7)
+    np.testing.assert_array_equal(xs[:, :d], x[order])
+    coords = np.floor((x - x.min(axis=0)) / eps).astype(int)[order]
+    cell = coords[start]  # each occupied cell's integer coordinates
+    assert np.all(np.diff(start) > 0) and end[-1] == len(x)
+    for c in range(start.size):
+        np.testing.assert_array_equal(coords[start[c]:end[c]], np.broadcast_to(
+            cell[c], (end[c] - start[c], d)))
+        near = np.flatnonzero(np.abs(cell - cell[c]).max(axis=1) <= 1)
+        np.testing.assert_array_equal(nidx[nptr[c]:nptr[c + 1]], near)
+    np.testing.assert_array_equal(
+        n_near, cKDTree(x).query_ball_point(x[::7], eps, return_length=True))
+

@@ -190,7 +190,8 @@ def grid_dbscan(x: NDArray, eps: float, min_pts: int) -> NDArray:
 
 
 def pairs_dbscan(
-    x: NDArray, eps: float, min_pts: int, tree: cKDTree | None = None
+    x: NDArray, eps: float, min_pts: int, tree: cKDTree | None = None,
+    cells: tuple[NDArray, ...] | None = None,
 ) -> NDArray:
     """DBSCAN labels (−1 = noise) from all point pairs within ``eps``: core points by
     neighbour counts, clusters as the connected components of the core–core pairs, border
@@ -200,15 +201,17 @@ def pairs_dbscan(
     scanning the ``3^d`` neighbouring cells of side ``eps`` of each point and never stored
     (:func:`gmfloc.numerics.dbscan_kernels.cell_dbscan`); otherwise a KD-tree lists them
     (:meth:`~scipy.spatial.cKDTree.query_pairs`, 16 B a pair: :func:`dbscan` uses this
-    path only where at most :data:`MAX_PAIRS` are expected) and SciPy joins them."""
+    path only where at most :data:`MAX_PAIRS` are expected) and SciPy joins them.
+    ``tree`` (a KD-tree of ``x``) and ``cells`` (:func:`_cell_lists` of ``x``, ``eps``) save
+    building them again."""
     from scipy.spatial import cKDTree
 
     N = x.shape[0]
     if kernels.ENABLED and x.shape[1] <= CELL_SCAN_MAX_D:
-        cells = _cell_lists(x, eps)
+        cells = _cell_lists(x, eps) if cells is None else cells
         if cells is not None:
-            order, start, end, nptr, nidx = cells
-            lab_sorted = dbscan_kernels.cell_dbscan(x[order], start, end, nptr, nidx,
+            order, start, end, nptr, nidx, _, xs = cells
+            lab_sorted = dbscan_kernels.cell_dbscan(xs, start, end, nptr, nidx,
                                                     eps * eps, min_pts)
             labels = np.empty(N, dtype=np.intp)
             labels[order] = lab_sorted
@@ -226,26 +229,19 @@ def pairs_dbscan(
 
 
 def _cell_lists(x: NDArray, eps: float) -> tuple[NDArray, ...] | None:
-    """The grid of :func:`gmfloc.numerics.dbscan_kernels.cell_dbscan`: the row order that sorts
-    the points by cell (side ``eps``), each occupied cell's rows ``start:end``, and its
-    occupied neighbouring cells (CSR ``nptr``, ``nidx``); ``None`` when the padded grid
+    """The grid of :func:`gmfloc.numerics.dbscan_kernels.cell_dbscan`
+    (:func:`gmfloc.numerics.dbscan_kernels.cell_lists`: the row order that sorts the points
+    by cell of side ``eps``, each occupied cell's rows ``start:end``, its occupied
+    neighbouring cells as CSR ``nptr``, ``nidx``, the neighbour counts of the strided
+    subset of :func:`expected_pairs`, the sorted points); ``None`` when the padded grid
     has 2⁶² cells or more (a cloud far wider than ``eps``: the KD-tree path then)."""
-    import itertools
+    return dbscan_kernels.cell_lists(x, eps, _subset_stride(x.shape[0]))
 
-    N, d = x.shape
-    _, dims, key = _cell_keys(x, eps, pad=1)  # the padding: every neighbour key is in range
-    if key is None:
-        return None
-    strides = np.cumprod(np.r_[dims[1:], 1][::-1])[::-1].astype(np.int64)
-    order = np.argsort(key, kind="stable")
-    cell_keys, start = np.unique(key[order], return_index=True)
-    end = np.r_[start[1:], N]
-    offsets = np.array(list(itertools.product((-1, 0, 1), repeat=d)), dtype=np.int64) @ strides
-    near = cell_keys[:, None] + offsets[None, :]  # (C, 3^d) keys of the neighbouring cells
-    pos = np.minimum(np.searchsorted(cell_keys, near), cell_keys.size - 1)
-    hit = cell_keys[pos] == near
-    nptr = np.r_[0, np.cumsum(hit.sum(axis=1))]
-    return order, start, end, nptr, pos[hit]
+
+def _subset_stride(N: int) -> int:
+    """The stride of the 64 to 127 points whose neighbours estimate the pairs
+    (:func:`expected_pairs`)."""
+    return max(1, N // 64)
 
 
 def sklearn_dbscan(x: NDArray, eps: float, min_pts: int) -> NDArray:
@@ -309,7 +305,7 @@ def expected_pairs(x: NDArray, eps: float, tree: cKDTree | None = None) -> float
 
     N = x.shape[0]
     tree = cKDTree(x) if tree is None else tree
-    sub = x[:: max(1, N // 64)]
+    sub = x[:: _subset_stride(N)]
     n_near = tree.query_ball_point(sub, eps, return_length=True)
     return 0.5 * N * (float(np.mean(n_near)) - 1.0)
 
@@ -333,13 +329,12 @@ def predicted_costs(x: NDArray, eps: float, tree=None) -> dict[str, float]:
     ``"sklearn"`` on ``x`` (the model of :data:`COSTS`). The grid's cell pairs are counted
     only where the grid could be the cheapest (its cost is at least ``grid_0 + grid_n·N``;
     ``inf`` otherwise)."""
-    return _costs(x, eps, tree)[0]
+    return _costs(x, eps, expected_pairs(x, eps, tree))
 
 
-def _costs(x: NDArray, eps: float, tree) -> tuple[dict[str, float], float]:
-    """:func:`predicted_costs` and the expected pairs ``P`` behind them."""
+def _costs(x: NDArray, eps: float, P: float) -> dict[str, float]:
+    """:func:`predicted_costs` for ``P`` expected pairs within ``eps``."""
     N, d = x.shape
-    P = expected_pairs(x, eps, tree)
     c = COSTS
     if kernels.ENABLED and d <= CELL_SCAN_MAX_D:  # the compiled cell scan: no pair stored
         ball = math.pi ** (d / 2) / math.gamma(d / 2 + 1)
@@ -358,7 +353,7 @@ def _costs(x: NDArray, eps: float, tree) -> tuple[dict[str, float], float]:
         cost["grid"] = floor + c["grid_q"] * Q + c["grid_c"] * C
     else:
         cost["grid"] = float("inf")
-    return cost, P
+    return cost
 
 
 class CostMeter:
@@ -430,8 +425,23 @@ def choose_method(x: NDArray, eps: float, tree=None) -> str:
     """The variant :func:`dbscan` ``"auto"`` would run on ``x`` now: the cheapest by
     :func:`predicted_costs` corrected by the measured costs (:data:`METER`), without
     counting a call."""
-    cost, pairs = _costs(x, eps, tree)
-    return METER.ranked(cost, CostMeter.key(x.shape[0], x.shape[1], pairs))[0][0]
+    _, _, P = _density(x, eps, tree)
+    return METER.ranked(_costs(x, eps, P), CostMeter.key(x.shape[0], x.shape[1], P))[0][0]
+
+
+def _density(x: NDArray, eps: float, tree=None) -> tuple[tuple[NDArray, ...] | None, object, float]:
+    """``(cells, tree, P)``: the compiled cell lists where :func:`pairs_dbscan` scans cells,
+    else (``cells`` ``None``) a KD-tree of ``x``; and the expected pairs within ``eps``
+    (:func:`expected_pairs`, its counts taken on the cells when there are cells)."""
+    from scipy.spatial import cKDTree
+
+    cells = None
+    if kernels.ENABLED and x.shape[1] <= CELL_SCAN_MAX_D:
+        cells = _cell_lists(x, eps)
+    if cells is None:
+        tree = cKDTree(x) if tree is None else tree
+        return None, tree, expected_pairs(x, eps, tree)
+    return cells, None, 0.5 * x.shape[0] * (float(np.mean(cells[5])) - 1.0)
 
 
 def dbscan(x: NDArray, eps: float, min_pts: int, method: str = "auto") -> NDArray:
@@ -447,20 +457,18 @@ def dbscan(x: NDArray, eps: float, min_pts: int, method: str = "auto") -> NDArra
     """
     import time
 
-    from scipy.spatial import cKDTree
-
     if method != "auto":
         if method not in _VARIANTS:
             raise ValueError(f"dbscan: method must be auto, grid, pairs or sklearn, got "
                              f"{method!r}")
         return _VARIANTS[method](x, eps, min_pts)
-    tree = cKDTree(x)
-    cost, pairs = _costs(x, eps, tree)
-    key = CostMeter.key(x.shape[0], x.shape[1], pairs)
+    cells, tree, P = _density(x, eps)
+    cost = _costs(x, eps, P)
+    key = CostMeter.key(x.shape[0], x.shape[1], P)
     method = METER.choose(cost, key)
     t0 = time.perf_counter()
-    labels = pairs_dbscan(x, eps, min_pts, tree) if method == "pairs" else _VARIANTS[method](
-        x, eps, min_pts)
+    labels = pairs_dbscan(x, eps, min_pts, tree, cells) if method == "pairs" else _VARIANTS[
+        method](x, eps, min_pts)
     METER.record(method, key, cost[method], time.perf_counter() - t0)
     return labels
 

@@ -2,7 +2,10 @@
 
 - :func:`pair_components` — connected components of a graph given as an edge list, by
   union–find;
-- :func:`cell_dbscan` — DBSCAN on points sorted into cells of side ``eps``
+- :func:`cell_lists` — the points sorted into cells of side ``eps``, each cell's occupied
+  neighbouring cells, and the neighbour counts of a strided subset (the density
+  :func:`gmfloc.numerics.dbscan.dbscan` ``"auto"`` chooses by);
+- :func:`cell_dbscan` — DBSCAN on those cells
   (:func:`gmfloc.numerics.dbscan.pairs_dbscan`'s compiled path: every pair within ``eps``
   found by scanning neighbouring cells, none stored).
 
@@ -19,7 +22,7 @@ from types import SimpleNamespace
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["cell_dbscan", "pair_components"]
+__all__ = ["cell_dbscan", "cell_lists", "pair_components"]
 
 
 @functools.cache
@@ -158,7 +161,104 @@ def _compiled() -> SimpleNamespace:
                     labels[i] = labels[bj]
         return labels
 
-    return SimpleNamespace(cell_dbscan=_cell_dbscan, pair_components=_pair_components)
+    @_jit
+    def _cell_lists(x, eps, stride):  # pragma: no cover - compiled
+        # Each point's key: its row-major cell index (cells of side eps from the cloud's
+        # lower corner) in a grid padded by one empty cell on each side, so key ± a stride
+        # never wraps onto another row. The occupied neighbouring cells of cell c in one
+        # row of cells (the first d-1 axes offset by -1, 0 or 1) are those with keys
+        # t-1 … t+1, t = key_c + the row's offset: adjacent in the sorted keys, and t grows
+        # with c, so one pointer per row walks the sorted cell keys once (no search).
+        N, d = x.shape
+        eps2 = eps * eps
+        lo = np.empty(d)
+        dims = np.empty(d)
+        for a in range(d):
+            lo[a], hi = x[0, a], x[0, a]
+            for i in range(N):
+                lo[a] = min(lo[a], x[i, a])
+                hi = max(hi, x[i, a])
+            dims[a] = np.floor((hi - lo[a]) / eps) + 3.0
+        if np.prod(dims) >= 2.0**62:  # an int64 key would overflow: the caller's KD-tree
+            e = np.empty(0, dtype=np.int64)
+            return False, (e, e, e, e, e, e), np.empty((0, 4))
+        strides = np.ones(d, dtype=np.int64)
+        for a in range(d - 2, -1, -1):
+            strides[a] = strides[a + 1] * np.int64(dims[a + 1])
+        R = 3 ** (d - 1)
+        row_offsets = np.zeros(R, dtype=np.int64)  # ascending: the first axis slowest
+        for r in range(R):
+            q = r
+            for a in range(d - 2, -1, -1):
+                row_offsets[r] += (q % 3 - 1) * strides[a]
+                q //= 3
+        key = np.zeros(N, dtype=np.int64)
+        for i in range(N):
+            for a in range(d):
+                key[i] += (np.int64(np.floor((x[i, a] - lo[a]) / eps)) + 1) * strides[a]
+        order = np.argsort(key, kind="mergesort")
+        ks = key[order]
+        C = 1
+        for i in range(1, N):
+            if ks[i] != ks[i - 1]:
+                C += 1
+        start = np.empty(C, dtype=np.int64)
+        ck = np.empty(C, dtype=np.int64)
+        start[0], ck[0] = 0, ks[0]
+        c = 0
+        for i in range(1, N):
+            if ks[i] != ks[i - 1]:
+                c += 1
+                start[c], ck[c] = i, ks[i]
+        end = np.empty(C, dtype=np.int64)
+        end[: C - 1] = start[1:]
+        end[C - 1] = N
+        ptr = np.zeros(R, dtype=np.int64)
+        nptr = np.empty(C + 1, dtype=np.int64)
+        nidx = np.empty(C * 3 * R, dtype=np.int64)
+        m = 0
+        for c in range(C):
+            nptr[c] = m
+            for r in range(R):
+                t = ck[c] + row_offsets[r]
+                p = ptr[r]
+                while p < C and ck[p] < t - 1:
+                    p += 1
+                ptr[r] = p
+                while p < C and ck[p] <= t + 1:
+                    nidx[m] = p
+                    m += 1
+                    p += 1
+        nptr[C] = m
+        # neighbour counts (itself included, as a KD-tree radius count) of rows 0, stride, …
+        xs = np.zeros((N, 4))  # sorted by cell, zero-padded to 4 columns
+        cell_of = np.empty(N, dtype=np.int64)  # by the rows of x
+        for c in range(C):
+            for i in range(start[c], end[c]):
+                cell_of[order[i]] = c
+                for a in range(d):
+                    xs[i, a] = x[order[i], a]
+        S = (N + stride - 1) // stride
+        n_near = np.zeros(S, dtype=np.int64)
+        for s in range(S):
+            c = cell_of[s * stride]
+            a0, a1, a2, a3 = 0.0, 0.0, 0.0, 0.0
+            for i in range(start[c], end[c]):
+                if order[i] == s * stride:
+                    a0, a1, a2, a3 = xs[i, 0], xs[i, 1], xs[i, 2], xs[i, 3]
+            n = 0
+            for q in range(nptr[c], nptr[c + 1]):
+                c2 = nidx[q]
+                for j in range(start[c2], end[c2]):
+                    t0, t1 = a0 - xs[j, 0], a1 - xs[j, 1]
+                    t2, t3 = a2 - xs[j, 2], a3 - xs[j, 3]
+                    if t0 * t0 + t1 * t1 + t2 * t2 + t3 * t3 <= eps2:
+                        n += 1
+            n_near[s] = n
+        return True, (order, start, end, nptr, nidx[:m].copy(), n_near), xs
+
+    return SimpleNamespace(cell_dbscan=_cell_dbscan, cell_lists=_cell_lists,
+                           pair_components=_pair_components)
 
 
 def pair_components(N: int, edges: NDArray) -> NDArray:
@@ -170,11 +270,31 @@ def pair_components(N: int, edges: NDArray) -> NDArray:
                                        np.ascontiguousarray(e[:, 1]))
 
 
+def cell_lists(x: NDArray, eps: float, stride: int) -> tuple[NDArray, ...] | None:
+    """The cell grid of :func:`cell_dbscan` for ``x`` ``(N, d)``, ``d ≤ 4``: cells of side
+    ``eps`` from the cloud's lower corner, in a grid padded by one empty cell on every
+    side (so that every neighbouring cell's row-major key is in range).
+
+    Returns ``(order, start, end, nptr, nidx, n_near, xs)``: the row order that sorts the
+    points by cell (stable), each occupied cell's sorted rows ``start:end`` (cells in
+    increasing key), its occupied neighbouring cells — itself included, in increasing
+    key — as CSR ``nidx[nptr[c]:nptr[c + 1]]``, the number of points within ``eps``
+    (itself included) of the rows ``0, stride, 2·stride, …`` of ``x``, and ``x[order]``
+    zero-padded to 4 columns. ``None`` when the grid has 2⁶² cells or more (an int64 key
+    would overflow)."""
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.shape[1] > 4:
+        raise ValueError(f"cell_lists: at most 4 dimensions, got {x.shape[1]}")
+    ok, lists, xs = _compiled().cell_lists(x, float(eps), int(stride))
+    return (*lists, xs) if ok else None
+
+
 def cell_dbscan(
     xs: NDArray, start: NDArray, end: NDArray, nptr: NDArray, nidx: NDArray, eps2: float,
     min_pts: int,
 ) -> NDArray:
-    """DBSCAN of ``xs`` ``(N, d)``, ``d ≤ 4``, rows sorted by grid cell (side ``≥ eps``):
+    """DBSCAN of ``xs`` ``(N, d)``, ``d ≤ 4`` (a zero-padded column changes nothing), rows
+    sorted by grid cell (side ``≥ eps``):
     cell ``c`` holds rows ``start[c]:end[c]`` and its neighbouring cells (itself included)
     are ``nidx[nptr[c]:nptr[c + 1]]``. Returns the labels ``(N,)``: each core point's
     cluster as the smallest row index in it, a border point its nearest core point's, −1
@@ -185,8 +305,9 @@ def cell_dbscan(
     xs = np.asarray(xs, dtype=float)
     if xs.shape[1] > 4:
         raise ValueError(f"cell_dbscan: at most 4 dimensions, got {xs.shape[1]}")
-    x4 = np.zeros((xs.shape[0], 4))
-    x4[:, : xs.shape[1]] = xs
+    x4 = xs if xs.shape[1] == 4 and xs.flags.c_contiguous else np.zeros((xs.shape[0], 4))
+    if x4 is not xs:
+        x4[:, : xs.shape[1]] = xs
     return _compiled().cell_dbscan(x4, c(start, dtype=i64), c(end, dtype=i64),
                                    c(nptr, dtype=i64), c(nidx, dtype=i64), float(eps2),
                                    int(min_pts))
