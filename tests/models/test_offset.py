@@ -142,3 +142,27 @@ def test_prior_and_bad_input():
             model.prior([0.0, 0.0], np.eye(2), **kw)
     with pytest.raises(GmflocError, match="Model"):
         WithOffset("radio")
+
+
+@pytest.mark.parametrize("base", [RadioSNR(), RadioSNR(outlier_prob=0.02),
+                                  LinearGaussian(F2, Q2, H2, R2)])
+def test_fused_measurement_terms_equal_the_protocol_methods(base):
+    """One base geometry for h, H and the branches: the same values as the three protocol
+    methods (the radio base's fused terms; a base without them through the generic path)."""
+    from gmfloc.models.protocol import generic_measurement_terms
+    from gmfloc.models.radio import RadioContext
+
+    m = WithOffset(base)
+    rng = np.random.default_rng(4)
+    x = np.column_stack([rng.normal(0.0, 20.0, (300, 2)), rng.normal(0.0, 5.0, 300)])
+    ctx = RadioContext(np.array([3.0, -2.0])) if isinstance(base, RadioSNR) else None
+    for z in (None, np.array([12.0])):
+        fused = m.measurement_terms(x, 1, ctx, z)
+        generic = generic_measurement_terms(m, x, 1, ctx, z)
+        np.testing.assert_array_equal(fused.zhat, generic.zhat)
+        np.testing.assert_array_equal(fused.H, generic.H)
+        if z is not None:
+            np.testing.assert_array_equal(fused.log_lik, generic.log_lik)
+        for a, b in zip(fused.branches, generic.branches, strict=True):
+            for u, v in zip(a, b, strict=True):
+                np.testing.assert_array_equal(u, v)

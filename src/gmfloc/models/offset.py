@@ -34,7 +34,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.models.protocol import Branch, Model, block_augment, outlier_terms
+from gmfloc.models.protocol import (
+    Branch,
+    MeasurementTerms,
+    Model,
+    block_augment,
+    generic_measurement_terms,
+    measurement_terms,
+    outlier_terms,
+)
 from gmfloc.numerics.gaussian import log_gaussian
 
 __all__ = ["DEFAULT_OFFSET_Q", "DEFAULT_OFFSET_STD", "OFFSET_SLACK_DB", "OFFSET_STD_RANGE",
@@ -209,8 +217,31 @@ class WithOffset(Model):
     def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
         """The base branches, each shifted by ``b`` and with ``∂ẑ/∂b = 1`` appended."""
         n0 = self.base.n
+        return _shifted(self.base.branches(x[:, :n0], k, context), x[:, n0:])
+
+    def measurement_terms(
+        self, x: NDArray, k: int, context: object = None, z: NDArray | None = None,
+        branches: bool = True,
+    ) -> MeasurementTerms:
+        """``h``, ``H`` and ``branches`` from the base's fused terms (one geometry instead
+        of three for the radio model: the optional fused method of
+        :func:`gmfloc.models.protocol.measurement_terms`, the same values as the protocol
+        methods), ``log_likelihood`` as :meth:`log_likelihood`. A subclass that overrides
+        any of them gets the generic path."""
+        if type(self) is not WithOffset and any(
+            getattr(type(self), name) is not getattr(WithOffset, name)
+            for name in ("h", "H", "branches", "log_likelihood")
+        ):
+            return generic_measurement_terms(self, x, k, context, z, branches)
+        n0 = self.base.n
         b = x[:, n0:]
-        out = []
-        for br in self.base.branches(x[:, :n0], k, context):
-            out.append(Branch(br.log_prior, br.zhat + b, _append_ones(br.H)))
-        return out
+        t = measurement_terms(self.base, x[:, :n0], k, context, None, branches)
+        return MeasurementTerms(
+            t.zhat + b, _append_ones(t.H), None if t.branches is None else _shifted(t.branches, b),
+            None if z is None else self.log_likelihood(z, x, k, context))
+
+
+def _shifted(branches: list[Branch], b: NDArray) -> list[Branch]:
+    """``branches`` of the base with the offset ``b`` ``(N, 1)`` added to ``ẑ`` and
+    ``∂ẑ/∂b = 1`` appended to ``H``."""
+    return [Branch(br.log_prior, br.zhat + b, _append_ones(br.H)) for br in branches]

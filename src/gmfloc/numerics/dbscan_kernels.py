@@ -88,15 +88,19 @@ def _compiled() -> SimpleNamespace:
                 cnt[i] = n_i
         core = cnt >= min_pts
         parent = np.arange(N)
+        stamp = np.full(N, -1, dtype=np.int64)  # the cell pair that last counted a root
+        pair = 0
         for c in range(C):
             for q in range(nptr[c], nptr[c + 1]):
                 c2 = nidx[q]
                 if c2 < c:
                     continue
-                # skip a cell pair whose core points are all joined already (on a dense
-                # cloud most are, after the first few): n_c + n_c2 finds, not n_c · n_c2
-                # distances
-                r0, joined = -1, True
+                # the components among the two cells' core points: none to join when
+                # there is one (on a dense cloud most pairs, after the first few), and the
+                # scan stops as soon as there is one (each join merges two of them) — so a
+                # dense cell costs n_c finds, not n_c² distances
+                pair += 1
+                ncomp = 0
                 for cc in (c, c2):
                     for i in range(start[cc], end[cc]):
                         if core[i]:
@@ -104,16 +108,16 @@ def _compiled() -> SimpleNamespace:
                             while parent[r] != r:
                                 parent[r] = parent[parent[r]]
                                 r = parent[r]
-                            if r0 < 0:
-                                r0 = r
-                            elif r != r0:
-                                joined = False
-                                break
-                    if not joined:
+                            if stamp[r] != pair:
+                                stamp[r] = pair
+                                ncomp += 1
+                    if c2 == c:
                         break
-                if joined:
+                if ncomp <= 1:
                     continue
                 for i in range(start[c], end[c]):
+                    if ncomp <= 1:
+                        break
                     if not core[i]:
                         continue
                     a0, a1, a2, a3 = xs[i, 0], xs[i, 1], xs[i, 2], xs[i, 3]
@@ -137,6 +141,9 @@ def _compiled() -> SimpleNamespace:
                             else:
                                 parent[r] = s
                                 r = s
+                            ncomp -= 1
+                            if ncomp <= 1:
+                                break
         labels = np.full(N, -1, dtype=np.int64)
         for i in range(N):
             parent[i] = parent[parent[i]]
