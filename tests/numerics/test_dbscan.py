@@ -129,6 +129,7 @@ def test_the_meter_learns_a_variant_is_slower_than_predicted():
     loses the choice; an over-priced grid or pairs variant is tried on an exploring call
     and wins once measured cheap; scikit-learn is never run just to explore."""
     meter = CostMeter()
+    meter.cold.clear()  # every variant has run once in this process
     key = CostMeter.key(3000, 2, 1e5)
     cost = {"pairs": 0.01, "sklearn": 0.03, "grid": 0.05}
     assert meter.choose(cost, key) == "pairs"
@@ -161,8 +162,23 @@ def test_auto_is_exact_whatever_the_meter_says(monkeypatch):
         meter = CostMeter()
         monkeypatch.setattr(meter, "choose", lambda cost, key, m=method: m)
         monkeypatch.setattr(mod, "METER", meter)
-        np.testing.assert_array_equal(dbscan(x, 2.0, 4), ref)
+        for _ in range(2):  # the first call is a cold start, not measured
+            np.testing.assert_array_equal(dbscan(x, 2.0, 4), ref)
         assert (method, CostMeter.key(*x.shape, expected_pairs(x, 2.0))) in meter.ratio
+
+
+def test_a_cold_first_call_does_not_price_a_variant_out():
+    """The first call of a variant loads code (an import, a numba compilation): seconds
+    that say nothing of its cost. It is not measured, so the variant stays chosen."""
+    meter = CostMeter()
+    key = CostMeter.key(3000, 3, 1e5)
+    cost = {"pairs": 0.002, "sklearn": 0.02, "grid": float("inf")}
+    assert meter.choose(cost, key) == "pairs"
+    meter.record("pairs", key, cost["pairs"], 5.0)  # compiled on first use: 2500× its cost
+    assert meter.choose(cost, key) == "pairs"
+    meter.record("pairs", key, cost["pairs"], 0.002)
+    assert meter.ratio[("pairs", key)] == pytest.approx(1.0)
+    assert meter.cold == {"grid", "sklearn"}
 
 
 @pytest.mark.skipif(not importlib.util.find_spec("numba"), reason="numba not installed")

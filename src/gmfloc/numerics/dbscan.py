@@ -369,8 +369,10 @@ class CostMeter:
     pairs variants not chosen instead when its corrected cost is within
     :attr:`EXPLORE_WITHIN` times the best, so a variant the model over-prices is measured
     too (scikit-learn's model fits its times well, and its first call imports it, ~2 s:
-    it is run only when chosen). The variants give identical labels, so the choice changes
-    the time, never the result.
+    it is run only when chosen). The first call of each variant in a process is not
+    measured: it loads code (scikit-learn's import, numba's compiled kernels, seconds on a
+    fresh install), and one such time would price a variant out for good. The variants
+    give identical labels, so the choice changes the time, never the result.
     """
 
     ALPHA = 0.3
@@ -380,6 +382,7 @@ class CostMeter:
     def __init__(self) -> None:
         self.ratio: dict[tuple[str, tuple[int, int]], float] = {}
         self.calls: dict[tuple[int, int], int] = {}
+        self.cold = {"grid", "pairs", "sklearn"}  # variants not yet run in this process
 
     @staticmethod
     def key(N: int, d: int, pairs: float) -> tuple[int, int]:
@@ -411,7 +414,11 @@ class CostMeter:
 
     def record(self, method: str, key: tuple[int, int], predicted: float,
                seconds: float) -> None:
-        """Fold one measured call into the variant's ratio."""
+        """Fold one measured call into the variant's ratio (the variant's first call in
+        the process is left out: a cold start)."""
+        if method in self.cold:
+            self.cold.discard(method)
+            return
         r = seconds / max(predicted, 1e-9)
         old = self.ratio.get((method, key))
         self.ratio[(method, key)] = r if old is None else (1 - self.ALPHA) * old + self.ALPHA * r
