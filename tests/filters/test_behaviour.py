@@ -358,3 +358,34 @@ def test_gmf_iterated_update_reaches_each_component_s_map():
         rhs = H * ((z[0] - model.h(x_post, 1, robot)[:, 0]) / R)[:, None]
         gap[it] = float(np.max(np.abs(lhs - rhs)))
     assert gap[12] < 1e-4 * gap[1] and gap[1] > 1e-2, gap
+
+
+def test_noise_component_keeps_the_unclustered_points():
+    from gmfloc.filters.pgm import noise_component
+
+    labels = np.array([0, -1, 1, -1, 0, -1])
+    out, C = noise_component(labels, 2)
+    assert C == 3 and out.tolist() == [0, 2, 1, 2, 0, 2] and labels[1] == -1  # a copy
+    one = np.array([0, 0, -1])
+    assert noise_component(one, 1)[1] == 1  # one point is no component: dropped as before
+
+
+@pytest.mark.parametrize("name", ["pgm-ds", "pgm-du"])
+def test_a_dense_spot_in_a_wide_cloud_does_not_take_the_whole_belief(name):
+    """A wide belief (sd 100) with 5 % of the particles in one tight spot (sd 0.1), then an
+    uninformative reading: DBSCAN (eps 1) clusters only the spot. The paper's rule drops the
+    rest as noise and the belief collapses onto the spot (sd ≈ 0.1); with
+    ``noise="component"`` it keeps the cloud's spread."""
+    model = LinearGaussian(np.eye(2), 1e-6 * np.eye(2), np.array([[1.0, 0.0]]),
+                           np.array([[1e8]]))
+    sd = {}
+    for noise in ("drop", "component"):
+        f = gmfloc.make_filter(name, model, n_particles=3000, rng=np.random.default_rng(3),
+                               eps=1.0, min_pts=4, noise=noise)
+        f.initialize(np.zeros(2), 100.0**2 * np.eye(2))
+        f.rejuvenate(0.05, np.array([50.0, 50.0]), 0.01 * np.eye(2))
+        f.predict(1)
+        f.update(1, np.array([0.0]))
+        sd[noise] = float(np.sqrt(np.linalg.eigvalsh(f.estimate()[1]).min()))
+    assert sd["drop"] < 0.5
+    assert 80.0 < sd["component"] < 120.0

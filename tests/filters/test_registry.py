@@ -60,7 +60,8 @@ def test_filter_options_are_the_declared_defaults():
         "bandwidth": None, "mi_bound_order": "physical", "branches": "dominant",
         "iterations": 1}
     shared = {"eps": 5.0, "min_pts": 8, "merge_threshold": None, "weight_cov": "R",
-              "refine": None, "scheme": "systematic", "dbscan_method": "auto"}
+              "refine": None, "scheme": "systematic", "dbscan_method": "auto",
+              "noise": "drop"}
     assert filter_options("pgm-ds") == {**shared, "innovation": "consistent"}
     assert filter_options("pgm-du") == {**shared, "alpha": 0.01, "beta": 2.0, "kappa": 0.0}
     for name in available_filters():

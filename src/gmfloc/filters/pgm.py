@@ -9,7 +9,9 @@ below name the ones they use.
 2. cluster them with DBSCAN (``eps``, ``min_pts``; ``dbscan_method`` ``"auto"`` runs
    the fastest of the exact variants of :mod:`gmfloc.numerics.dbscan`, which give
    identical labels, or forces one); noise points (label −1) take
-   no part; no cluster at all → one cluster of all particles;
+   no part (``noise="drop"``, the paper's) or form one more cluster
+   (``noise="component"``: :func:`noise_component`); no cluster at all → one cluster
+   of all particles;
 3. merge, repeatedly, the two clusters whose Mahalanobis distance between
    means under the average of their covariances (+1e-8 I) is smallest and
    below ``merge_threshold`` (default ``χ²⁻¹(0.05, n)``, compared with the
@@ -96,6 +98,7 @@ __all__ = [
     "cluster_moments",
     "dbscan_clusters",
     "merge_clusters",
+    "noise_component",
 ]
 
 
@@ -113,6 +116,9 @@ class PGMOptions(FilterOptions):
     refine: Literal["kmeans"] | None = option(
         None, "also try K-means with fewer clusters, keep the likeliest mixture")
     scheme: Scheme = option("systematic", "how the new particles' components are drawn")  # noqa: RUF009
+    noise: Literal["drop", "component"] = option(
+        "drop", "DBSCAN's noise points: take no part (the paper's) or form one more "
+        "component, so the mixture keeps the cloud's mass and spread")
     dbscan_method: Literal["auto", "grid", "pairs", "sklearn"] = option(
         "auto", "DBSCAN implementation, all with the same labels (auto: the fastest by a "
         "cost model corrected by measured times)")
@@ -170,6 +176,20 @@ def dbscan_clusters(
     if C == 0:
         return np.zeros(x.shape[0], dtype=np.intp), 1
     return labels, C
+
+
+def noise_component(labels: NDArray, C: int) -> tuple[NDArray, int]:
+    """The unclustered points (label −1) as cluster ``C`` when there are at least two
+    (option ``noise="component"``): on a cloud much wider than ``eps`` DBSCAN finds a
+    few dense spots and calls most particles noise, and a mixture of the spots alone
+    would put all the belief's weight there — sure of a place the particles barely
+    favour. With the component the mixture keeps the cloud's mass and spread."""
+    noise = labels < 0
+    if np.count_nonzero(noise) < 2:
+        return labels, C
+    out = labels.copy()
+    out[noise] = C
+    return out, C + 1
 
 
 def merge_clusters(
@@ -318,6 +338,8 @@ class _PGM(Filter):
         labels, C = merge_clusters(x, labels, C, self.merge_threshold)
         if o.refine == "kmeans" and C > 1:
             labels, C = self._kmeans_refine(x, labels, C)
+        if o.noise == "component":
+            labels, C = noise_component(labels, C)
         return labels, C
 
     def _kmeans_refine(self, x: NDArray, labels: NDArray, C: int) -> tuple[NDArray, int]:

@@ -106,6 +106,7 @@ __all__ = [
     "MAX_ABS_POSITION_M",
     "MAX_ABS_SNR_DB",
     "PAPER_GMF",
+    "PAPER_PGM",
     "PRIOR_STD_M",
     "PRIOR_STD_RANGE_M",
     "Guard",
@@ -127,19 +128,27 @@ __all__ = [
     "validate_setup",
 ]
 
-#: PGM: the paper's settings (Section V), DBSCAN minPts = 4, eps = 1.0 m, UT α = 0.001,
-#: β = 2, κ = 0. GMF: resampling when N_eff < N/2 instead of after every reading, the
-#: classic Gaussian-sum mean propagation and the S-weights — not the paper's defaults: in
-#: this simulator the paper-literal GMF is second to the PF in ``nlos`` (10.75 vs 9.19 m),
-#: this one is the best filter in both scenarios (docs/results/radio.md and
-#: radio_ablations.md; ``--option gmf.resample=always --option gmf.mean_noise=true
-#: --option gmf.weight_cov=R`` gives the paper's GMF back).
+#: PGM: the paper's settings (Section V), DBSCAN minPts = 4, eps = 1.0 m, UT α = 0.001, β = 2, κ =
+#: 0, except that DBSCAN's noise points form one more component (``noise="component"``): on a log's
+#: kilometre-wide cloud eps = 1 m clusters a few dense spots, and the paper's rule (drop the rest)
+#: made the belief sure of them — on the real data sets coverage95 0.41 → 0.94 (Daniş, PGM-DS),
+#: docs/results/real.md. The simulated study keeps the paper's rule (:data:`PAPER_PGM`). GMF:
+#: resampling when N_eff < N/2 instead of after every reading, the classic Gaussian-sum mean
+#: propagation and the S-weights — not the paper's defaults: in this simulator the paper-literal
+#: GMF is second to the PF in ``nlos`` (10.75 vs 9.19 m), this one is the best filter in both
+#: scenarios (docs/results/radio.md and radio_ablations.md; ``--option gmf.resample=always --option
+#: gmf.mean_noise=true --option gmf.weight_cov=R`` gives the paper's GMF back).
 PAPER_GMF: dict[str, Any] = {"resample": "always", "mean_noise": True, "weight_cov": "R"}
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "gmf": {"resample": "ess", "mean_noise": False, "weight_cov": "S"},
-    "pgm-ds": {"eps": 1.0, "min_pts": 4},
-    "pgm-du": {"eps": 1.0, "min_pts": 4, "alpha": 0.001, "beta": 2.0, "kappa": 0.0},
+    "pgm-ds": {"eps": 1.0, "min_pts": 4, "noise": "component"},
+    "pgm-du": {"eps": 1.0, "min_pts": 4, "alpha": 0.001, "beta": 2.0, "kappa": 0.0,
+               "noise": "component"},
 }
+#: The paper's PGM rule for DBSCAN's noise points (they take no part), which the simulated
+#: los/nlos study (:func:`gmfloc.studies.radio.run_radio_bench`) keeps: the paper's
+#: experiment, in a building where eps = 1 m fits the cloud
+PAPER_PGM: dict[str, dict[str, Any]] = {"pgm-ds": {"noise": "drop"}, "pgm-du": {"noise": "drop"}}
 
 #: prior standard deviation (m) around the first robot position when a log has no prior
 PRIOR_STD_M = 30.0

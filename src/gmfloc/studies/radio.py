@@ -29,7 +29,9 @@ Per scenario besides the filters: ``source_mean_error_m`` ``{filter: {source id:
 (:mod:`gmfloc.studies.radio_fusion`; the pairs are then sources, or robot/source).
 
 Per-filter options: the radio presets :data:`gmfloc.radio.localize.DEFAULT_OPTIONS`
-updated by the caller's; the prior is the scenario's allowed exploration area
+with the paper's PGM rule for DBSCAN's noise points
+(:data:`~gmfloc.radio.localize.PAPER_PGM`: this is the paper's experiment), updated by the
+caller's; the prior is the scenario's allowed exploration area
 (centre, half-extents as 1σ).
 
 Seeds as in every benchmark (:mod:`gmfloc.studies.common`). Python use::
@@ -70,6 +72,7 @@ from gmfloc.filters import Mixture
 from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import cholesky, sample_gaussian
 from gmfloc.radio.localize import (
+    PAPER_PGM,
     filter_iterations,
     localize_track,
     log_evidence_total,
@@ -399,6 +402,9 @@ def run_radio_bench(
     if workers is not None:
         check_positive_int("workers", workers)
     model = RadioSNR(**dict(model_params or {}))
+    given = dict(options or {})
+    options = {f: {**(PAPER_PGM.get(f, {}) if f in filters else {}), **dict(given.get(f, {}))}
+               for f in dict.fromkeys([*filters, *given])}
     resolved = validate_setup(filters, n_particles, options, model)
     check_fusion(fusion, link_drop, link_delay)
     if bound and fusion != "independent":
