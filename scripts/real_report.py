@@ -176,19 +176,24 @@ python scripts/real_report.py        # real.json (keyed by data set) and this pa
 ```
 
 Settings: N = 3000, seed 1, the radio benchmark's filter presets (GMF `resample="ess"`,
-`mean_noise=False`, `weight_cov="S"`; PGM `eps = 1`, `minPts = 4`, the paper's UT), the
+`mean_noise=False`, `weight_cov="S"`; PGM `eps = 1`, `minPts = 4`, the paper's UT, DBSCAN's
+noise points as one more component), the
 prior `N(c, σ² I)` from the run's track bounding box (centre; half-diagonal as σ), the
 source's random walk `0.5 m²/s` × the run's median time step, the offset's random walk 0.01
 dB² per step and prior `N(0, σ_b²)` with `σ_b` the spread of the other sources' intercepts.
 
 Every protocol of every data set was re-run on the code of this page's commit
-(`--workers 2`): the recovery rule of [../radio.md](../radio.md) (a suspicion or a change
-re-draws half the components with 5 % of the weight, doubling while the firings follow one
-another) and DBSCAN variants that give identical labels (so only PGM-DU on Kolakowski moved
-in the last digit: 2.97 → 2.99 m). Against the previous recovery rule (up to half the
-weight at once, the tempering forgotten at every firing): Kolakowski GMF 2.93 → 3.11 m
-time-averaged (its change test fires on BLE readings correlated over seconds), Daniş
-unchanged (5.53 m).
+(`--workers 2`; the headline protocol again after the PGM change below, the others run GMF
+and PF only, which it does not touch): the recovery rule of [../radio.md](../radio.md) (a
+suspicion or a change re-draws half the components with 5 % of the weight, doubling while
+the firings follow one another) and DBSCAN variants that give identical labels. The PGM
+filters now keep DBSCAN's noise points as one more component (`noise="component"`,
+[../filters.md](../filters.md)): with the paper's rule (drop them) and `eps = 1` m, a few
+dense spots of a wide cloud took the whole belief. Headline PGM-DS / PGM-DU, paper's rule →
+now: coverage95 Kolakowski 0.92 / 0.88 → 1.00 / 0.97, Daniş 0.41 / 0.42 → 0.94 / 0.61,
+POWDER 0.20 / 0.12 → 0.23 / 0.17 (mean NEES 1.2·10⁶ / 5.9·10¹¹ → 80 / 312); time-averaged
+error Kolakowski 2.58 / 2.99 → 2.73 / 2.73 m, Daniş 6.95 / 6.81 → 5.99 / 6.55 m, POWDER
+677 / 758 → 628 / 732 m.
 """
 
 PROTOCOL_NOTES = """- `loo`: calibrated on the other sources, no offset state — each radio's
