@@ -61,6 +61,7 @@ def _check_summary(s, filt="gmf", truth=True):
     assert isinstance(s["steps"], int) and s["steps"] > 0
     assert isinstance(s["iteration_time_s"], float)
     assert math.isfinite(s["iteration_time_s"]) and s["iteration_time_s"] > 0
+    assert 0 <= s["iteration_time_iqr_s"] < 1.0  # the median and its IQR, as the tables
     fe = s["final_estimate"]
     assert isinstance(fe, list) and len(fe) == 2
     assert all(isinstance(v, float) and math.isfinite(v) for v in fe)
@@ -211,7 +212,8 @@ def test_simulate_into_a_missing_folder_is_bad_input(tmp_path, capsys):
 
 
 def _numbers(s):
-    return {k: v for k, v in s.items() if k not in ("iteration_time_s", "config")}
+    return {k: v for k, v in s.items()
+            if k not in ("iteration_time_s", "iteration_time_iqr_s", "config")}
 
 
 def test_localize_model_file_changes_the_result(sim_log, tmp_path, capsys):

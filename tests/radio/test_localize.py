@@ -193,3 +193,16 @@ def test_write_estimates_is_the_localize_command_s_file(tmp_path, capsys):
     np.testing.assert_allclose(got["cov"], res["cov"], rtol=1e-5, atol=1e-9)
     np.testing.assert_array_equal(got["n_components"], res["n_components"])
     np.testing.assert_allclose(got["error_m"], res["error"], rtol=1e-5)
+
+
+def test_the_summary_gives_the_median_iteration_time_and_its_iqr():
+    """One slow first step (compilation, a cold cache) must not be the reported speed."""
+    from gmfloc.radio.localize import summarize_localization
+
+    K = 5
+    res = {"error": np.ones(K), "measured": np.ones(K, dtype=bool), "r_scale": np.ones(K),
+           "iter_s": np.array([2.0, 0.001, 0.002, 0.003, 0.004]), "mean": np.zeros((K, 2)),
+           "n_components": np.ones(K)}
+    s = summarize_localization(res)
+    assert s["iteration_time_s"] == pytest.approx(0.003)
+    assert s["iteration_time_iqr_s"] == pytest.approx(0.004 - 0.002)

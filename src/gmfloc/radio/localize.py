@@ -427,7 +427,9 @@ def log_evidence_total(res: Mapping[str, Any]) -> float:
 
 
 def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
-    """The scalar figures of one :func:`localize_track` result (JSON-able)."""
+    """The scalar figures of one :func:`localize_track` result (JSON-able;
+    ``iteration_time_s`` / ``iteration_time_iqr_s`` the median / interquartile range of
+    :func:`filter_iterations`)."""
     err = res["error"]
     measured = res["measured"]
     it = filter_iterations(res)
@@ -436,7 +438,10 @@ def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
         "readings": int(measured.sum()),
         "mean_error_m": None if err is None else finite_or_none(float(np.mean(err))),
         "final_error_m": None if err is None else finite_or_none(float(err[-1])),
-        "iteration_time_s": finite_or_none(float(np.mean(it))) if it.size else None,
+        # the median and IQR, as the studies' tables (a few slow first steps skew a mean)
+        "iteration_time_s": finite_or_none(float(np.median(it))) if it.size else None,
+        "iteration_time_iqr_s": (finite_or_none(float(np.subtract(*np.percentile(it, [75, 25]))))
+                                 if it.size else None),
         "mean_mixtures": float(np.mean(res["n_components"])),
         **({"log_evidence": finite_or_none(log_evidence_total(res))}
            if "log_evidence" in res else {}),
