@@ -206,7 +206,8 @@ def test_a_cloud_too_wide_for_the_cell_grid_takes_the_kd_tree():
 
     rng = np.random.default_rng(2)
     x = np.vstack([rng.normal(0.0, 0.1, (50, 4)), rng.normal(1e16, 0.1, (50, 4))])
-    assert mod._cell_lists(x, 0.5) is None
+    if importlib.util.find_spec("numba"):  # the cell lists are compiled code
+        assert mod._cell_lists(x, 0.5) is None
     labels = pairs_dbscan(x, 0.5, 3)
     assert labels.max() == 1 and np.all(labels[:50] == 0) and np.all(labels[50:] == 1)
 
