@@ -166,3 +166,39 @@ def test_committed_robustness_page_quotes_its_results():
         assert set(v["data"]) >= {"los", "nlos"}
     for ds in ("los", "nlos", "kolakowski-ble-flat", "danis-ble-tracks", "powder-frs-walking"):
         assert summary_table(report, ds) in doc, ds
+
+
+def test_seed_table_applies_3_m_or_20_percent():
+    from gmfloc.studies.stress_report import format_report, seed_table
+
+    def m(finals):
+        return {"final_error_m": sum(finals) / len(finals), "mean_error_m": 1.0,
+                "coverage95": 0.9, "mean_nees": 2.0, "final_error_m_by_seed": finals}
+
+    rep = {"filters": ["gmf"], "variants": {"0": {"name": "none", "description": "d", "data": {
+        "los": {"status": "ok", "checks": {}, "seeds": [1, 2],
+                "methods": {"gmf": m([10.0, 12.9]), "pf": m([1.0, 5.0]),
+                            "ekf": m([50.0, 62.0])}}}}}}
+    rows = [[c.strip() for c in r.strip("| ").split("|")]
+            for r in seed_table(rep).splitlines()[2:]]
+    assert [r[4:] for r in rows] == [["2.90", "3.00", "yes"], ["4.00", "3.00", "**no**"],
+                                      ["12.00", "11.20", "**no**"]]
+    assert "## Seed stability: 1 of 3 stable" in format_report(rep)
+    single = {k: v for k, v in m([1.0]).items() if k != "final_error_m_by_seed"}
+    one = {"filters": ["gmf"], "variants": {"0": {**rep["variants"]["0"], "data": {"los": {
+        **rep["variants"]["0"]["data"]["los"], "methods": {"gmf": single}}}}}}
+    assert seed_table(one) == "" and "Seed stability" not in format_report(one)
+
+
+def test_several_seeds_keep_each_seeds_final_error(tmp_path, capsys):
+    p = Parser(prog="gmfloc radio")
+    add_stress_action(p.add_subparsers(parser_class=Parser))
+    argv = ["stress", "--out", str(tmp_path), "--quick", "--json", "--seeds", "2",
+            "--variants", "0", "--filters", "gmf"]
+    args = p.parse_args(argv)
+    assert args._radio(args, ["radio", *argv]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    g = rep["variants"]["0"]["data"]["los"]["methods"]["gmf"]
+    assert len(g["final_error_m_by_seed"]) == 2
+    assert g["final_error_m"] == pytest.approx(sum(g["final_error_m_by_seed"]) / 2)
+    assert "## Seed stability" in (tmp_path / "stress.md").read_text()

@@ -525,6 +525,9 @@ def _average(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         for k in per[0]:
             v = [p[k] for p in per if p.get(k) is not None]
             methods[name][k] = finite_or_none(float(np.mean(v))) if v else None
+        if len(per) > 1 and "final_error_m" in per[0]:  # the seed-stability figures
+            methods[name]["final_error_m_by_seed"] = [finite_or_none(p.get("final_error_m"))
+                                                      for p in per]
     return {"status": results[0]["status"], "checks": results[0]["checks"],
             "seeds": [r["seed"] for r in results], "methods": methods}
 
@@ -544,7 +547,8 @@ def run_stress(
     :data:`QUICK_S` s and variant 1 pauses :data:`QUICK_PAUSE_S` s (a smoke size).
     Returns ``{"particles", "seeds", "filters", "quick", "variants": {id: {"name",
     "description", "data": {dataset: {"status", "checks", "seeds", "methods": {method:
-    {"final_error_m", "mean_error_m", "coverage95", "mean_nees"[, "recovery_s"]} or
+    {"final_error_m", "mean_error_m", "coverage95", "mean_nees"[, "recovery_s"]
+    ][, "final_error_m_by_seed"] (each seed's, with more than one seed) or
     {"status"}}}}}}, "failures"}``; a variant that does not apply to a data set (4, 5, 7
     on real data) is left out of its ``data``."""
     from gmfloc.studies.montecarlo import run_study

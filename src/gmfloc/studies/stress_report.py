@@ -8,7 +8,18 @@ from typing import Any
 
 from gmfloc.studies.common import markdown_table
 
-__all__ = ["format_report", "summary_table"]
+__all__ = [
+    "SEED_SPREAD_FRACTION",
+    "SEED_SPREAD_M",
+    "format_report",
+    "seed_table",
+    "summary_table",
+]
+
+#: Seed stability: the seeds' final errors agree when their range (max − min) is at most
+#: the larger of :data:`SEED_SPREAD_M` and :data:`SEED_SPREAD_FRACTION` of their median
+SEED_SPREAD_M = 3.0
+SEED_SPREAD_FRACTION = 0.2
 
 LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU", "ekf": "EKF",
          "ukf": "UKF", "baseline-strongest": "strongest reading"}
@@ -69,6 +80,35 @@ def summary_table(report: Mapping[str, Any], dataset: str) -> str:
     return markdown_table(rows)
 
 
+def seed_table(report: Mapping[str, Any]) -> str:
+    """One row per (variant, data set, method) with per-seed final errors: the seeds'
+    final errors, their range (max − min), the allowed range (the larger of
+    :data:`SEED_SPREAD_M` and :data:`SEED_SPREAD_FRACTION` × their median) and whether the
+    range is within it; ``""`` when the report has a single seed."""
+    rows = _seed_rows(report)
+    head = ["variant", "data", "method", "final error by seed (m)", "range (m)",
+            "allowed (m)", "stable"]
+    return markdown_table([head, *rows]) if rows else ""
+
+
+def _seed_rows(report: Mapping[str, Any]) -> list[list[str]]:
+    import statistics
+
+    rows = []
+    for vid, v in report["variants"].items():
+        for ds, d in v["data"].items():
+            for name, m in d["methods"].items():
+                finals = [f for f in m.get("final_error_m_by_seed") or [] if f is not None]
+                if len(finals) < 2:
+                    continue
+                spread = max(finals) - min(finals)
+                allowed = max(SEED_SPREAD_M, SEED_SPREAD_FRACTION * statistics.median(finals))
+                rows.append([f"{vid} {v['name']}", ds, _label(name),
+                             ", ".join(_f(f, 1) for f in finals), _f(spread),
+                             _f(allowed), "yes" if spread <= allowed else "**no**"])
+    return rows
+
+
 def format_report(report: Mapping[str, Any], header: str = "") -> str:
     """The whole report: ``header``, the summaries, then one section per variant with
     its data checks and its table."""
@@ -77,6 +117,12 @@ def format_report(report: Mapping[str, Any], header: str = "") -> str:
     for ds in datasets:
         parts += [f"## Summary on {ds}: mean error (m) / coverage95\n",
                   summary_table(report, ds), ""]
+    seeds = _seed_rows(report)
+    if seeds:
+        stable = sum(r[-1] == "yes" for r in seeds)
+        parts += [f"## Seed stability: {stable} of {len(seeds)} stable (range of the seeds' "
+                  f"final errors ≤ max({SEED_SPREAD_M:g} m, {SEED_SPREAD_FRACTION:.0%} of "
+                  "their median))\n", seed_table(report), ""]
     for vid, v in report["variants"].items():
         parts += [f"## {vid}. {v['name']}: {v['description']}\n"]
         for ds, d in v["data"].items():
