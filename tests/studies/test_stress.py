@@ -188,6 +188,10 @@ def test_seed_table_applies_3_m_or_20_percent():
     one = {"filters": ["gmf"], "variants": {"0": {**rep["variants"]["0"], "data": {"los": {
         **rep["variants"]["0"]["data"]["los"], "methods": {"gmf": single}}}}}}
     assert seed_table(one) == "" and "Seed stability" not in format_report(one)
+    # a simulated data set is simulated afresh from each seed: not a seed-stability row
+    sim = {**rep, "variants": {"0": {**rep["variants"]["0"], "data": {"los": {
+        **rep["variants"]["0"]["data"]["los"], "seed_changes_data": True}}}}}
+    assert seed_table(sim) == ""
 
 
 def test_several_seeds_keep_each_seeds_final_error(tmp_path, capsys):
@@ -198,7 +202,10 @@ def test_several_seeds_keep_each_seeds_final_error(tmp_path, capsys):
     args = p.parse_args(argv)
     assert args._radio(args, ["radio", *argv]) == 0
     rep = json.loads(capsys.readouterr().out)
-    g = rep["variants"]["0"]["data"]["los"]["methods"]["gmf"]
+    los = rep["variants"]["0"]["data"]["los"]
+    g = los["methods"]["gmf"]
     assert len(g["final_error_m_by_seed"]) == 2
     assert g["final_error_m"] == pytest.approx(sum(g["final_error_m_by_seed"]) / 2)
-    assert "## Seed stability" in (tmp_path / "stress.md").read_text()
+    # the simulator draws new data for each seed: no seed-stability row for it
+    assert los["seed_changes_data"] is True
+    assert "## Seed stability" not in (tmp_path / "stress.md").read_text()

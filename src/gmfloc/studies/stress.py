@@ -579,6 +579,7 @@ def run_stress(
         for d in datasets:
             got = [r for r in study.results if r and r["variant"] == v and r["dataset"] == d]
             if got:
-                data[d] = _average(got)
+                # a simulated data set is simulated afresh from each seed; a log is the same
+                data[d] = {**_average(got), "seed_changes_data": d in SIM_DATASETS}
         report["variants"][str(v)] = {"name": name, "description": desc, "data": data}
     return report

@@ -81,10 +81,12 @@ def summary_table(report: Mapping[str, Any], dataset: str) -> str:
 
 
 def seed_table(report: Mapping[str, Any]) -> str:
-    """One row per (variant, data set, method) with per-seed final errors: the seeds'
-    final errors, their range (max − min), the allowed range (the larger of
+    """One row per (variant, data set, method) with per-seed final errors on data that
+    are the same for every seed (logs: the filters' seeds alone differ; a simulated data
+    set, ``seed_changes_data``, is simulated afresh from each seed and is left out): the
+    seeds' final errors, their range (max − min), the allowed range (the larger of
     :data:`SEED_SPREAD_M` and :data:`SEED_SPREAD_FRACTION` × their median) and whether the
-    range is within it; ``""`` when the report has a single seed."""
+    range is within it; ``""`` when there is no such row."""
     rows = _seed_rows(report)
     head = ["variant", "data", "method", "final error by seed (m)", "range (m)",
             "allowed (m)", "stable"]
@@ -97,6 +99,8 @@ def _seed_rows(report: Mapping[str, Any]) -> list[list[str]]:
     rows = []
     for vid, v in report["variants"].items():
         for ds, d in v["data"].items():
+            if d.get("seed_changes_data"):
+                continue
             for name, m in d["methods"].items():
                 finals = [f for f in m.get("final_error_m_by_seed") or [] if f is not None]
                 if len(finals) < 2:
@@ -120,9 +124,9 @@ def format_report(report: Mapping[str, Any], header: str = "") -> str:
     seeds = _seed_rows(report)
     if seeds:
         stable = sum(r[-1] == "yes" for r in seeds)
-        parts += [f"## Seed stability: {stable} of {len(seeds)} stable (range of the seeds' "
-                  f"final errors ≤ max({SEED_SPREAD_M:g} m, {SEED_SPREAD_FRACTION:.0%} of "
-                  "their median))\n", seed_table(report), ""]
+        parts += [f"## Seed stability: {stable} of {len(seeds)} stable (the same log, the "
+                  f"filters' seeds differ; range of the final errors ≤ max({SEED_SPREAD_M:g} "
+                  f"m, {SEED_SPREAD_FRACTION:.0%} of their median))\n", seed_table(report), ""]
     for vid, v in report["variants"].items():
         parts += [f"## {vid}. {v['name']}: {v['description']}\n"]
         for ds, d in v["data"].items():
