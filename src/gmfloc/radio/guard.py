@@ -255,7 +255,8 @@ class Guard:
             # the detector's evidence is barely tempered: tempering discounts readings at
             # places already visited, which is right for a static source but would hide a
             # moved one
-            dctx = radio_context(p, min(scale, DETECTOR_MAX_R_SCALE))
+            dctx = ctx if scale <= DETECTOR_MAX_R_SCALE else radio_context(
+                p, DETECTOR_MAX_R_SCALE)
             watch = predictive_score(filt, k, zk, dctx)
             self._recent.append((k, zk, dctx))
             del self._recent[:-rec.window]
