@@ -36,6 +36,7 @@ N = 150  # particles: small, these tests check plumbing, not accuracy
 ROOT = Path(__file__).resolve().parents[2]
 OUT_KEYS = {"t", "k", "estimate", "cov", "n_components", "iteration_time_s", "measured"}
 SUMMARY_KEYS = {"filter", "inputs", "steps", "readings", "rejected", "iteration_time_s",
+                "iteration_time_iqr_s",
                 "mean_mixtures", "last", "lines", "end", "recoveries", "out_of_range", "area"}
 
 
@@ -430,6 +431,10 @@ def test_command_streams_one_line_per_valid_input(track):
     assert summary["steps"] == len(good) and summary["rejected"] == len(bad)
     assert summary["lines"] == len(lines) and summary["end"] == "eof"
     assert summary["last"] == outs[-1]
+    times = [o["iteration_time_s"] for o in outs if o["measured"]]
+    assert summary["iteration_time_s"] == pytest.approx(float(np.median(times)))
+    q75, q25 = np.percentile(times, [75, 25])
+    assert summary["iteration_time_iqr_s"] == pytest.approx(q75 - q25)
     # the same numbers as the Python API with default_rng(seed) and the default prior
     ref = _run_tracker(Tracker("gmf", N, rng=np.random.default_rng(4)),
                        Track("r", track.t[:30], track.xy[:30], track.snr[:30]))

@@ -119,6 +119,7 @@ __all__ = [
     "check_track",
     "default_area",
     "filter_iterations",
+    "iteration_times",
     "localize_track",
     "log_evidence_total",
     "position_prior",
@@ -426,6 +427,18 @@ def log_evidence_total(res: Mapping[str, Any]) -> float:
     return float(np.nansum(res["log_evidence"]))
 
 
+def iteration_times(seconds: ArrayLike) -> dict[str, float | None]:
+    """``{"iteration_time_s", "iteration_time_iqr_s"}``: the median and interquartile range
+    of step times (s), as every table reports them (a slow first step — a compilation, a
+    cold cache — skews a mean); ``None`` for no steps."""
+    it = np.asarray(seconds, dtype=float).reshape(-1)
+    if not it.size:
+        return {"iteration_time_s": None, "iteration_time_iqr_s": None}
+    q25, q50, q75 = np.percentile(it, [25, 50, 75])
+    return {"iteration_time_s": finite_or_none(float(q50)),
+            "iteration_time_iqr_s": finite_or_none(float(q75 - q25))}
+
+
 def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
     """The scalar figures of one :func:`localize_track` result (JSON-able;
     ``iteration_time_s`` / ``iteration_time_iqr_s`` the median / interquartile range of
@@ -438,10 +451,7 @@ def summarize_localization(res: Mapping[str, Any]) -> dict[str, Any]:
         "readings": int(measured.sum()),
         "mean_error_m": None if err is None else finite_or_none(float(np.mean(err))),
         "final_error_m": None if err is None else finite_or_none(float(err[-1])),
-        # the median and IQR, as the studies' tables (a few slow first steps skew a mean)
-        "iteration_time_s": finite_or_none(float(np.median(it))) if it.size else None,
-        "iteration_time_iqr_s": (finite_or_none(float(np.subtract(*np.percentile(it, [75, 25]))))
-                                 if it.size else None),
+        **iteration_times(it),
         "mean_mixtures": float(np.mean(res["n_components"])),
         **({"log_evidence": finite_or_none(log_evidence_total(res))}
            if "log_evidence" in res else {}),

@@ -89,6 +89,7 @@ from gmfloc.radio.localize import (
     check_area,
     check_prior,
     check_prior_std,
+    iteration_times,
     position_prior,
     validate_setup,
 )
@@ -360,7 +361,7 @@ class Tracker:
         self.last: TrackEstimate | None = None
         self.rejected = 0
         self.readings = 0
-        self._time_measured = 0.0
+        self._times: list[float] = []  # each reading's step time (s): 8 B a reading
         self._components = 0
         self.recoveries = 0
         self.out_of_range = 0
@@ -427,7 +428,7 @@ class Tracker:
         self.k, self.last_t = k, tv
         if z is not None:
             self.readings += 1
-            self._time_measured += dt
+            self._times.append(float(dt))
         self._components += n
         offset = None if self.offset_std is None else float(mean[2])
         mean, cov = np.array(mean[:2], dtype=float), np.array(cov[:2, :2], dtype=float)
@@ -473,7 +474,8 @@ class Tracker:
 
     def summary(self) -> dict[str, Any]:
         """JSON-able: ``{"filter", "inputs", "steps", "readings", "rejected",
-        "iteration_time_s"`` (mean over the steps with a reading, ``None`` if none),
+        "iteration_time_s", "iteration_time_iqr_s"`` (median and interquartile range over
+        the steps with a reading, ``None`` if none),
         ``"mean_mixtures", "recoveries", "out_of_range", "area"`` (the search area now,
         ``[xmin, ymin, xmax, ymax]``), ``"last"`` (the last :meth:`TrackEstimate.to_dict`
         or ``None``)``}``."""
@@ -483,9 +485,7 @@ class Tracker:
             "steps": self.k,
             "readings": self.readings,
             "rejected": self.rejected,
-            "iteration_time_s": (
-                finite_or_none(self._time_measured / self.readings) if self.readings else None
-            ),
+            **iteration_times(self._times),
             "mean_mixtures": self._components / self.k if self.k else None,
             "recoveries": self.recoveries,
             "out_of_range": self.out_of_range,
