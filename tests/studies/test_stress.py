@@ -209,3 +209,28 @@ def test_several_seeds_keep_each_seeds_final_error(tmp_path, capsys):
     # the simulator draws new data for each seed: no seed-stability row for it
     assert los["seed_changes_data"] is True
     assert "## Seed stability" not in (tmp_path / "stress.md").read_text()
+
+
+def test_an_option_over_the_preset_reaches_every_method_of_its_filter(tmp_path, capsys):
+    """``--option gmf.KEY=VALUE`` stresses a preset change: the plain and the offset GMF run
+    with it (their numbers change), the JSON records it, a bad option is refused first."""
+    p = Parser(prog="gmfloc radio")
+    add_stress_action(p.add_subparsers(parser_class=Parser))
+
+    def run(*extra):
+        argv = ["stress", "--out", str(tmp_path), "--quick", "--json", "--variants", "0",
+                "--filters", "gmf,gmf+offset", *extra]
+        args = p.parse_args(argv)
+        assert args._radio(args, ["radio", *argv]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    base, wide = run(), run("--option", "gmf.bandwidth=1.0")
+    assert base["options"] == {} and wide["options"] == {"gmf": {"bandwidth": 1.0}}
+    for m in ("gmf", "gmf+offset"):
+        a = base["variants"]["0"]["data"]["los"]["methods"][m]
+        b = wide["variants"]["0"]["data"]["los"]["methods"][m]
+        assert a["final_error_m"] != b["final_error_m"]
+    argv = ["stress", "--out", str(tmp_path), "--quick", "--option", "gmf.bandwidth=-1"]
+    args = p.parse_args(argv)
+    with pytest.raises(Exception, match="bandwidth"):
+        args._radio(args, ["radio", *argv])

@@ -15,6 +15,7 @@ from gmfloc.cli.common import (
     UsageError,
     check_out_dir,
     command_line,
+    filter_options_from_cli,
     split_names,
     write_text,
 )
@@ -50,8 +51,9 @@ def _stress(args: argparse.Namespace, argv: list[str]) -> int:
         if v < 1:
             raise UsageError(f"--{name}: expected a positive integer, got {v}")
     (out / "logs").mkdir(parents=True, exist_ok=True)
+    options = filter_options_from_cli(args.option)
     report = run_stress(variants, datasets, filters, particles, args.seeds, args.workers,
-                        quick=args.quick, tmp_dir=out / "logs")
+                        quick=args.quick, tmp_dir=out / "logs", options=options)
     report["command"] = command_line(argv)
     write_text(out / "stress.json", json.dumps(report, indent=1) + "\n")
     write_text(out / "stress.md", format_report(report, f"`{report['command']}`\n") + "\n")
@@ -82,5 +84,8 @@ def add_stress_action(sub: argparse._SubParsersAction) -> None:
     st.add_argument("--workers", type=int, default=1, help="processes (default: 1)")
     st.add_argument("--quick", action="store_true",
                     help="a smoke size: 30 s simulated runs, 6 s pauses, N = 50, los only")
+    st.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
+                    help="a filter option over the radio preset (repeatable; NAME+offset "
+                         "and NAME+slope take NAME's)")
     st.add_argument("--json", action="store_true", help="print the JSON report")
     st.set_defaults(_radio=_stress)

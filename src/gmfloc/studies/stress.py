@@ -405,7 +405,7 @@ def _run_sim(job: Mapping[str, Any], rng_data: np.random.Generator, seed: int,
         else:
             trk, params = got, {**params, "source_height": 0.0}
     methods: dict[str, Any] = {}
-    opts = validate_setup(_bases(job["filters"]), job["particles"])
+    opts = validate_setup(_bases(job["filters"]), job["particles"], job.get("options"))
     for method in job["filters"]:
         name, wrap = split_method(method)
         try:
@@ -463,8 +463,10 @@ def _run_real(job: Mapping[str, Any], seed: int) -> dict[str, Any]:
             groups.setdefault(wrap, []).append(name)
 
     def evaluate(names: list[str], wrap: str | None) -> dict[str, Any]:
+        given = job.get("options") or {}
         return evaluate_dataset(ds, names, job["particles"], seed, sources=[sid], runs=[run],
-                                transform=transform, estimate_offset=wrap == "offset")
+                                transform=transform, estimate_offset=wrap == "offset",
+                                options={n: given[n] for n in names if n in given})
 
     for wrap, names in groups.items():
         label = {n: n if wrap is None else f"{n}+{wrap}" for n in names}
@@ -542,10 +544,14 @@ def run_stress(
     quick: bool = False,
     tmp_dir: str | Path = ".",
     progress: Callable[[str], None] | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """The suite (module docstring). ``quick``: the simulated runs last
     :data:`QUICK_S` s and variant 1 pauses :data:`QUICK_PAUSE_S` s (a smoke size).
-    Returns ``{"particles", "seeds", "filters", "quick", "variants": {id: {"name",
+    ``options`` ``{filter: {key: value}}`` update the radio presets of the filters (a
+    ``NAME+offset`` / ``NAME+slope`` method takes ``NAME``'s), e.g. to stress a preset
+    change before making it.
+    Returns ``{"particles", "seeds", "filters", "options", "quick", "variants": {id: {"name",
     "description", "data": {dataset: {"status", "checks", "seeds", "methods": {method:
     {"final_error_m", "mean_error_m", "coverage95", "mean_nees"[, "recovery_s"]
     ][, "final_error_m_by_seed"] (each seed's, with more than one seed) or
@@ -560,8 +566,10 @@ def run_stress(
     if unknown or not datasets:
         raise GmflocError(f"datasets: unknown {unknown or list(datasets)}; expected some of "
                           f"{list(DEFAULT_DATASETS)}")
-    validate_setup(_bases(filters), n_particles)
+    given = {f: dict(o) for f, o in (options or {}).items()}
+    validate_setup(_bases(filters), n_particles, given)
     jobs = [{"variant": int(v), "dataset": d, "seed": s + 1, "filters": list(filters),
+             "options": given,
              "particles": int(n_particles), "duration_s": QUICK_S if quick else None,
              "pause_s": QUICK_PAUSE_S if quick else PAUSE_S}
             for v in variants for d in datasets
@@ -569,7 +577,8 @@ def run_stress(
     fn = functools.partial(stress_job, jobs=jobs, tmp=str(tmp_dir))
     study = run_study(fn, len(jobs), 1, workers=int(workers), progress=False, desc="stress")
     report: dict[str, Any] = {"particles": int(n_particles), "seeds": int(n_seeds),
-                              "filters": list(filters), "quick": bool(quick),
+                              "filters": list(filters), "options": given,
+                              "quick": bool(quick),
                               "junk_range": list(JUNK_RANGE), "variants": {},
                               "failures": [dict(f) for f in study.failures],
                               "wall_s": study.wall_s}
