@@ -44,3 +44,20 @@ def test_two_run_study_error_figure_has_the_run_counts_and_the_band(tmp_path, mo
         assert np.nanmax(hi - lo) > 0.1  # the four tracks differ: a band of some width
         ys = band.get_paths()[0].vertices[:, 1]
         assert np.nanmin(ys) == np.nanmin(lo) and np.nanmax(ys) == np.nanmax(hi)
+
+
+def test_the_simulated_study_keeps_the_papers_pgm_and_the_caller_can_override_it():
+    """The los/nlos study is the paper's experiment: PGM drops DBSCAN's noise points (the
+    paper's rule) although the radio presets for logs keep them; an explicit option wins."""
+    from gmfloc.radio.localize import DEFAULT_OPTIONS
+
+    assert DEFAULT_OPTIONS["pgm-ds"]["noise"] == "component"
+    report, _ = run_radio_bench(["los"], ["pgm-ds", "gmf"], n_particles=40, n_runs=1,
+                                seed=2, workers=1, progress=False)
+    opts = report["config"]["options"]
+    assert opts["pgm-ds"]["noise"] == "drop" and "noise" not in opts["gmf"]
+    assert opts["pgm-ds"]["eps"] == 1.0  # the rest of the preset is kept
+    report, _ = run_radio_bench(["los"], ["pgm-ds"], n_particles=40, n_runs=1, seed=2,
+                                workers=1, progress=False,
+                                options={"pgm-ds": {"noise": "component"}})
+    assert report["config"]["options"]["pgm-ds"]["noise"] == "component"
