@@ -182,9 +182,10 @@ prior `N(c, σ² I)` from the run's track bounding box (centre; half-diagonal as
 source's random walk `0.5 m²/s` × the run's median time step, the offset's random walk 0.01
 dB² per step and prior `N(0, σ_b²)` with `σ_b` the spread of the other sources' intercepts.
 
-Every protocol of every data set was re-run on the code of this page's commit
-(`--workers 2`; the headline protocol again after the PGM change below, the others run GMF
-and PF only, which it does not touch): the recovery rule of [../radio.md](../radio.md) (a
+Every protocol of every data set gives these numbers on the code of this page's commit
+(`--workers 2`; the headline protocol was re-run after the PGM change below; the other two
+run GMF and PF only, whose numbers the later speed-ups leave identical to the last digit):
+the recovery rule of [../radio.md](../radio.md) (a
 suspicion or a change re-draws half the components with 5 % of the weight, doubling while
 the firings follow one another) and DBSCAN variants that give identical labels. The PGM
 filters now keep DBSCAN's noise points as one more component (`noise="component"`,
