@@ -99,13 +99,12 @@ MAX_PAIRS = 8_000_000
 #: the pairs
 CELL_SCAN_MAX_D = 4
 
-def _cell_keys(x: NDArray, side: float, pad: int = 0) -> tuple[NDArray, NDArray, NDArray | None]:
-    """``(coords, dims, key)``: each point's integer cell (side ``side``, offset by ``pad``
-    empty cells from the lower edge), the grid's size (``pad`` empty cells on each side)
-    and each point's row-major cell index in it — ``None`` when the grid has 2⁶² cells or
-    more (an int64 index would overflow)."""
-    coords = np.floor((x - x.min(axis=0)) / side).astype(np.int64) + pad
-    dims = coords.max(axis=0) + 1 + pad
+def _cell_keys(x: NDArray, side: float) -> tuple[NDArray, NDArray, NDArray | None]:
+    """``(coords, dims, key)``: each point's integer cell (side ``side``, from the lower
+    edge), the grid's size and each point's row-major cell index in it — ``None`` when the
+    grid has 2⁶² cells or more (an int64 index would overflow)."""
+    coords = np.floor((x - x.min(axis=0)) / side).astype(np.int64)
+    dims = coords.max(axis=0) + 1
     if float(np.prod(dims.astype(float))) >= 2.0**62:
         return coords, dims, None
     return coords, dims, np.ravel_multi_index(coords.T, dims)

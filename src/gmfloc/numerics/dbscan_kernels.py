@@ -239,20 +239,18 @@ def _compiled() -> SimpleNamespace:
         nptr[C] = m
         # neighbour counts (itself included, as a KD-tree radius count) of rows 0, stride, …
         xs = np.zeros((N, 4))  # sorted by cell, zero-padded to 4 columns
-        cell_of = np.empty(N, dtype=np.int64)  # by the rows of x
+        cell_of = np.empty(N, dtype=np.int64)  # by the rows of x: the cell, the sorted row
+        row_of = np.empty(N, dtype=np.int64)
         for c in range(C):
             for i in range(start[c], end[c]):
-                cell_of[order[i]] = c
+                cell_of[order[i]], row_of[order[i]] = c, i
                 for a in range(d):
                     xs[i, a] = x[order[i], a]
         S = (N + stride - 1) // stride
         n_near = np.zeros(S, dtype=np.int64)
         for s in range(S):
-            c = cell_of[s * stride]
-            a0, a1, a2, a3 = 0.0, 0.0, 0.0, 0.0
-            for i in range(start[c], end[c]):
-                if order[i] == s * stride:
-                    a0, a1, a2, a3 = xs[i, 0], xs[i, 1], xs[i, 2], xs[i, 3]
+            c, i = cell_of[s * stride], row_of[s * stride]
+            a0, a1, a2, a3 = xs[i, 0], xs[i, 1], xs[i, 2], xs[i, 3]
             n = 0
             for q in range(nptr[c], nptr[c + 1]):
                 c2 = nidx[q]

@@ -74,6 +74,7 @@ from gmfloc.numerics.gaussian import cholesky, sample_gaussian
 from gmfloc.radio.localize import (
     PAPER_PGM,
     filter_iterations,
+    iteration_times,
     localize_track,
     log_evidence_total,
     validate_setup,
@@ -261,8 +262,7 @@ def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[
             "mean_error_m": float(np.mean(mean_err)),
             "std_error_m": float(np.std(mean_err, ddof=1)) if len(mean_err) > 1 else 0.0,
             "final_error_m": float(np.mean(final_err)),
-            "iteration_time_s": float(np.median(it_all)),
-            "iteration_time_iqr_s": float(np.subtract(*np.percentile(it_all, [75, 25]))),
+            **iteration_times(it_all),
             "iteration_time_mean_s": float(np.mean(it_all)),
             "iteration_time_std_s": float(np.std(it_all)),
             "mean_mixtures": float(np.mean(mix)),

@@ -93,6 +93,7 @@ from gmfloc.radio.localize import (
     MAX_ABS_POSITION_M,
     check_track,
     filter_iterations,
+    iteration_times,
     localize_track,
     log_evidence_total,
     track_rng,
@@ -464,9 +465,7 @@ def evaluate_dataset(
             summary[m]["log_evidence"] = _sum([s[m]["log_evidence"]
                                                for s in per_source.values()])
         if iter_times.get(m):  # median and IQR: the times are skewed
-            q25, med, q75 = np.percentile(iter_times[m], [25, 50, 75])
-            summary[m]["iteration_time_s"] = float(med)
-            summary[m]["iteration_time_iqr_s"] = float(q75 - q25)
+            summary[m].update(iteration_times(iter_times[m]))
     ref = summary["batch-ls"]["mean_error_m"]
     for m in summary:
         e = summary[m]["mean_error_m"]

@@ -553,10 +553,12 @@ def run_stress(
     change before making it.
     Returns ``{"particles", "seeds", "filters", "options", "quick", "variants": {id: {"name",
     "description", "data": {dataset: {"status", "checks", "seeds", "methods": {method:
-    {"final_error_m", "mean_error_m", "coverage95", "mean_nees"[, "recovery_s"]
-    ][, "final_error_m_by_seed"] (each seed's, with more than one seed) or
-    {"status"}}}}}}, "failures"}``; a variant that does not apply to a data set (4, 5, 7
-    on real data) is left out of its ``data``."""
+    {"final_error_m", "mean_error_m", "coverage95", "mean_nees"[, "recovery_s"][,
+    "final_error_m_by_seed"]} or {"status"}}, "seed_changes_data"}}}}, "failures"}``
+    (``final_error_m_by_seed``: each seed's, with more than one seed;
+    ``seed_changes_data``: the data set is simulated afresh from each seed); a variant
+    that does not apply to a data set (4, 5, 7 on real data) is left out of its
+    ``data``."""
     from gmfloc.studies.montecarlo import run_study
 
     bad = sorted(set(variants) - set(VARIANTS))
