@@ -238,6 +238,8 @@ def _compiled() -> SimpleNamespace:
                     p += 1
         nptr[C] = m
         # neighbour counts (itself included, as a KD-tree radius count) of rows 0, stride, …
+        # (the distance loop is _cell_dbscan's, written again: a cached numba kernel cannot
+        # call another compiled function)
         xs = np.zeros((N, 4))  # sorted by cell, zero-padded to 4 columns
         cell_of = np.empty(N, dtype=np.int64)  # by the rows of x: the cell, the sorted row
         row_of = np.empty(N, dtype=np.int64)
