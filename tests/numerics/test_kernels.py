@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from gmfloc.numerics import kernels
-from gmfloc.numerics.gaussian import _cholesky_pivots_numpy, congruence, make_spd
+from gmfloc.numerics.gaussian import (
+    _cholesky_pivots_numpy,
+    _cluster_moments_numpy,
+    congruence,
+    make_spd,
+)
 from gmfloc.numerics.kalman import _ekf_update_scalar_numpy
 from support import random_spd
 
@@ -142,3 +147,26 @@ def test_gmf_cholesky_and_indexed_draws_equal_the_numpy_path():
     a = sample_gaussian(np.random.default_rng(1), means, L, index=idx)
     b = sample_gaussian(np.random.default_rng(1), means, np.take(L, idx, axis=0))
     assert np.allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("d,C", [(1, 1), (3, 4), (4, 60)])
+def test_cluster_moments_match_the_numpy_reference(d, C):
+    rng = np.random.default_rng(d + C)
+    y = rng.normal(size=(500, d)) * [10.0 ** a for a in range(d)] + 1e3
+    labels = rng.integers(-1, C, 500)
+    labels[labels == C - 1] = -1 if C > 2 else labels[labels == C - 1]  # an empty cluster
+    labels[0] = 0
+    got = kernels.cluster_moments(y, labels, C)
+    ref = _cluster_moments_numpy(y, labels, C)
+    for a, b in zip(got, ref, strict=True):
+        assert a.shape == b.shape
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
+    counts, means, covs = got
+    for c in range(C):  # and against the textbook formula, cluster by cluster
+        rows = y[labels == c]
+        assert counts[c] == rows.shape[0]
+        if rows.shape[0] >= 2:
+            np.testing.assert_allclose(means[c], rows.mean(axis=0), rtol=1e-12)
+            np.testing.assert_allclose(covs[c], np.cov(rows.T).reshape(d, d), rtol=1e-9,
+                                       atol=1e-9)
+    assert np.array_equal(covs, np.swapaxes(covs, 1, 2))

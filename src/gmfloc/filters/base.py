@@ -338,7 +338,15 @@ class Filter:
     def _clip(self, x: NDArray) -> NDArray:
         """``x`` ``(N, n)`` projected into the bounds (unchanged rows stay bit-identical)."""
         lo, hi = self._bounds  # type: ignore[misc]
-        return np.minimum(np.maximum(x, lo), hi)
+        out = np.array(x, dtype=float)  # a copy: the caller's array is left alone
+        # column by column, bounded columns only (broadcasting over a trailing axis of
+        # 2 or 3 costs several times a plain pass; an unbounded offset column is skipped)
+        for j in range(out.shape[1]):
+            if lo[j] > -np.inf:
+                np.maximum(out[:, j], lo[j], out=out[:, j])
+            if hi[j] < np.inf:
+                np.minimum(out[:, j], hi[j], out=out[:, j])
+        return out
 
     def _apply_bounds(self) -> None:
         """Project the filter's means / particles into ``self._bounds`` (subclasses)."""

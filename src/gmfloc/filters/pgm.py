@@ -72,6 +72,7 @@ from gmfloc.models.protocol import Model, outlier_terms
 from gmfloc.numerics.dbscan import dbscan
 from gmfloc.numerics.gaussian import (
     cholesky,
+    cluster_moments,
     floor_eigenvalues,
     log_gaussian,
     logsumexp,
@@ -143,24 +144,6 @@ class PGMDUOptions(PGMOptions):
 
     def check(self) -> None:
         check_ut_params(self.alpha, self.beta, self.kappa)
-
-
-def cluster_moments(y: NDArray, labels: NDArray, C: int) -> tuple[NDArray, NDArray, NDArray]:
-    """Counts ``(C,)``, sample means ``(C, d)`` and unbiased covariances ``(C, d, d)``.
-
-    Rows of ``y`` with label ``c ∈ 0 … C−1`` belong to cluster ``c``; label −1
-    rows are ignored. Vectorised over particles: sums are products with the
-    ``(C, N)`` one-hot membership matrix (one GEMM each), and the covariances
-    are formed from rows centred on their cluster mean.
-    """
-    N, d = y.shape
-    onehot = (labels[None, :] == np.arange(C)[:, None]).astype(float)  # (C, N)
-    counts = onehot.sum(axis=1)
-    means = (onehot @ y) / np.maximum(counts, 1.0)[:, None]
-    dev = y - means[np.maximum(labels, 0)]  # noise rows get weight 0 below
-    outer = onehot @ (dev[:, :, None] * dev[:, None, :]).reshape(N, d * d)
-    covs = symmetrize(outer.reshape(C, d, d) / np.maximum(counts - 1.0, 1.0)[:, None, None])
-    return counts, means, covs
 
 
 def dbscan_clusters(
@@ -305,7 +288,7 @@ class _PGM(Filter):
         log_pi = normalize_log_weights(log_pi + (log_pred if S_w is Pzz else log_gaussian(nu, S_w)))
         Sigma = floor_eigenvalues(Sigma, rel=1e-9, abs_floor=1e-12)
         comp = resample(self.options.scheme, log_pi, self.rng, self.N)
-        self._x = sample_gaussian(self.rng, mu[comp], cholesky(Sigma)[comp])
+        self._x = sample_gaussian(self.rng, mu[comp], cholesky(Sigma), index=comp)
         self._mix = Mixture(log_pi, mu, Sigma)
         self._fresh = True
         return float(evidence)

@@ -12,6 +12,8 @@ formula lives here; the filters only compose them.
 * :func:`log_gaussian` is the batched log-density ``log N(r; 0, S)`` of residuals.
 * :func:`weighted_mean_cov` is the weighted sample covariance (unbiased with
   reliability weights, equal to the ``1/(N-1)`` formula for uniform weights).
+* :func:`cluster_moments` gives the counts, means and covariances of labelled
+  clusters of rows (the PGM filters' cluster statistics).
 * :func:`mixture_moments` gives ``x̂ = Σ w_i x_i``,
   ``P̂ = Σ w_i (P_i + (x_i − x̂)(x_i − x̂)ᵀ)`` (the estimate of every filter).
 * the MI bound of eq. (8) built on these is :mod:`gmfloc.numerics.mi_bound`.
@@ -36,6 +38,7 @@ __all__ = [
     "LOG_2PI",
     "cholesky",
     "cholesky_pivots",
+    "cluster_moments",
     "congruence",
     "floor_eigenvalues",
     "log_gaussian",
@@ -393,6 +396,35 @@ def _center(x: NDArray, mean: NDArray) -> NDArray:
     for j in range(n):
         np.subtract(x[:, j], mean[j], out=d[:, j])
     return d
+
+
+def cluster_moments(y: NDArray, labels: NDArray, C: int) -> tuple[NDArray, NDArray, NDArray]:
+    """Counts ``(C,)``, sample means ``(C, d)`` and unbiased covariances ``(C, d, d)``
+    (``1/(n_c − 1)``; ``1`` for a cluster of one) of the clusters of ``y`` ``(N, d)``.
+
+    Rows with label ``c ∈ 0 … C−1`` belong to cluster ``c``; label −1 rows are ignored.
+    The covariances are formed from rows centred on their cluster mean (two passes).
+    The compiled kernel (:func:`gmfloc.numerics.kernels.cluster_moments`) makes the two
+    passes over the rows; the NumPy reference multiplies by the ``(C, N)`` one-hot
+    membership matrix (one GEMM each), whose cost grows with ``C``.
+    """
+    y = np.asarray(y, dtype=float)
+    labels = np.asarray(labels)
+    if kernels.ENABLED:
+        return kernels.cluster_moments(y, labels, C)
+    return _cluster_moments_numpy(y, labels, C)
+
+
+def _cluster_moments_numpy(y: NDArray, labels: NDArray, C: int) -> tuple[NDArray, ...]:
+    """The NumPy reference of :func:`cluster_moments`."""
+    N, d = y.shape
+    onehot = (labels[None, :] == np.arange(C)[:, None]).astype(float)  # (C, N)
+    counts = onehot.sum(axis=1)
+    means = (onehot @ y) / np.maximum(counts, 1.0)[:, None]
+    dev = y - means[np.maximum(labels, 0)]  # noise rows get weight 0 below
+    outer = onehot @ (dev[:, :, None] * dev[:, None, :]).reshape(N, d * d)
+    covs = symmetrize(outer.reshape(C, d, d) / np.maximum(counts - 1.0, 1.0)[:, None, None])
+    return counts, means, covs
 
 
 def mixture_moments(

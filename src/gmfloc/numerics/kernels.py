@@ -17,6 +17,8 @@ arithmetic one component at a time in compiled loops (`numba
   (unrolled for ``n = 2``), and :func:`innovation_scalar`, its ``S = H P Hᵀ + R``;
 - :func:`mi_replace_shared` — the MI test and replacement (eq. 8) against one bound,
   without forming the ``N`` differences ``P_bound − P_i``;
+- :func:`cluster_moments` — the counts, means and covariances of labelled clusters of
+  rows (the PGM filters), two passes over the rows whatever the number of clusters;
 - :func:`cholesky_stack` and :func:`sample_indexed` — the GMF resampling draw (eq. 14):
   one factor per distinct parent, ``x_i = μ_i + L_{a_i} ε_i`` without gathering factors.
 
@@ -45,6 +47,7 @@ __all__ = [
     "ENABLED",
     "cholesky_pivots",
     "cholesky_stack",
+    "cluster_moments",
     "congruence_stack",
     "ekf_update_scalar",
     "innovation_scalar",
@@ -346,7 +349,42 @@ def _compiled() -> SimpleNamespace:
                 out[i, r] = acc
         return out
 
+    @_jit
+    def _cluster_moments(y, labels, C):  # pragma: no cover - compiled
+        # two passes over the rows: the sums, then the outer products of the rows
+        # centred on their cluster's mean (as the reference; no (C, N) membership matrix)
+        N, d = y.shape
+        counts = np.zeros(C)
+        means = np.zeros((C, d))
+        for i in range(N):
+            c = labels[i]
+            if c >= 0:
+                counts[c] += 1.0
+                for a in range(d):
+                    means[c, a] += y[i, a]
+        for c in range(C):
+            for a in range(d):
+                means[c, a] /= max(counts[c], 1.0)
+        covs = np.zeros((C, d, d))
+        dev = np.empty(d)
+        for i in range(N):
+            c = labels[i]
+            if c >= 0:
+                for a in range(d):
+                    dev[a] = y[i, a] - means[c, a]
+                for a in range(d):
+                    for b in range(a, d):
+                        covs[c, a, b] += dev[a] * dev[b]
+        for c in range(C):
+            s = 1.0 / max(counts[c] - 1.0, 1.0)
+            for a in range(d):
+                for b in range(a, d):
+                    covs[c, a, b] *= s
+                    covs[c, b, a] = covs[c, a, b]
+        return counts, means, covs
+
     return SimpleNamespace(
+        cluster_moments=_cluster_moments,
         cholesky_stack=_cholesky_stack,
         sample_indexed=_sample_indexed,
         mi_replace_shared=_mi_replace_shared,
@@ -376,6 +414,7 @@ def warm_up() -> None:
     mi_replace_shared(P, np.eye(2))
     cholesky_stack(P)
     sample_indexed(np.zeros((2, 2)), P, np.zeros(2, dtype=np.int64), np.zeros((2, 2)))
+    cluster_moments(np.zeros((2, 2)), np.zeros(2, dtype=np.int64), 1)
     _WARM = True
 
 
@@ -423,6 +462,14 @@ def sample_indexed(means: NDArray, L: NDArray, index: NDArray, eps: NDArray) -> 
     c = np.ascontiguousarray
     return _compiled().sample_indexed(c(means, dtype=float), c(L, dtype=float),
                                       c(index, dtype=np.int64), c(eps, dtype=float))
+
+
+def cluster_moments(y: NDArray, labels: NDArray, C: int) -> tuple[NDArray, NDArray, NDArray]:
+    """Counts, means and unbiased covariances of the clusters ``0 … C−1`` of the rows of
+    ``y`` ``(N, d)`` (label −1 ignored); see
+    :func:`gmfloc.numerics.gaussian.cluster_moments`."""
+    return _compiled().cluster_moments(np.ascontiguousarray(y, dtype=float),
+                                       np.ascontiguousarray(labels, dtype=np.int64), int(C))
 
 
 def cholesky_pivots(A: NDArray) -> NDArray:
