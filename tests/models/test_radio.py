@@ -636,17 +636,28 @@ def test_subclass_overriding_h_gets_the_generic_path():
 
 @pytest.mark.parametrize("opts", [{}, {"weight_cov": "S", "resample": "ess", "mean_noise": False},
                                   {"weight_cov": "R"}])
-def test_gmf_same_with_and_without_the_fused_path(opts):
+def test_gmf_same_with_and_without_the_fused_path(opts, monkeypatch):
+    """The fused ``measurement_terms`` gives the generic path's numbers bit for bit (the
+    compiled radio update switched off), and the compiled update agrees to round-off."""
+    from gmfloc.filters import gmf
+
     K = 6
     robot = 20.0 * np.column_stack([np.cos(np.arange(1, K + 1) / 9.0),
                                     np.sin(np.arange(1, K + 1) / 9.0)])
     zs = MODEL.simulate_readings(np.array([6.0, -4.0]), robot, np.random.default_rng(2))
-    out = []
-    for model in (MODEL, _ProtocolOnly(MODEL)):
+
+    def run(model):
         f = gmfloc.make_filter("gmf", model, 300, rng=5, **opts)
         f.initialize(robot[0], 30.0**2 * np.eye(2))
         for k in range(K):
             f.step(k + 1, np.array([zs[k]]), context=robot[k])
-        out.append(f.estimate())
+        return f.estimate()
+
+    compiled = run(MODEL)
+    with monkeypatch.context() as m:
+        m.setattr(gmf, "radio_update", lambda *args: None)
+        out = [run(MODEL), run(_ProtocolOnly(MODEL))]
     np.testing.assert_array_equal(out[0][0], out[1][0])
     np.testing.assert_array_equal(out[0][1], out[1][1])
+    np.testing.assert_allclose(compiled[0], out[0][0], rtol=1e-9)
+    np.testing.assert_allclose(compiled[1], out[0][1], rtol=1e-7, atol=1e-9)

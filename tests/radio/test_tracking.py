@@ -542,3 +542,23 @@ def test_localize_track_refuses_absurd_tracks_and_priors(track, change, needle):
     with pytest.raises(GmflocError, match=needle):
         localize_track(bad, "gmf", N, np.random.default_rng(0), prior)
 
+
+
+def test_a_refused_first_line_does_not_choose_several_robots(track):
+    """A line that will be refused (t not a number) names a robot: the first *valid*
+    line decides, so the output stays one robot's (found by the property test above)."""
+    from gmfloc.radio.tracking import names_robot, parse_line
+
+    assert names_robot(parse_line('{"t": null, "x": "", "y": "", "robot": ""}')) is None
+    assert names_robot(parse_line('{"t": true, "x": 1, "y": 2, "robot": "a"}')) is None
+    assert names_robot(parse_line('{"t": 1, "x": 1, "y": 2}')) is False
+    assert names_robot(parse_line('{"t": 1, "x": 1, "y": 2, "robot": "a"}')) is True
+    assert names_robot(parse_line('{"t": 1, "x": 1, "y": 2, "source": "s"}')) is True
+    lines = ['{"t": null, "x": "", "y": "", "snr": null, "robot": ""}',
+             *[json.dumps(r) for r in _rows(track)[:5]]]
+    rc, out, err = _track_main(["--particles", "50"], "\n".join(lines) + "\n")
+    assert rc == 0 and len(out) == 6 and len(err) == 1
+    assert "source" not in json.loads(out[0]) and json.loads(out[-1])["summary"]["steps"] == 5
+    rc, out, _ = _track_main(["--particles", "50"], "\n".join(
+        ['{"t": 0, "x": 1, "y": 2, "snr": -50, "robot": "r1"}', *lines]) + "\n")
+    assert rc == 0 and json.loads(out[0])["source"] is not None  # a valid line naming one

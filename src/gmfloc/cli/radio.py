@@ -351,8 +351,10 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.radio.localize import position_prior
     from gmfloc.radio.multi_tracking import MultiTracker
     from gmfloc.radio.tracking import (
+        DECIDE_WITHIN,
         Tracker,
         TrackInputError,
+        names_robot,
         parse_line,
         read_line,
     )
@@ -388,23 +390,20 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
         text = text if len(text) <= 300 else text[:300] + "…"
         print(f"{PROG}: line {lineno}: {text}", file=sys.stderr, flush=True)
 
-    # the first inputs decide: one naming a robot or a source makes it several robots'
-    # tracking (one joint filter per source, gmfloc.radio.multi_tracking)
+    # the first valid input decides (names_robot): one naming a robot or a source makes it
+    # several robots' tracking (one joint filter per source, gmfloc.radio.multi_tracking)
     held: list[tuple[str | None, int]] = []
-    several = False
-    while True:
+    several = None
+    while several is None and len(held) < DECIDE_WITHIN:
         line, size = read_line(read)
         held.append((line, size))
-        if not size or line is None or not line.strip():
-            if not size:
-                break
-            continue
-        try:
-            row = parse_line(line)
-            several = row is not None and (row["robot"] is not None or row["source"] is not None)
-        except TrackInputError:
-            pass
-        break
+        if not size:
+            break
+        if line is not None and line.strip():
+            try:
+                several = names_robot(parse_line(line))
+            except TrackInputError:
+                pass
     count = [0]
 
     def next_line() -> tuple[int, str | None, int]:

@@ -3,7 +3,8 @@
 ``--fuse`` localises each source with one filter fed by every (selected) robot's
 readings of it (:func:`gmfloc.radio.fusion.localize_joint`) instead of one robot per
 source; ``track`` switches to :class:`gmfloc.radio.multi_tracking.MultiTracker` when its
-first input names a ``robot`` or a ``source``, and prints one line per applied step of
+first valid input names a ``robot`` or a ``source`` (lines it will refuse do not decide),
+and prints one line per applied step of
 any source (``"source"`` first).
 """
 

@@ -66,6 +66,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.filters.base import Filter, Mixture, replace_lowest, uniform_log_w
+from gmfloc.filters.fused import radio_update
 from gmfloc.filters.options import FilterOptions, Range, Scheme, option
 from gmfloc.filters.registry import register
 from gmfloc.models.protocol import Model, measurement_terms, outlier_terms
@@ -188,6 +189,11 @@ class GMF(Filter):
             return self._update_split(k, z, context)
         model, x, P = self.model, self._x, self._P
         by_r = self.options.weight_cov == "R"
+        fused = radio_update(model, x, P, z, k, context, by_r) if (
+            self.options.iterations == 1) else None
+        if fused is not None:  # the radio model's compiled pass (gmfloc.filters.fused)
+            x_new, P_new, log_pred, log_lik = fused
+            return self._weigh(x_new, P_new, log_pred, log_lik)
         # h, H and the likelihood terms from one evaluation where the model offers it
         terms = measurement_terms(model, x, k, context, z if by_r else None, branches=not by_r)
         R = model.R(k, z, context)
@@ -209,6 +215,12 @@ class GMF(Filter):
             x_new, P_new, log_pred = outlier_gated(x, P, x_new, P_new, log_pred, outlier)
             if not by_r:
                 log_lik = log_pred
+        return self._weigh(x_new, P_new, log_pred, log_lik)
+
+    def _weigh(self, x_new: NDArray, P_new: NDArray, log_pred: NDArray, log_lik: NDArray
+               ) -> float:
+        """The updated components, the weights (eq. 11) and resampling (eq. 14); returns
+        the evidence ``log Σ_i w_i p_i``."""
         evidence = logsumexp(self._log_w + log_pred)
         self._log_w, W, n_eff = normalize_with_ess(self._log_w + log_lik)
         self._x, self._P = x_new, P_new

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gmfloc.filters.base import Filter, Mixture, replace_lowest, uniform_log_w
+from gmfloc.filters.fused import radio_log_likelihood
 from gmfloc.filters.options import FilterOptions, Range, Scheme, option
 from gmfloc.filters.registry import register
 from gmfloc.numerics.gaussian import (
@@ -92,7 +93,9 @@ class PF(Filter):
         self._x = self.model.f(self._x, k, self._noise(k, self.N))
 
     def _update(self, k: int, z: NDArray, context: object) -> float:
-        log_lik = self.model.log_likelihood(z, self._x, k, context)
+        log_lik = radio_log_likelihood(self.model, z, self._x, k, context)  # compiled
+        if log_lik is None:
+            log_lik = self.model.log_likelihood(z, self._x, k, context)
         joint = self._log_w + log_lik
         evidence = logsumexp(joint)
         self._log_w, W, n_eff = normalize_with_ess(joint)

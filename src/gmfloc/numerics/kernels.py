@@ -52,6 +52,7 @@ __all__ = [
     "ekf_update_scalar",
     "innovation_scalar",
     "mi_replace_shared",
+    "on_warm_up",
     "propagate_cov",
     "sample_indexed",
     "warm_up",
@@ -397,12 +398,23 @@ def _compiled() -> SimpleNamespace:
 
 
 _WARM = False
+#: Warm-ups of compiled kernels defined in higher layers (:func:`on_warm_up`)
+_MORE: list = []
+
+
+def on_warm_up(fn) -> None:
+    """Have :func:`warm_up` also call ``fn()`` (a higher layer's kernels, e.g. the GMF's
+    fused radio update, which this layer cannot import)."""
+    _MORE.append(fn)
 
 
 def warm_up() -> None:
     """Load (or compile) every kernel now, once per process, so that the first filter step
     of a timed loop does not pay for it (loading the cache takes ~0.1 s per kernel)."""
     global _WARM
+    for fn in _MORE if ENABLED else ():
+        fn()
+    _MORE.clear()
     if _WARM or not ENABLED:
         return
     P = np.eye(2)[None].repeat(2, axis=0)

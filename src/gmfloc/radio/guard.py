@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError, check_positive_int
 from gmfloc.filters import Filter, filter_step
+from gmfloc.filters.fused import radio_predictive_cdf
 from gmfloc.numerics.gaussian import logsumexp, mixture_moments
 from gmfloc.numerics.kalman import innovation_covariance
 from gmfloc.radio.tempering import Tempering, radio_context
@@ -102,17 +103,21 @@ def predictive_score(filt: Filter, k: int, z: NDArray, ctx: object) -> float:
     in ``ctx`` (which the outlier responsibility inflates: a junk reading scores ≈ 0).
     For an honest filter ``q ~ N(0, 1)`` whatever the belief's spread (the probability
     integral transform), so the detector needs no calibration to the belief's sharpness
-    (an average of log-likelihoods would: it rises as the belief narrows)."""
+    (an average of log-likelihoods would: it rises as the belief narrows). On the radio
+    model ``F`` comes from one compiled pass
+    (:func:`gmfloc.filters.fused.radio_predictive_cdf`)."""
     from scipy.special import ndtr, ndtri
 
     b = filt.belief
-    w = np.exp(b.log_w - logsumexp(b.log_w))
-    R = filt.model.R(k, z, ctx)
-    F = 0.0
-    for br in filt.model.branches(b.means, k, ctx):
-        S = R[0, 0] if b.covs is None else innovation_covariance(br.H, b.covs, R)[:, 0, 0]
-        F += float(np.sum(w * np.exp(br.log_prior) * ndtr((z[0] - br.zhat[:, 0])
-                                                          / np.sqrt(S))))
+    F = radio_predictive_cdf(filt.model, z, k, ctx, b.log_w, b.means, b.covs)  # compiled
+    if F is None:
+        w = np.exp(b.log_w - logsumexp(b.log_w))
+        R = filt.model.R(k, z, ctx)
+        F = 0.0
+        for br in filt.model.branches(b.means, k, ctx):
+            S = R[0, 0] if b.covs is None else innovation_covariance(br.H, b.covs, R)[:, 0, 0]
+            F += float(np.sum(w * np.exp(br.log_prior) * ndtr((z[0] - br.zhat[:, 0])
+                                                              / np.sqrt(S))))
     return float(ndtri(min(max(F, 1e-9), 1.0 - 1e-9)))
 
 

@@ -96,6 +96,7 @@ from gmfloc.radio.localize import (
 from gmfloc.radio.tempering import Tempering, snr_range
 
 __all__ = [
+    "DECIDE_WITHIN",
     "DEFAULT_MAX_GAP_S",
     "MAX_ABS_POSITION_M",
     "MAX_ABS_SNR_DB",
@@ -106,6 +107,7 @@ __all__ = [
     "TrackInputError",
     "Tracker",
     "check_input",
+    "names_robot",
     "parse_counted",
     "parse_line",
     "read_line",
@@ -241,6 +243,22 @@ def parse_line(line: str) -> dict[str, Any] | None:
         raise TrackInputError(f"missing key(s) {', '.join(map(repr, missing))}")
     return {"t": obj["t"], "x": obj["x"], "y": obj["y"], "snr": obj.get("snr"),
             "z": obj.get("z"), "robot": obj.get("robot"), "source": obj.get("source")}
+
+
+#: How many leading lines ``gmfloc radio track`` reads, at most, for a valid one to decide
+#: between one robot's and several robots' tracking (:func:`names_robot`)
+DECIDE_WITHIN = 1000
+
+
+def names_robot(row: dict[str, Any] | None) -> bool | None:
+    """Whether a parsed line (:func:`parse_line`) names a ``robot`` or a ``source`` —
+    ``None`` when it cannot decide: a blank line, or a row whose ``t``, ``x`` or ``y`` is
+    not a finite number (it will be refused, so it must not choose the tracking mode)."""
+    if row is None or not all(
+            isinstance(row[key], int | float) and not isinstance(row[key], bool)
+            and math.isfinite(row[key]) for key in ("t", "x", "y")):
+        return None
+    return row["robot"] is not None or row["source"] is not None
 
 
 def parse_counted(tracker: Any, line: str) -> dict[str, Any] | None:
