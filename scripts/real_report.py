@@ -130,9 +130,10 @@ def write(results: Path) -> None:
              "and the whole evaluation (this 2-core machine, `--workers 2`; the machine ran "
              "about 2.7× slower in December 2026 than when the tricyclist and speed "
              "benchmarks were timed, see docs/results/tricyclist.md, and its speed varies "
-             "from hour to hour: these rows were taken on 2026-12-20, when the GMF and PF, "
-             "unchanged, ran ~18 % slower than on the day before; same-day comparisons "
-             "are in docs/results/performance.md):\n",
+             "from hour to hour: these rows were taken on 2026-12-20, when the same PGM "
+             "code's median step varied by up to 50 % between runs; before/after "
+             "comparisons, interleaved in one session, are in "
+             "docs/results/performance.md):\n",
              time_table(reports), "", TIME_NOTES]
     for ds, by in reports.items():
         rep = by[HEADLINE]
