@@ -27,7 +27,8 @@ time, its numbers read once. Per component ``i`` and reading ``z``:
   ``log((1 − ε) p_i + ε U)`` from one exponential;
 - for ``weight_cov="R"`` (the paper's eq. 11), the model's full likelihood at the
   predicted mean, ``log((1 − ε) Σ_b π_b N(z; ẑ_b, R₀) + ε U)`` with ``R₀`` the model's
-  un-inflated noise (:meth:`~gmfloc.models.radio.RadioSNR.noise_var`).
+  un-inflated noise (:meth:`~gmfloc.models.radio.RadioSNR.noise_var`): the pass gives the
+  clean sum, the model's own :meth:`~gmfloc.models.radio.RadioSNR.mix_outlier` adds ``ε U``.
 
 :func:`radio_log_likelihood` is the same pass without the update: the model's
 ``log_likelihood`` of every particle (the particle filter's weights, eq. 17 with the
@@ -141,24 +142,17 @@ def _geometry_terms(base: RadioSNR, z: NDArray, context: object) -> tuple[NDArra
 def _call(base: RadioSNR, offset: bool, x: NDArray, P: NDArray | None, z: NDArray,
           context: object, lik: bool, update: tuple | None) -> tuple:
     """The kernel on ``x`` (and ``P`` with the ``update`` terms ``(R, gated, log(1 − ε),
-    log(ε U))``), the full likelihood when ``lik``."""
+    log(ε U))``), the model's full likelihood when ``lik``: the kernel's clean bimodal
+    part with the outlier component added by the model's own ``mix_outlier``."""
     geo, z0 = _geometry_terms(base, z, context)
-    R0 = lik_keep = lik_out = 0.0
-    lik_mode = 0  # no likelihood
-    if lik:  # the model's mix_outlier: none, a constant log(1 − ε), or the log-add-exp
-        R0 = float(base.noise_var(z, context))
-        eps = base.outlier_prob
-        u = base.outlier_density(z) if eps > 0.0 else 0.0
-        lik_mode = 1 if eps == 0.0 else 2 if u == 0.0 else 3
-        lik_keep = math.log1p(-eps) if eps > 0.0 else 0.0
-        lik_out = math.log(eps * u) if lik_mode == 3 else 0.0
+    R0 = float(base.noise_var(z, context)) if lik else 0.0
     c = np.ascontiguousarray
     n = x.shape[1]
     R, gated, keep, out = (1.0, False, 0.0, 0.0) if update is None else update
-    return _compiled().radio_update(
+    x_new, P_new, log_pred, log_lik, ok = _compiled().radio_update(
         c(x, dtype=float), np.zeros((0, n, n)) if P is None else c(P, dtype=float), geo,
-        base.n, offset, z0, R, gated, keep, out, lik_mode, R0, lik_keep, lik_out,
-        update is not None)
+        base.n, offset, z0, R, gated, keep, out, lik, R0, update is not None)
+    return x_new, P_new, log_pred, base.mix_outlier(log_lik, z) if lik else log_lik, ok
 
 
 @functools.cache
@@ -172,8 +166,8 @@ def _compiled() -> SimpleNamespace:
 
     @_jit
     def _radio_update(x, P, geo, n_s, offset, z, R, gated, keep, out,
-                      lik_mode, R0, lik_keep, lik_out, do_update):  # pragma: no cover
-        # do_update False: the likelihood (lik_mode > 0) only, P unused (a particle filter)
+                      lik, R0, do_update):  # pragma: no cover - compiled
+        # do_update False: the likelihood (lik) only, P unused (a particle filter)
         N, n = x.shape
         px, py, pz, dz2, d_min, d_th = geo[0], geo[1], geo[2], geo[3], geo[4], geo[5]
         p1l, p2l, p1n, p2n = geo[6], geo[7], geo[8], geo[9]
@@ -182,7 +176,7 @@ def _compiled() -> SimpleNamespace:
         x_new = np.empty((N, n) if do_update else (0, n))
         P_new = np.empty((N, n, n) if do_update else (0, n, n))
         log_pred = np.empty(N if do_update else 0)
-        log_lik = np.empty(N)
+        log_lik = np.empty(N if lik else 0)
         rho = np.zeros(N)
         diff = np.empty(3)
         h = np.empty(n)  # the dominant branch's H
@@ -271,18 +265,12 @@ def _compiled() -> SimpleNamespace:
                         lg, rho[i] = out + np.log1p(e), 1.0 / (1.0 + e)
                     any_rho = any_rho or rho[i] > 1e-12
                 log_pred[i] = lg
-            if lik_mode > 0:  # the full likelihood at the predicted mean, R0
+            if lik:  # the clean likelihood at the predicted mean (+ outlier part: _call)
                 el = -0.5 * (z - zl) * (z - zl) / R0
                 en = -0.5 * (z - zn) * (z - zn) / R0
                 m = max(el, en)
-                ll = m + np.log(pil * np.exp(el - m) + pin * np.exp(en - m)) - 0.5 * np.log(
-                    R0) - half_log_2pi
-                if lik_mode == 2:
-                    ll = ll + lik_keep
-                elif lik_mode == 3:
-                    a = ll + lik_keep
-                    ll = max(a, lik_out) + np.log1p(np.exp(-abs(a - lik_out)))
-                log_lik[i] = ll
+                log_lik[i] = m + np.log(pil * np.exp(el - m) + pin * np.exp(en - m)) - 0.5 * (
+                    np.log(R0)) - half_log_2pi
         if do_update and any_rho:  # x' = x⁺ − ρ d, P' = (1 − ρ) P⁺ + ρ P + ρ(1 − ρ) d dᵀ
             dd = np.empty(n)
             for i in range(N):

@@ -252,11 +252,13 @@ DECIDE_WITHIN = 1000
 
 def names_robot(row: dict[str, Any] | None) -> bool | None:
     """Whether a parsed line (:func:`parse_line`) names a ``robot`` or a ``source`` —
-    ``None`` when it cannot decide: a blank line, or a row whose ``t``, ``x`` or ``y`` is
-    not a finite number (it will be refused, so it must not choose the tracking mode)."""
-    if row is None or not all(
-            isinstance(row[key], int | float) and not isinstance(row[key], bool)
-            and math.isfinite(row[key]) for key in ("t", "x", "y")):
+    ``None`` when it cannot decide: a blank line, or a row :func:`check_input` refuses
+    (it will be refused, so it must not choose the tracking mode)."""
+    if row is None:
+        return None
+    try:
+        check_input(row["t"], row["x"], row["y"], row["snr"], row["z"])
+    except TrackInputError:
         return None
     return row["robot"] is not None or row["source"] is not None
 
