@@ -45,8 +45,23 @@ A subcommand is a pair of functions — ``add_arguments(parser)`` and
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from collections.abc import Sequence
+
+
+def _redeliver_interrupt(unraisable, _default=sys.unraisablehook) -> None:
+    """``sys.unraisablehook``: a Ctrl-C that lands in a callback Python cannot raise from
+    (e.g. the import machinery's module-lock weakref callback) would be printed as
+    "Exception ignored … KeyboardInterrupt" with a traceback and then lost; it is raised
+    again as a signal instead, so it ends the command like any other Ctrl-C."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        signal.raise_signal(signal.SIGINT)
+        return
+    _default(unraisable)
+
+
+sys.unraisablehook = _redeliver_interrupt
 
 try:  # Ctrl-C while the command line loads (NumPy …): a clean exit 130, no traceback
     from gmfloc.cli.bench import add_bench_arguments, run_bench
