@@ -45,7 +45,6 @@ A subcommand is a pair of functions — ``add_arguments(parser)`` and
 from __future__ import annotations
 
 import os
-import signal
 import sys
 from collections.abc import Sequence
 
@@ -53,10 +52,17 @@ from collections.abc import Sequence
 def _redeliver_interrupt(unraisable, _default=sys.unraisablehook) -> None:
     """``sys.unraisablehook``: a Ctrl-C that lands in a callback Python cannot raise from
     (e.g. the import machinery's module-lock weakref callback) would be printed as
-    "Exception ignored … KeyboardInterrupt" with a traceback and then lost; it is raised
-    again as a signal instead, so it ends the command like any other Ctrl-C."""
+    "Exception ignored … KeyboardInterrupt" with a traceback and then lost; it is
+    delivered again to the main thread a moment later (``_thread.interrupt_main`` from a
+    timer thread: raising it here, inside the hook, would only be "ignored" once more),
+    so it ends the command like any other Ctrl-C."""
     if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
-        signal.raise_signal(signal.SIGINT)
+        import _thread
+        import threading
+
+        timer = threading.Timer(0.01, _thread.interrupt_main)
+        timer.daemon = True
+        timer.start()
         return
     _default(unraisable)
 
