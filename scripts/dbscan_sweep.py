@@ -9,7 +9,8 @@ the variant ``auto`` runs first (the cost model and its prior margins,
 :func:`gmfloc.numerics.dbscan.choose_method`) and after :data:`REPEATS` calls (the measured
 costs of :class:`gmfloc.numerics.dbscan.CostMeter`, as a filter calling it every step sees),
 the wall time of that first call and the median of the repeated ones (choice included), the
-median of scikit-learn's, and their ratios. ``--fit`` times the three variants on every
+median of scikit-learn's (called between them, every other call, so that the machine's
+drift hits both alike), and their ratios. ``--fit`` times the three variants on every
 case and prints the least-squares constants of :data:`gmfloc.numerics.dbscan.COSTS`.
 """
 
@@ -65,10 +66,13 @@ def sweep(cases) -> None:
             first_pick = D.choose_method(x, eps)
             t_first = timed(D.dbscan, x, eps, mp)
             reps = REPEATS if N * d <= 21_000 else REPEATS // 3
-            times = [timed(D.dbscan, x, eps, mp) for _ in range(reps)]
+            times, sk = [], []
+            for i in range(reps):  # interleaved: the machine's drift hits both alike
+                times.append(timed(D.dbscan, x, eps, mp))
+                if i % 2 == 0:
+                    sk.append(timed(D.sklearn_dbscan, x, eps, mp))
             pick = D.choose_method(x, eps)
-            t_sk = float(np.median([timed(D.sklearn_dbscan, x, eps, mp)
-                                    for _ in range(max(3, reps // 3))]))
+            t_sk = float(np.median(sk))
             t_auto = float(np.median(times))
             worst = max(worst, t_auto / t_sk)
             print(f"| {d} | {N} | {s:g} | {first_pick} → {pick} | {1e3 * t_first:.0f} "

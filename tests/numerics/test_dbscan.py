@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 
 import numpy as np
 import pytest
@@ -239,3 +240,21 @@ def test_the_compiled_cell_lists_are_the_grid_and_the_kd_counts(seed, d, blobs, 
     np.testing.assert_array_equal(
         n_near, cKDTree(x).query_ball_point(x[::7], eps, return_length=True))
 
+
+
+@pytest.mark.skipif(not importlib.util.find_spec("numba"), reason="numba not installed")
+def test_warm_up_loads_the_dbscan_kernels_before_a_first_call():
+    # a fresh process: kernels.warm_up() leaves each compiled DBSCAN kernel with a loaded
+    # signature, so a filter's first timed PGM step does not pay numba's cache load
+    import subprocess
+    import sys
+
+    code = ("from gmfloc.numerics import dbscan, dbscan_kernels, kernels\n"
+            "k = dbscan_kernels._compiled()\n"
+            "names = ('cell_lists', 'cell_dbscan', 'pair_components')\n"
+            "before = [len(getattr(k, n).signatures) for n in names]\n"
+            "kernels.warm_up()\n"
+            "print(before, [len(getattr(k, n).signatures) for n in names])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "GMFLOC_KERNELS": "numba"}).stdout
+    assert out.strip() == "[0, 0, 0] [1, 1, 1]", out

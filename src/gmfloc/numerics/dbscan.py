@@ -439,12 +439,12 @@ def _density(x: NDArray, eps: float, tree=None) -> tuple[tuple[NDArray, ...] | N
     """``(cells, tree, P)``: the compiled cell lists where :func:`pairs_dbscan` scans cells,
     else (``cells`` ``None``) a KD-tree of ``x``; and the expected pairs within ``eps``
     (:func:`expected_pairs`, its counts taken on the cells when there are cells)."""
-    from scipy.spatial import cKDTree
-
     cells = None
     if kernels.ENABLED and x.shape[1] <= CELL_SCAN_MAX_D:
         cells = _cell_lists(x, eps)
     if cells is None:
+        from scipy.spatial import cKDTree  # only here: its first import costs milliseconds
+
         tree = cKDTree(x) if tree is None else tree
         return None, tree, expected_pairs(x, eps, tree)
     return cells, None, 0.5 * x.shape[0] * (float(np.mean(cells[5])) - 1.0)
@@ -480,3 +480,14 @@ def dbscan(x: NDArray, eps: float, min_pts: int, method: str = "auto") -> NDArra
 
 
 _VARIANTS = {"grid": grid_dbscan, "pairs": pairs_dbscan, "sklearn": sklearn_dbscan}
+
+
+def _warm_up() -> None:
+    """Load the compiled cell lists, cell scan and pair components (numba's cache: tens of
+    milliseconds) in :func:`gmfloc.numerics.kernels.warm_up`, not in a timed first call."""
+    x = np.linspace(0.0, 1.0, 16).reshape(8, 2)
+    pairs_dbscan(x, 1.0, 4)  # d ≤ 4: the cell lists and the cell scan
+    pairs_dbscan(np.zeros((8, CELL_SCAN_MAX_D + 1)), 1.0, 4)  # the KD-tree pairs' components
+
+
+kernels.on_warm_up(_warm_up)
