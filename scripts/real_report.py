@@ -29,6 +29,24 @@ LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU", "ekf"
          "batch-ls": "batch LS (oracle-ish)"}
 
 
+
+TEMPERING_NOTES = """\
+**POWDER's coverage and the shadowing's correlation length.** The GMF and the PF cover
+only 0.61 / 0.55 on POWDER (the PGM filters less): its walks pass hundreds of metres from
+the receivers, where the
+readings' errors (shadowing, and the leave-one-out model's own error at those ranges) stay
+alike over tens of metres, while the tempering counts the readings of every 2 m cell as
+new information (`gmfloc.radio.tempering`, `cell_m = 2`). With a longer correlation length
+the same filters are honest there at the same error; indoors the 2 m default is right:
+longer cells cost accuracy (table: [real/tempering_cells.md](real/tempering_cells.md),
+`PYTHONPATH=src python scripts/tempering_cells.py --filters gmf` and `--filters pf`, the
+headline protocol, one process). GMF time-averaged error / coverage95, `cell_m` 2 → 30 →
+60 m: POWDER 562 / 0.61 → 566 / 0.76 → 567 / 0.84; Daniş 5.53 / 0.98 → 6.35 / 1.00 →
+6.35 / 1.00; Kolakowski 3.11 / 0.93 → 3.39 / 1.00 → 3.39 / 1.00. A cell that grows with
+the distance to the source (the same obstacles shadow a long path over a longer stretch)
+would serve both; it is not the default yet.
+"""
+
 def _f(v: float | None, nd: int = 2) -> str:
     return "–" if v is None else f"{v:.{nd}f}"
 
@@ -123,6 +141,7 @@ def write(results: Path) -> None:
              "and the mean normalised estimation error squared (`mean_nees`, 2 for a "
              "consistent filter), mean over sources:\n",
              honesty_table(reports), "",
+             TEMPERING_NOTES,
              "## The three protocols (time-averaged error, m)\n", protocol_table(reports), "",
              PROTOCOL_NOTES,
              "## Time\n",

@@ -357,3 +357,22 @@ def test_evaluate_on_two_workers_gives_the_numbers_of_one(tmp_path):
     assert one["batch_ls"] == two["batch_ls"] and list(one["sources"]) == ["s1", "s2", "s3"]
     rc, _, err = run_cli(["radio", "evaluate", str(tmp_path / "run.csv"), "--workers", "0"])
     assert rc == 2 and "--workers" in err
+
+
+@pytest.mark.real_data
+def test_evaluate_takes_the_tempering_cell(danis_report):
+    # the default cell (2 m) is the default run; a 60 m cell counts the walk's readings as
+    # fewer independent ones: a wider belief, whose NEES is smaller
+    ds = load_dataset("danis-ble-tracks")
+    same = evaluate_dataset(ds, ["gmf"], 300, seed=3, estimate_offset=True,
+                            sources=["sensor20"], tempering={"cell_m": 2.0})
+    assert same["sources"]["sensor20"]["gmf"] == danis_report["sources"]["sensor20"]["gmf"]
+    assert same["tempering"] == {"cell_m": 2.0} and danis_report["tempering"] == {}
+    wide = evaluate_dataset(ds, ["gmf"], 300, seed=3, estimate_offset=True,
+                            sources=["sensor20"], tempering={"cell_m": 60.0})
+    g0, g1 = danis_report["sources"]["sensor20"]["gmf"], wide["sources"]["sensor20"]["gmf"]
+    assert g1["mean_nees"] < g0["mean_nees"]
+    with pytest.raises(GmflocError, match="tempering"):
+        evaluate_dataset(ds, ["gmf"], 100, sources=["sensor20"], tempering={"cel_m": 2.0})
+    with pytest.raises(GmflocError, match="cell_m"):
+        evaluate_dataset(ds, ["gmf"], 100, sources=["sensor20"], tempering={"cell_m": -1.0})

@@ -100,6 +100,7 @@ from gmfloc.radio.localize import (
     validate_setup,
 )
 from gmfloc.radio.logs import RadioLog, Track
+from gmfloc.radio.tempering import Tempering
 from gmfloc.studies.montecarlo import run_study
 
 __all__ = [
@@ -301,6 +302,7 @@ class _EvalSetup:
     keep_tracks: bool
     area: Sequence[float] | None
     transform: Callable[..., Track] | None
+    tempering: dict[str, float]
 
 
 def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
@@ -338,7 +340,8 @@ def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
         for name in filters:
             extra = {} if setup.area is None else {"area": setup.area}  # only when asked
             out = localize_track(trk, name, setup.n_particles, track_rng(seed, trk.robot, name),
-                                 prior, model=model, options=setup.opts[name], **extra)
+                                 prior, model=model, options=setup.opts[name],
+                                 tempering=Tempering(**setup.tempering), **extra)
             est[name] = out["mean"]
             res[name] = _errors(out["mean"], truth, out["cov"])
             res[name]["log_evidence"] = finite_or_none(log_evidence_total(out))
@@ -380,9 +383,13 @@ def evaluate_dataset(
     transform: Callable[..., Track] | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
+    tempering: Mapping[str, float] | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``filters`` and the two references on every source of ``dataset`` (a
     :class:`gmfloc.radio.datasets.Dataset`) under ``protocol`` (module docstring).
+    ``tempering``: keyword arguments of :class:`gmfloc.radio.tempering.Tempering` for
+    every track (e.g. ``{"cell_m": 30.0}``, the shadowing's decorrelation distance;
+    ``None``: its defaults), recorded in the report's ``"tempering"``.
 
     Returns the JSON-able report ``{"dataset", "protocol", "estimate_offset",
     "particles", "seed", "sources": {id: {method: {"mean_error_m", "final_error_m",
@@ -426,11 +433,17 @@ def evaluate_dataset(
                if run_of[r] in test_runs):
         raise GmflocError(f"no readings at all from the sources {wanted} in the runs "
                           f"{test_runs}: nothing to evaluate")
+    temp_kw = dict(tempering or {})
+    try:
+        Tempering(**temp_kw)  # checked once, before any filter runs
+    except TypeError as exc:
+        raise GmflocError(f"tempering: {exc}") from None
     t0 = time.perf_counter()
     setup = _EvalSetup(log=log, by_source=by_source, run_of=run_of, test_runs=test_runs,
                        filters=filters, n_particles=int(n_particles), seed=int(seed),
                        protocol=protocol, estimate_offset=bool(estimate_offset), opts=opts,
-                       keep_tracks=bool(keep_tracks), area=area, transform=transform)
+                       keep_tracks=bool(keep_tracks), area=area, transform=transform,
+                       tempering=temp_kw)
     if callable(progress):  # the former per-source callback: announce each source first
         for sid in wanted:
             progress(sid)
@@ -479,6 +492,7 @@ def evaluate_dataset(
         "test_runs": test_runs,
         "filters": filters,
         "options": opts,
+        "tempering": temp_kw,
         "sources": per_source,
         "summary": summary,
         "runs": per_run,
