@@ -406,3 +406,24 @@ def test_track_counts_readings_outside_the_valid_range_as_none(monkeypatch):
     rc, rows, _ = _track_stdin(monkeypatch, _row(0.0) + _row(1.0, snr=hi + 1.0))
     assert rc == 0 and rows[1]["measured"] is False
     assert rows[-1]["summary"]["out_of_range"] == 1
+
+
+def test_a_ctrl_c_while_the_input_decides_the_mode_keeps_what_was_read():
+    # the first lines are held until a valid one says one robot or several; a Ctrl-C then
+    # (e.g. reading an endless line) is a stop, not a crash: the held lines are kept
+    from gmfloc.cli.radio_fusion import decide_tracking
+
+    lines = iter([b"not json\n", b"{\"t\": 0.0\n"])
+
+    def read(size: int) -> bytes:
+        got = next(lines, None)
+        if got is None:
+            raise KeyboardInterrupt
+        return got
+
+    held, several, stopped = decide_tracking(read)
+    assert stopped and several is None
+    assert [text for text, _ in held] == ["not json\n", "{\"t\": 0.0\n"]
+    valid = iter([b"{\"t\": 0.0, \"x\": 1.0, \"y\": 2.0, \"snr\": -60.0}\n", b"more\n"])
+    held, several, stopped = decide_tracking(lambda size: next(valid))
+    assert (several, stopped, len(held)) == (False, False, 1)

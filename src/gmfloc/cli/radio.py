@@ -49,7 +49,13 @@ from gmfloc.cli.common import (
     split_names,
     write_text,
 )
-from gmfloc.cli.radio_fusion import error_texts, localize_fused, track_loop, write_localization
+from gmfloc.cli.radio_fusion import (
+    decide_tracking,
+    error_texts,
+    localize_fused,
+    track_loop,
+    write_localization,
+)
 from gmfloc.cli.radio_inputs import (
     add_area_arguments,
     add_log_arguments,
@@ -350,14 +356,7 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
 
     from gmfloc.radio.localize import position_prior
     from gmfloc.radio.multi_tracking import MultiTracker
-    from gmfloc.radio.tracking import (
-        DECIDE_WITHIN,
-        Tracker,
-        TrackInputError,
-        names_robot,
-        parse_line,
-        read_line,
-    )
+    from gmfloc.radio.tracking import Tracker, read_line
 
     require_positive("particles", args.particles)
     model, _ = load_model(args.model, args.source_height)
@@ -390,23 +389,12 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
         text = text if len(text) <= 300 else text[:300] + "…"
         print(f"{PROG}: line {lineno}: {text}", file=sys.stderr, flush=True)
 
-    # the first valid input decides (names_robot): one naming a robot or a source makes it
-    # several robots' tracking (one joint filter per source, gmfloc.radio.multi_tracking)
-    held: list[tuple[str | None, int]] = []
-    several = None
-    while several is None and len(held) < DECIDE_WITHIN:
-        line, size = read_line(read)
-        held.append((line, size))
-        if not size:
-            break
-        if line is not None and line.strip():
-            try:
-                several = names_robot(parse_line(line))
-            except TrackInputError:
-                pass
+    held, several, stopped = decide_tracking(read)  # one robot's tracking or several's
     count = [0]
 
     def next_line() -> tuple[int, str | None, int]:
+        if stopped and not held:  # track_loop's end "interrupted"
+            raise KeyboardInterrupt
         got = held.pop(0) if held else read_line(read)
         count[0] += bool(got[1])
         return count[0], *got

@@ -110,6 +110,41 @@ def error_texts(summary: dict[str, Any]) -> tuple[str, str]:
                  for k in ("mean_error_m", "final_error_m"))
 
 
+def decide_tracking(read: Callable[[int], bytes | str]) -> tuple[list[tuple[str | None, int]],
+                                                             bool | None, bool]:
+    """``(held, several, stopped)``: the ``track`` input's first lines, read (``read`` a
+    ``readline``) until the first valid one decides
+    (:func:`gmfloc.radio.tracking.names_robot`: one naming a robot or a source makes it
+    several robots' tracking, one joint filter per source) — at most
+    :data:`~gmfloc.radio.tracking.DECIDE_WITHIN` lines, or the end of the input — and
+    whether a Ctrl-C came meanwhile (``stopped``: the run then ends as one interrupted in
+    :func:`track_loop` does, after the held lines, with its summary)."""
+    from gmfloc.radio.tracking import (
+        DECIDE_WITHIN,
+        TrackInputError,
+        names_robot,
+        parse_line,
+        read_line,
+    )
+
+    held: list[tuple[str | None, int]] = []
+    several = None
+    try:
+        while several is None and len(held) < DECIDE_WITHIN:
+            line, size = read_line(read)
+            held.append((line, size))
+            if not size:
+                break
+            if line is not None and line.strip():
+                try:
+                    several = names_robot(parse_line(line))
+                except TrackInputError:
+                    pass
+    except KeyboardInterrupt:
+        return held, several, True
+    return held, several, False
+
+
 def track_loop(tracker: Any, lines: Callable[[], tuple[int, str | None, int]],
                refused: Callable[[int, Exception], None], out: Any,
                fail: Callable[[int, Exception], None],
