@@ -241,7 +241,6 @@ def test_the_compiled_cell_lists_are_the_grid_and_the_kd_counts(seed, d, blobs, 
         n_near, cKDTree(x).query_ball_point(x[::7], eps, return_length=True))
 
 
-
 @pytest.mark.skipif(not importlib.util.find_spec("numba"), reason="numba not installed")
 def test_warm_up_loads_the_dbscan_kernels_before_a_first_call():
     # a fresh process: kernels.warm_up() leaves each compiled DBSCAN kernel with a loaded
