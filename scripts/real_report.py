@@ -31,20 +31,20 @@ LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU", "ekf"
 
 
 TEMPERING_NOTES = """\
-**POWDER's coverage and the shadowing's correlation length.** The GMF and the PF cover
-only 0.61 / 0.55 on POWDER (the PGM filters less): its walks pass hundreds of metres from
-the receivers, where the
-readings' errors (shadowing, and the leave-one-out model's own error at those ranges) stay
-alike over tens of metres, while the tempering counts the readings of every 2 m cell as
-new information (`gmfloc.radio.tempering`, `cell_m = 2`). With a longer correlation length
-the same filters are honest there at the same error; indoors the 2 m default is right:
-longer cells cost accuracy (table: [real/tempering_cells.md](real/tempering_cells.md),
-`PYTHONPATH=src python scripts/tempering_cells.py --filters gmf` and `--filters pf`, the
-headline protocol, one process). GMF time-averaged error / coverage95, `cell_m` 2 → 30 →
-60 m: POWDER 562 / 0.61 → 566 / 0.76 → 567 / 0.84; Daniş 5.53 / 0.98 → 6.35 / 1.00 →
-6.35 / 1.00; Kolakowski 3.11 / 0.93 → 3.39 / 1.00 → 3.39 / 1.00. A cell that grows with
-the distance to the source (the same obstacles shadow a long path over a longer stretch)
-would serve both; it is not the default yet.
+**POWDER's coverage and the shadowing's correlation length.** POWDER's walks pass hundreds
+of metres from the receivers, where the readings' errors (shadowing, and the leave-one-out
+model's own error at those ranges) stay alike over tens of metres. With the tempering's
+fixed 2 m cells (`gmfloc.radio.tempering`, `cell_angle = 0`) every 2 m of a long walk
+counted as new information and the GMF / PF covered only 0.61 / 0.55 of the steps (mean
+NEES 18 / 56). The cells now grow with the belief's range (`cell_angle = 0.15` rad: side
+`max(2 m, 0.15 · d)`; readings whose paths to the source differ by less than ~9° share
+its nearby obstacles), which leaves the indoor data sets as they were and makes POWDER's
+beliefs honest at the same error: GMF 562 → 566 m, coverage 0.61 → 0.81; PF 556 → 564 m,
+0.55 → 0.82. A fixed longer cell would have cost accuracy indoors (Daniş 5.53 → 6.35 m at
+30 m cells). Sweeps of both (headline protocol, one process):
+[real/tempering_cells.md](real/tempering_cells.md), `PYTHONPATH=src python
+scripts/tempering_cells.py --cells 2 --angles 0,0.05,0.1,0.15,0.2,0.3 --filters gmf` (and
+`pf`; `--cells 2,10,30,60,100 --angles 0` for the fixed cells).
 """
 
 def _f(v: float | None, nd: int = 2) -> str:

@@ -157,6 +157,56 @@ def test_information_and_the_scales_of_a_pause():
         Tempering(rho=1.5)
 
 
+def test_cells_grow_with_the_range():
+    """``cell_angle``: the cell's side is max(cell_m, cell_angle · range), rounded to
+    cell_m · 2^L; a walk of 1 m steps at 1 km (cell_angle 0.1: 100 m → 128 m cells) is
+    worth at most 1/ρ = 2 readings per cell, the same walk at 5 m range one reading per
+    2 m cell; cell_angle 0 is the fixed cell whatever the range."""
+    temp = Tempering(cell_angle=0.1)
+    assert [temp.level(r) for r in (None, 5.0, 20.0, 40.0, 1000.0, 1e9)] == [0, 0, 0, 1, 6, 12]
+    assert Tempering(cell_angle=0.0).level(1000.0) == 0 and Tempering().level(1000.0) == 6
+    t = np.arange(60.0)
+    walk = np.column_stack([t + 0.5, np.full(60, 0.5)])  # 1 m/s along x, within one 64 m cell
+    far = reading_scales(t, walk, cell_angle=0.1, range_m=np.full(60, 1000.0))
+    near = reading_scales(t, walk, cell_angle=0.1, range_m=np.full(60, 5.0))
+    fixed = reading_scales(t, walk, cell_angle=0.0, range_m=np.full(60, 1000.0))
+    np.testing.assert_allclose(near, fixed)
+    assert np.sum(1 / near) == pytest.approx(30 * float(information(2, 0.5)))
+    assert np.sum(1 / far) == pytest.approx(float(information(60, 0.5))) and np.sum(1 / far) < 2
+    # nested counting: readings taken at a fine level still count in the coarse cell
+    temp = Tempering(cell_angle=0.1)
+    for k in range(10):
+        temp.scale(float(k), [k + 0.5, 0.5], range_m=5.0)
+    assert 1 / temp.scale(10.0, [10.5, 0.5], range_m=1000.0) == pytest.approx(
+        float(information(11, 0.5) - information(10, 0.5)))
+    with pytest.raises(GmflocError, match="cell_angle"):
+        Tempering(cell_angle=-0.1)
+
+
+def test_the_localisation_sizes_cells_by_the_belief_range():
+    """A walk 1 km from the source (1 m/s, 120 s, prior sd 1 km): the guard gives the
+    tempering the belief's range, so the cells of tens of metres count the walk as ~13
+    readings (the fixed 2 m cells as 80) and the belief stays broader (trace 1.2e4 vs 3.8e3
+    m²); a walk within 10 m of the source (prior sd 5 m) is the same run with both."""
+    opts = validate_setup(["gmf"], N)["gmf"]
+    t = np.arange(120.0)
+    out = {}
+    for far in (True, False):
+        xy = np.column_stack([t if far else 54 + 0.1 * t, np.zeros(120)])
+        src = np.array([60.0, 1000.0 if far else 5.0])
+        z = RadioSNR().simulate_readings(src, xy, np.random.default_rng(2))
+        tr = Track("r", t, xy, z, source_xy=src)
+        for angle in (0.0, 0.15):
+            res = localize_track(tr, "gmf", N, np.random.default_rng(3),
+                                 (np.array([60.0, 0.0]), (1e6 if far else 25.0) * np.eye(2)),
+                                 None, opts,
+                                 recovery=False, tempering=Tempering(cell_angle=angle))
+            out[far, angle] = (np.sum(1 / res["r_scale"]), np.trace(res["cov"][-1]))
+    assert out[True, 0.0][0] > 60 and out[True, 0.15][0] < 20
+    assert out[True, 0.15][1] > 2 * out[True, 0.0][1]
+    assert out[False, 0.0] == out[False, 0.15]
+
+
 def test_rows_without_a_reading_are_merged_within_the_window():
     temp = Tempering()
     assert temp.scale(0.0, [0, 0]) == 1.0

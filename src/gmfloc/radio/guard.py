@@ -207,6 +207,7 @@ class Guard:
         self.tempering = tempering
         self._lo = self._hi = None  # the path's bounding box (a growing area)
         self._last: tuple[NDArray, NDArray] | None = None  # the last estimate
+        self._prior = (np.zeros(2), np.zeros((2, 2)))  # set by start()
         self._recent: list[tuple[int, NDArray, object]] = []  # recovery's window
 
     def _bound(self) -> None:
@@ -233,6 +234,16 @@ class Guard:
             self._bound()
         self._see(np.asarray(xy, dtype=float)[:2])
         self.filt.initialize(*prior)
+        self._prior = (np.asarray(prior[0], dtype=float), np.asarray(prior[1], dtype=float))
+
+    def belief_range(self, position: ArrayLike) -> float:
+        """The belief's root-mean-square range (m) from ``position``,
+        ``√(‖p − μ‖² + tr P)`` over the position of the last estimate (before the first
+        step, the prior): what sizes the tempering's cell
+        (:meth:`gmfloc.radio.tempering.Tempering.level`)."""
+        mean, cov = self._last if self._last is not None else self._prior
+        d = np.asarray(position, dtype=float)[:2] - mean[:2]
+        return float(math.sqrt(d @ d + max(float(np.trace(cov[:2, :2])), 0.0)))
 
     def step(self, k: int, t: float, z: float | None, position: ArrayLike,
              predict: bool = True) -> tuple[NDArray, NDArray, float, bool, float]:
@@ -248,7 +259,8 @@ class Guard:
         recovered, scale = False, 1.0
         temp = self.tempering
         if temp is not None:
-            scale = temp.scale(t, p, z) if z is not None else (math.inf if temp.hold(t) else 1.0)
+            scale = (temp.scale(t, p, z, self.belief_range(p) if temp.cell_angle else None)
+                     if z is not None else (math.inf if temp.hold(t) else 1.0))
         if scale == math.inf and self._last is not None:  # merged: the estimate is held
             mean, cov = self._last
             return mean, cov, time.perf_counter() - t0, False, scale

@@ -29,6 +29,21 @@ so a cell's readings together are worth ``I(n)`` independent ones whatever the
 logging rate: at 1 Hz ``Δn = 1`` (each reading one step of ``I``), at 10 Hz
 ``Δn = 0.1`` (ten tenths of a step). A 60 s pause at one place adds at most ``1/ρ``
 readings' worth.
+**Cells that grow with range** (``cell_angle``, rad, default
+:data:`DEFAULT_CELL_ANGLE`). Two readings of one transmitter share the obstacles near
+it, and the more so the smaller the angle their paths make there: two receivers
+``Δ`` apart at range ``d`` see the source ``Δ/d`` rad apart (the network-shadowing
+picture, in which a link's loss is the obstacles within a thin ellipse around it).
+So at range ``d`` the cell's side is ``max(cell_m, cell_angle · d)``, rounded to
+``cell_m · 2^L`` (level ``L ≤`` :data:`MAX_LEVEL`; the cells of one level tile the
+plane and each lies within one cell of every coarser level). ``d`` is the belief's
+root-mean-square range ``√(‖p − μ‖² + tr P)`` (position mean ``μ``, covariance ``P``,
+given by the caller; none: the fixed ``cell_m``). Every reading is counted in its
+cell at every level, so a reading at level ``L`` is weighed by all the readings
+before it in its level-``L`` cell, whatever their own levels were. Indoors (ranges
+of metres) the cell stays ``cell_m``; a kilometre away it is tens of metres, which is
+how far outdoor shadowing stays alike (and how coarse a range of hundreds of metres
+can be told). ``cell_angle = 0`` keeps the fixed cell.
 ``r_scale`` is capped at :data:`MAX_R_SCALE` (a reading is never worth less than
 ``1e-6`` of an independent one, which keeps ``R`` finite).
 
@@ -71,10 +86,12 @@ from gmfloc.errors import GmflocError
 from gmfloc.models.radio import SNR_RANGE, RadioContext
 
 __all__ = [
+    "DEFAULT_CELL_ANGLE",
     "DEFAULT_CELL_M",
     "DEFAULT_RHO",
     "DEFAULT_TAU_S",
     "DEFAULT_WINDOW_S",
+    "MAX_LEVEL",
     "MAX_R_SCALE",
     "Tempering",
     "information",
@@ -85,6 +102,10 @@ __all__ = [
 
 #: the side (m) of a shadowing cell
 DEFAULT_CELL_M = 2.0
+#: the angle (rad) within which readings of one source share their shadowing
+DEFAULT_CELL_ANGLE = 0.15
+#: the coarsest cell level: ``cell_m · 2**MAX_LEVEL`` (8 km with the default cell)
+MAX_LEVEL = 12
 #: the fraction of a reading's variance shared by the readings of one cell
 DEFAULT_RHO = 0.5
 #: the time (s) after which a reading at the same place is a whole new one
@@ -124,7 +145,8 @@ class Tempering:
     rho: float = DEFAULT_RHO
     tau_s: float = DEFAULT_TAU_S
     window_s: float = DEFAULT_WINDOW_S
-    _cells: dict[tuple[int, int], list[Any]] = field(default_factory=dict, repr=False)
+    cell_angle: float = DEFAULT_CELL_ANGLE
+    _cells: dict[tuple[int, int, int], list[Any]] = field(default_factory=dict, repr=False)
     _last: tuple[float, NDArray] | None = field(default=None, repr=False)
     _stepped: float | None = field(default=None, repr=False)
     merged: int = 0
@@ -138,6 +160,16 @@ class Tempering:
         self.rho = _check("rho", self.rho, 0.0, 1.0 - 1e-9)
         self.tau_s = _check("tau_s", self.tau_s, 0.0, 1e7)
         self.window_s = _check("window_s", self.window_s, 0.0, 1e7)
+        self.cell_angle = _check("cell_angle", self.cell_angle, 0.0, 10.0)
+
+    def level(self, range_m: float | None) -> int:
+        """The cell level ``L`` of a reading at range ``range_m`` (m): the side
+        ``cell_m · 2^L`` nearest (in log) ``max(cell_m, cell_angle · range_m)``; 0 without a
+        range or with ``cell_angle = 0``."""
+        if not self.cell_angle or range_m is None or not math.isfinite(range_m):
+            return 0
+        ratio = self.cell_angle * float(range_m) / self.cell_m
+        return 0 if ratio <= 1.0 else min(MAX_LEVEL, round(math.log2(ratio)))
 
     def hold(self, t: float) -> bool:
         """Whether a row without a reading at time ``t`` (s) is merged (less than
@@ -148,12 +180,14 @@ class Tempering:
         self._stepped = float(t)
         return False
 
-    def scale(self, t: float, position: ArrayLike, z: float | None = None) -> float:
+    def scale(self, t: float, position: ArrayLike, z: float | None = None,
+              range_m: float | None = None) -> float:
         """``r_scale ≥ 1`` of a reading at time ``t`` (s) and robot ``position`` (m);
         ``math.inf`` when it is merged into the last reading used (module docstring).
-        With the reading ``z`` (dB) the change test sees it too (:meth:`changed`)."""
+        With the reading ``z`` (dB) the change test sees it too (:meth:`changed`);
+        ``range_m`` (m), the belief's range from the robot, sizes its cell
+        (:meth:`level`)."""
         p = np.asarray(position, dtype=float)
-        key = (math.floor(p[0] / self.cell_m), math.floor(p[1] / self.cell_m))
         t = float(t)
         if self._last is not None and t - self._last[0] < self.window_s and float(
                 np.hypot(*(p[:2] - self._last[1]))) < self.cell_m:
@@ -161,19 +195,25 @@ class Tempering:
             return math.inf
         self._last = (t, p[:2].copy())
         self._stepped = t
-        cell = self._cells.get(key)
-        if cell is None:
-            dn, n0 = 1.0, 0.0
-            cell = self._cells[key] = [0.0, float(t), []]
-        else:
-            n0 = cell[0]
-            dt = max(float(t) - cell[1], 0.0)
-            dn = 1.0 if self.tau_s == 0 else min(1.0, dt / self.tau_s)
-        n1 = n0 + dn
-        cell[0], cell[1] = n1, float(t)
-        if z is not None and math.isfinite(z):
-            self._see_reading(cell[2], p[:2], float(z))
-        alpha = float(information(n1, self.rho) - information(n0, self.rho))
+        level = self.level(range_m)
+        top = MAX_LEVEL if self.cell_angle else 0
+        n0 = dn = 0.0
+        for lv in range(top + 1):  # the reading counts at every level (nested cells)
+            side = self.cell_m * 2.0**lv
+            key = (lv, math.floor(p[0] / side), math.floor(p[1] / side))
+            cell = self._cells.get(key)
+            if cell is None:
+                c0, cdn = 0.0, 1.0
+                cell = self._cells[key] = [0.0, t, []]
+            else:
+                c0 = cell[0]
+                cdn = 1.0 if self.tau_s == 0 else min(1.0, max(t - cell[1], 0.0) / self.tau_s)
+            cell[0], cell[1] = c0 + cdn, t
+            if lv == 0 and z is not None and math.isfinite(z):
+                self._see_reading(cell[2], p[:2], float(z))
+            if lv == level:
+                n0, dn = c0, cdn
+        alpha = float(information(n0 + dn, self.rho) - information(n0, self.rho))
         return 1.0 / alpha if alpha > 1.0 / MAX_R_SCALE else MAX_R_SCALE
 
     def _see_reading(self, seen: list, xy: NDArray, z: float) -> None:
@@ -226,26 +266,30 @@ class Tempering:
     def state(self) -> dict[str, Any]:
         """JSON-able: the settings and the number of cells visited."""
         return {"cell_m": self.cell_m, "rho": self.rho, "tau_s": self.tau_s,
-                "window_s": self.window_s, "cells": len(self._cells), "merged": self.merged,
+                "window_s": self.window_s, "cell_angle": self.cell_angle,
+                "cells": sum(1 for key in self._cells if key[0] == 0), "merged": self.merged,
                 "changes": self.changes}
 
 
 def reading_scales(
     t: ArrayLike, xy: ArrayLike, measured: ArrayLike | None = None,
     cell_m: float = DEFAULT_CELL_M, rho: float = DEFAULT_RHO, tau_s: float = DEFAULT_TAU_S,
-    window_s: float = DEFAULT_WINDOW_S,
+    window_s: float = DEFAULT_WINDOW_S, cell_angle: float = DEFAULT_CELL_ANGLE,
+    range_m: ArrayLike | None = None,
 ) -> NDArray:
     """The per-row ``r_scale`` ``(K,)`` of a track: times ``t`` (K,) s, positions ``xy``
     (K, 2) m, ``measured`` (K,) bool (rows without a reading get 1 and count for
-    nothing; default: all measured) — :class:`Tempering` over the rows in order
-    (``inf``: a merged reading)."""
+    nothing; default: all measured), ``range_m`` (K,) m each reading's range (sizes its
+    cell with ``cell_angle``; default: none) — :class:`Tempering` over the rows in
+    order (``inf``: a merged reading)."""
     t = np.asarray(t, dtype=float).reshape(-1)
     xy = np.asarray(xy, dtype=float).reshape(t.shape[0], -1)
     ok = np.ones(t.shape[0], bool) if measured is None else np.asarray(measured, bool)
-    temp = Tempering(cell_m, rho, tau_s, window_s)
+    rng_m = None if range_m is None else np.asarray(range_m, dtype=float).reshape(-1)
+    temp = Tempering(cell_m, rho, tau_s, window_s, cell_angle)
     out = np.ones(t.shape[0])
     for i in np.flatnonzero(ok):
-        out[i] = temp.scale(t[i], xy[i])
+        out[i] = temp.scale(t[i], xy[i], range_m=None if rng_m is None else rng_m[i])
     return out
 
 
