@@ -147,11 +147,12 @@ def write(results: Path) -> None:
              "## Time\n",
              "Median wall time of one predict + update + estimate on the steps with a reading, "
              "and the whole evaluation (this 2-core machine, `--workers 2`). The machine's "
-             "speed varies by day and by hour: these rows were taken on 2026-12-22, a fast "
-             "day (the default test run took 3.7 min, against 8.7–14.7 min on 2026-12-19/20), "
-             "when the same code's evaluations took 16 / 17 / 59 s; on the slow day "
-             "2026-12-20 they took 41 / 48 / 145 s (identical estimates). Before/after "
-             "comparisons, interleaved in one session, are in docs/results/performance.md:\n",
+             "speed varies by day and by hour: these rows were taken on 2026-12-22 with the "
+             "range-grown tempering cells (13 nested cell levels a reading, ~18 µs), a fast "
+             "day (the default test run took 4.0 min, against 8.7–14.7 min on "
+             "2026-12-19/20); earlier that day the code before them took 16 / 17 / 59 s, "
+             "and on the slow day 2026-12-20 41 / 48 / 145 s. Before/after comparisons, "
+             "interleaved in one session, are in docs/results/performance.md:\n",
              time_table(reports), "", TIME_NOTES]
     for ds, by in reports.items():
         rep = by[HEADLINE]

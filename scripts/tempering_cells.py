@@ -8,10 +8,10 @@ grows to ``cell_angle`` × the belief's range) of
 :class:`gmfloc.radio.tempering.Tempering`: the headline protocol of docs/results/real.md
 (leave-one-out calibration, the offset estimated, N = 3000, seed 1; one process) with that
 cell, and its time-averaged / final error and coverage of the 95 % ellipse / mean NEES,
-as a markdown table. ``cell_m = 2`` with the default ``cell_angle`` is the row of real.md. Readings within one
-cell share a fraction ``rho`` of their error, so larger cells count a long walk's readings
-as fewer independent ones: a belief that is honest when the shadowing (or the model's own
-error) is correlated over tens of metres, as outdoors at long range.
+as a markdown table. ``cell_m = 2`` with the default ``cell_angle`` is the row of real.md.
+Readings within one cell share a fraction ``rho`` of their error, so larger cells count a
+long walk's readings as fewer independent ones: a belief that is honest when the shadowing
+(or the model's own error) is correlated over tens of metres, as outdoors at long range.
 """
 
 from __future__ import annotations
