@@ -46,8 +46,18 @@ the steps below say which option switches what.
    ``scheme``, sample ``x_i ~ N(x_{a_i}, P_{a_i})``, reset every ``P_i`` to the
    scaled sample covariance (eq. 8) of the new means and set ``w_i = 1/N``.
 
+6. **Mixture reduction** (beyond the paper, which names "hypothesis reduction and
+   component merging" as future work; option ``reduce = K``): after every resampling
+   (and at initialisation) the ``N`` fresh draws are pre-clustered into at most ``K``
+   groups (k-means on the means whitened by ``Ĉ``, :func:`reduce_mixture`) and each
+   group is merged into one component that keeps its moments (West's merge:
+   ``w_c = Σ w_i``, ``x_c = Σ w_i x_i / w_c``, ``P_c = Σ w_i (P_i + (x_i − x_c)(x_i −
+   x_c)ᵀ) / w_c``). The filter then runs on ``M ≤ K`` components: their bandwidth is
+   ``h_M = M^(−1/5)`` (the MI bound, rejuvenation) and resampling fires when ``N_eff <
+   τ · M``, expanding the mixture back to ``N`` draws before reducing it again.
+
 Estimate: ``x̂ = Σ w_i x_i``, ``P̂ = Σ w_i (P_i + (x_i − x̂)(x_i − x̂)ᵀ)``.
-Number of mixtures: ``N``.
+Number of mixtures: ``N`` (``M`` with ``reduce``).
 
 Evidence: ``log p(z_k | z_{1:k−1}) ≈ log Σ_i w_i N(ν_i; 0, S_i)``, ``S_i = H_i P_i H_iᵀ +
 R`` with the weights before the update (for a model with several likelihood branches,
@@ -59,6 +69,7 @@ components get means drawn from the given Gaussian, covariance ``h² cov`` and w
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -87,7 +98,7 @@ from gmfloc.numerics.resampling import (
     resample_weights,
 )
 
-__all__ = ["GMF", "GMFOptions"]
+__all__ = ["GMF", "GMFOptions", "reduce_mixture"]
 
 _MI = {"replace": mi_replace, "project": mi_project}
 
@@ -122,6 +133,10 @@ class GMFOptions(FilterOptions):
     iterations: int = option(
         1, "EKF updates per component: 1 the paper's; more: an iterated EKF (Gauss–Newton "
         "relinearisation of h at the updated mean)", within=Range(1, 20))
+    reduce: int | None = option(
+        None, "merge the mixture to at most K components after each resampling (k-means "
+        "pre-clustering of the N draws, moment-preserving merges); None: keep N",
+        within=Range(1, 10**7))
 
 
 @register("gmf")
@@ -153,12 +168,22 @@ class GMF(Filter):
         self._require_ready()
         return Mixture(self._log_w, self._x, self._P)
 
+    @property
+    def _h_now(self) -> float:
+        """The bandwidth of the mixture as it is: ``h`` with ``N`` components, ``M^(−1/5)``
+        for a reduced one of ``M`` (the ``bandwidth`` option, when set, throughout)."""
+        M = self._x.shape[0]
+        if M == self.N or self.options.bandwidth is not None:
+            return self.h
+        return M ** (-0.2)
+
     def _initialize(self, mean: NDArray, cov: NDArray, L: NDArray) -> None:
         n, N, h = self.model.n, self.N, self.h
         self._x = sample_gaussian(self.rng, mean, L, size=N)  # eq. (4)
         base = np.eye(n) if self.options.init_cov == "identity" else cov
         self._P = np.broadcast_to(h**2 * base, (N, n, n)).copy()  # eq. (5)
         self._log_w = uniform_log_w(N)
+        self._reduce()
 
     def _predict(self, k: int) -> None:
         model, x, P = self.model, self._x, self._P
@@ -173,10 +198,10 @@ class GMF(Filter):
             P = propagate_cov(F, P, G, np.zeros_like(np.asarray(Q, dtype=float)))  # F P Fᵀ
         else:
             P = propagate_cov(F, P, G, Q)  # eq. (7)
-        w = self._noise(k, self.N) if self.options.mean_noise else None
+        w = self._noise(k, x.shape[0]) if self.options.mean_noise else None
         x = model.f(x, k, w)  # eq. (6)
         if self.options.mi_bound != "off":
-            P_bound = scaled_sample_covariance(x, self.h, np.exp(self._log_w))  # eq. (8)
+            P_bound = scaled_sample_covariance(x, self._h_now, np.exp(self._log_w))  # eq. (8)
             P, violated = _MI[self.options.mi_bound](P, P_bound)
             self.last_mi_violations = int(violated.sum())
         if physical and not self.options.mean_noise:
@@ -226,7 +251,7 @@ class GMF(Filter):
         self._x, self._P = x_new, P_new
         mode = self.options.resample
         if mode == "always" or (
-            mode == "ess" and n_eff < self.options.ess_threshold * self.N
+            mode == "ess" and n_eff < self.options.ess_threshold * self._x.shape[0]
         ):
             self._resample(W)
         return float(evidence)
@@ -251,10 +276,12 @@ class GMF(Filter):
 
     def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray,
                     weight: float | None = None) -> None:
-        idx, self._log_w = replace_lowest(self._log_w, self._n_replaced(fraction), weight)
+        M = self._x.shape[0]  # N, or fewer in a reduced mixture
+        count = int(min(M, max(1, np.ceil(fraction * M - 1e-9))))
+        idx, self._log_w = replace_lowest(self._log_w, count, weight)
         x, P = self._x.copy(), self._P.copy()
         x[idx] = sample_gaussian(self.rng, mean, L, size=idx.size)
-        P[idx] = self.h**2 * cov
+        P[idx] = self._h_now**2 * cov
         self._x, self._P = x, P
 
     def _resample(self, W: NDArray | None = None) -> None:
@@ -276,6 +303,54 @@ class GMF(Filter):
         self._x = x
         self._P = _stack_of(P_scaled, self.N)
         self._log_w = uniform_log_w(self.N)
+        self._reduce()
+
+    def _reduce(self) -> None:
+        """``reduce = K``: the equal-weight mixture of ``N`` draws merged to at most ``K``
+        components (step 6 of the module docstring)."""
+        K = self.options.reduce
+        if K is not None and K < self._x.shape[0]:
+            self._log_w, self._x, self._P = reduce_mixture(
+                self._log_w, self._x, self._P, K, self.rng)
+
+
+def reduce_mixture(log_w: NDArray, x: NDArray, P: NDArray, K: int,
+                   rng: np.random.Generator, iterations: int = 3
+                   ) -> tuple[NDArray, NDArray, NDArray]:
+    """A mixture ``(log_w (N,), x (N, n), P (N, n, n))`` merged to at most ``K`` components.
+
+    Pre-clustering: k-means (``iterations`` Lloyd steps from ``K`` of the means drawn
+    with ``rng``, :func:`scipy.cluster.vq.kmeans2`) of the means whitened by their weighted
+    covariance ``Ĉ``, so the grouping does not depend on units. Each non-empty group ``c`` is
+    merged keeping its weight, mean and covariance (West's moment-preserving merge):
+    ``w_c = Σ w_i``, ``x_c = Σ w_i x_i / w_c``, ``P_c = Σ w_i (P_i + (x_i − x_c)(x_i −
+    x_c)ᵀ) / w_c``, so the mixture's mean and covariance are unchanged. Returns the
+    ``M ≤ K`` merged components (log-weights normalised)."""
+    from scipy.cluster.vq import kmeans2  # SciPy's C vector quantiser; loads on first use
+
+    from gmfloc.numerics.gaussian import weighted_mean_cov
+
+    w = np.exp(log_w - logsumexp(log_w))
+    if K >= x.shape[0]:  # nothing to merge
+        return np.log(w), x.copy(), P.copy()
+    mu, C = weighted_mean_cov(x, w)
+    L = cholesky(C + 1e-12 * np.trace(C) * np.eye(C.shape[0]) + 1e-300)
+    white = np.linalg.solve(L, (x - mu).T).T  # Ĉ^(−1/2) (x − μ)
+    with warnings.catch_warnings():  # a group left empty is dropped below
+        warnings.simplefilter("ignore", UserWarning)
+        _, labels = kmeans2(white, int(K), iter=int(iterations), minit="points",
+                            missing="warn", seed=rng)
+    used, labels = np.unique(labels, return_inverse=True)  # empty groups dropped
+    M = used.size
+    wc = np.bincount(labels, weights=w, minlength=M)
+    xc = np.stack([np.bincount(labels, weights=w * x[:, j], minlength=M)
+                   for j in range(x.shape[1])], axis=1) / wc[:, None]
+    d = x - xc[labels]
+    second = (w[:, None, None] * (P + d[:, :, None] * d[:, None, :])).reshape(x.shape[0], -1)
+    Pc = np.stack([np.bincount(labels, weights=second[:, j], minlength=M)
+                   for j in range(second.shape[1])], axis=1)
+    Pc = Pc.reshape(M, *P.shape[1:]) / wc[:, None, None]
+    return np.log(wc), xc, 0.5 * (Pc + np.swapaxes(Pc, 1, 2))
 
 
 def _iterated(
