@@ -249,8 +249,8 @@ def test_tempering_keeps_a_repeated_loop_honest(los_track, radio_context):
 def test_long_static_run_is_consistent(los_track, radio_context, rate):
     """20 000 steps, static source, recovery and tempering on: mean NEES ≤ 4 and the truth
     outside the 99 % ellipse in at most 5 % of the steps of the second half (measured:
-    0.71 / 1.1 % at 1 Hz with 153 suspicions and 8 false changes; 0.75 / 0 % at 10 Hz),
-    final error < 1.5 m (0.56 / 1.03 m)."""
+    0.88 / 1.4 % at 1 Hz with 153 recoveries; 0.70 / 0 % at 10 Hz with 16), final error
+    < 1.5 m (0.79 / 1.02 m)."""
     opts = validate_setup(["gmf"], N)["gmf"]
     tr = _repeat(los_track, 20_000, rate, np.random.default_rng(5))
     out = localize_track(tr, "gmf", N, np.random.default_rng(3), (tr.xy[0], 900 * np.eye(2)),
