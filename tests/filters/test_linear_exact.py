@@ -64,3 +64,21 @@ def test_gmf_is_consistent_over_time(linear2d):
     for (m, c), km, kc in zip(est, means, covs, strict=True):
         assert np.all(np.abs(m - km) < 0.2 * np.sqrt(np.diag(kc)))
         assert np.linalg.norm(c - kc) / np.linalg.norm(kc) < 0.25
+
+
+def test_gmf_preset_keeps_the_kalman_covariance_only_with_the_excess_spread(linear2d):
+    """The radio preset's GMF (``resample="ess"``, ``mean_noise=False``, ``weight_cov="S"``)
+    rarely resamples, so its means contract and the MI bound ``h² Ĉ`` shrinks every
+    component with them: 0.71 / 0.42 of the Kalman variances, the mean 15 standard
+    errors off. ``mi_excess="spread"`` moves what the bound takes into the means and the
+    filter matches the Kalman posterior (measured: variances within 2.4 %)."""
+    model, zs, means, covs = linear2d
+    preset = {"resample": "ess", "mean_noise": False, "weight_cov": "S"}
+    out = {}
+    for excess in ("drop", "spread"):
+        filt = gmfloc.make_filter("gmf", model, n_particles=3000,
+                                  rng=np.random.default_rng(1), mi_excess=excess, **preset)
+        out[excess] = estimates_over(filt, zs, 50)[-1]
+    assert_close_to_kalman(*out["spread"], means[-1], covs[-1], 3000)
+    ratio = np.diag(out["drop"][1]) / np.diag(covs[-1])
+    assert ratio.max() < 0.8

@@ -58,7 +58,7 @@ def test_filter_options_are_the_declared_defaults():
         "init_cov": "identity", "mean_noise": True, "mi_bound": "replace", "weight_cov": "R",
         "resample": "always", "scheme": "systematic", "ess_threshold": 0.5,
         "bandwidth": None, "mi_bound_order": "physical", "branches": "dominant",
-        "iterations": 1, "reduce": None}
+        "iterations": 1, "mi_excess": "drop", "reduce": None}
     shared = {"eps": 5.0, "min_pts": 8, "merge_threshold": None, "weight_cov": "R",
               "refine": None, "scheme": "systematic", "dbscan_method": "auto",
               "noise": "drop"}

@@ -88,6 +88,7 @@ from gmfloc.numerics.gaussian import (
     logsumexp,
     propagate_cov,
     sample_gaussian,
+    symmetrize,
 )
 from gmfloc.numerics.kalman import ekf_update, innovation_covariance, outlier_gated
 from gmfloc.numerics.mi_bound import mi_project, mi_replace, scaled_sample_covariance
@@ -133,6 +134,9 @@ class GMFOptions(FilterOptions):
     iterations: int = option(
         1, "EKF updates per component: 1 the paper's; more: an iterated EKF (Gauss–Newton "
         "relinearisation of h at the updated mean)", within=Range(1, 20))
+    mi_excess: Literal["drop", "spread"] = option(
+        "drop", "what the MI bound takes from a component: dropped (the paper) or spread "
+        "into its mean as a draw from N(0, P_i − P_i') (the mixture keeps its covariance)")
     reduce: int | None = option(
         None, "merge the mixture to at most K components after each resampling (k-means "
         "pre-clustering of the N draws, moment-preserving merges); None: keep N",
@@ -202,8 +206,11 @@ class GMF(Filter):
         x = model.f(x, k, w)  # eq. (6)
         if self.options.mi_bound != "off":
             P_bound = scaled_sample_covariance(x, self._h_now, np.exp(self._log_w))  # eq. (8)
+            P_in = P
             P, violated = _MI[self.options.mi_bound](P, P_bound)
             self.last_mi_violations = int(violated.sum())
+            if self.options.mi_excess == "spread" and violated.any():
+                x = _spread_excess(x, P_in, P, violated, self.rng)
         if physical and not self.options.mean_noise:
             GQG = congruence(G, np.asarray(Q, dtype=float))
             P = P + (GQG[None] if GQG.ndim == 2 else GQG)  # the physical noise, kept
@@ -351,6 +358,23 @@ def reduce_mixture(log_w: NDArray, x: NDArray, P: NDArray, K: int,
                    for j in range(second.shape[1])], axis=1)
     Pc = Pc.reshape(M, *P.shape[1:]) / wc[:, None, None]
     return np.log(wc), xc, 0.5 * (Pc + np.swapaxes(Pc, 1, 2))
+
+
+def _spread_excess(x: NDArray, P_in: NDArray, P_out: NDArray, violated: NDArray,
+                   rng: np.random.Generator) -> NDArray:
+    """``mi_excess="spread"``: what the MI bound took from each violating component,
+    ``D_i = P_i − P_i'`` (its positive semi-definite part), moved into the component's
+    mean, ``x_i ← x_i + D_i^(1/2) ε_i``, ``ε_i ~ N(0, I)``: the mixture's covariance
+    ``Σ w_i (P_i + (x_i − x̂)(x_i − x̂)ᵀ)`` is kept in expectation. Without it (the
+    paper), once the means have contracted (no resampling, no mean noise) the bound
+    ``h² Ĉ`` shrinks with them and the belief grows overconfident: on a linear-Gaussian
+    model, 0.42 of the Kalman variance (tests/filters/test_linear_exact.py)."""
+    idx = np.flatnonzero(violated)
+    lam, V = np.linalg.eigh(symmetrize(P_in[idx] - P_out[idx]))
+    root = V * np.sqrt(np.maximum(lam, 0.0))[:, None, :]
+    out = x.copy()
+    out[idx] += np.einsum("nij,nj->ni", root, rng.standard_normal((idx.size, x.shape[1])))
+    return out
 
 
 def _iterated(
