@@ -87,3 +87,16 @@ def test_reduced_gmf_localises_a_radio_with_recovery():
     filt.rejuvenate(0.5, np.array([50.0, 50.0]), np.eye(2), weight=0.1)
     moved = np.any(filt.belief.means != before, axis=1)
     assert filt.n_components == 50 and moved.sum() == 25
+
+
+def test_reduction_of_a_collapsed_or_flat_cloud():
+    """All means equal (Ĉ = 0) merge into one component; a cloud flat in one axis (Ĉ
+    singular) still gives K SPD components."""
+    P = np.broadcast_to(np.eye(3), (100, 3, 3)).copy()
+    lw, xc, Pc = reduce_mixture(np.zeros(100), np.ones((100, 3)), P, 10,
+                                np.random.default_rng(0))
+    assert xc.shape == (1, 3) and np.allclose(Pc[0], np.eye(3)) and lw[0] == 0.0
+    x = np.random.default_rng(1).normal(size=(100, 3))
+    x[:, 2] = 0.0
+    _, xc, Pc = reduce_mixture(np.zeros(100), x, P, 10, np.random.default_rng(0))
+    assert xc.shape[0] == 10 and np.all(np.linalg.eigvalsh(Pc) > 0)

@@ -341,7 +341,7 @@ def reduce_mixture(log_w: NDArray, x: NDArray, P: NDArray, K: int,
     if K >= x.shape[0]:  # nothing to merge
         return np.log(w), x.copy(), P.copy()
     mu, C = weighted_mean_cov(x, w)
-    L = cholesky(C + 1e-12 * np.trace(C) * np.eye(C.shape[0]) + 1e-300)
+    L = cholesky(C + 1e-12 * np.trace(C) * np.eye(C.shape[0]))  # cholesky() jitters a 0
     white = np.linalg.solve(L, (x - mu).T).T  # Ĉ^(−1/2) (x − μ)
     with warnings.catch_warnings():  # a group left empty is dropped below
         warnings.simplefilter("ignore", UserWarning)
