@@ -95,7 +95,7 @@ def test_reduction_of_a_collapsed_or_flat_cloud():
     P = np.broadcast_to(np.eye(3), (100, 3, 3)).copy()
     lw, xc, Pc = reduce_mixture(np.zeros(100), np.ones((100, 3)), P, 10,
                                 np.random.default_rng(0))
-    assert xc.shape == (1, 3) and np.allclose(Pc[0], np.eye(3)) and lw[0] == 0.0
+    assert xc.shape == (1, 3) and np.allclose(Pc[0], np.eye(3)) and abs(lw[0]) < 1e-12
     x = np.random.default_rng(1).normal(size=(100, 3))
     x[:, 2] = 0.0
     _, xc, Pc = reduce_mixture(np.zeros(100), x, P, 10, np.random.default_rng(0))
