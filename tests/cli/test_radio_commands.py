@@ -268,6 +268,8 @@ def test_bench_json_structure(bench):
                 assert isinstance(v, float) and math.isfinite(v), (name, key, m)
                 # a log density (nats) is negative; every other metric is not
                 assert (v < 0) if key == "log_evidence" else (v >= 0), (name, key, m)
+        for m in sc["filters"].values():
+            assert 0.0 <= m["coverage95"] <= 1.0 and m["mean_nees"] > 0.0
         assert sc["filters"]["gmf"]["mean_mixtures"] == 100.0
         assert sc["filters"]["pf"]["mean_mixtures"] == 100.0
     assert json.loads((out / "results.json").read_text()) == report

@@ -10,20 +10,23 @@
   (2³¹ − 1,)``, apart from every run's and filter's;
 - :func:`add_bound_ratios` / :func:`bound_cell` — a filter's RMSE over the bound's, and
   the table cell showing it;
-- :func:`markdown_table` — an aligned markdown table (first column left-aligned).
+- :func:`markdown_table` — an aligned markdown table (first column left-aligned);
+- :func:`nees_coverage` — a track's mean NEES and coverage of the 95 % ellipse.
 """
 
 from __future__ import annotations
 
+import math
 import zlib
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gmfloc.files import finite_or_none
 
-__all__ = ["add_bound_ratios", "bound_cell", "bound_seed", "data_seed", "filter_seed",
-           "markdown_table"]
+__all__ = ["CHI2_2_95", "add_bound_ratios", "bound_cell", "bound_seed", "data_seed",
+           "filter_seed", "markdown_table", "nees_coverage"]
 
 #: the spawn key of the bound's seed (no run or filter seed ends with it)
 _BOUND_KEY = 2**31 - 1
@@ -76,3 +79,25 @@ def markdown_table(rows: Sequence[Sequence[str]]) -> str:
         ("-" * (w + 2)) if j == 0 else ("-" * (w + 1) + ":") for j, w in enumerate(widths)
     ) + "|"
     return "\n".join([line(rows[0]), sep, *(line(r) for r in rows[1:])])
+
+
+#: χ²₂(0.95): the squared Mahalanobis radius of the 2-D 95 % ellipse, ``−2 ln 0.05``
+CHI2_2_95 = -2.0 * math.log(0.05)
+
+
+def nees_coverage(est: NDArray, cov: NDArray, truth: NDArray) -> tuple[float, float]:
+    """``(mean_nees, coverage95)`` of estimates ``est`` (K, 2) with covariances ``cov``
+    (K, 2, 2) against ``truth`` (2,) or per step (K, 2), metres: ``ε_k = e_kᵀ P_k⁻¹ e_k``,
+    ``e_k = est_k − truth_k``; ``mean_nees`` the mean of ``ε_k`` (a singular or
+    non-finite ``P_k`` counts as ``ε_k = inf``: the mean is then ``inf``), ``coverage95``
+    the fraction of steps with ``ε_k ≤`` :data:`CHI2_2_95`."""
+    est = np.asarray(est, dtype=float)
+    e = est - np.broadcast_to(np.asarray(truth, dtype=float)[..., :2], est.shape)
+    P = np.asarray(cov, dtype=float)
+    a, b, d = P[:, 0, 0], 0.5 * (P[:, 0, 1] + P[:, 1, 0]), P[:, 1, 1]
+    det = a * d - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nees = (d * e[:, 0] ** 2 - 2 * b * e[:, 0] * e[:, 1] + a * e[:, 1] ** 2) / det
+    bad = ~(np.isfinite(nees) & (det > 0) & (a > 0))
+    nees = np.where(bad, np.inf, np.maximum(nees, 0.0))
+    return float(nees.mean()), float(np.mean(nees <= CHI2_2_95))

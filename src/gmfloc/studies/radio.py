@@ -18,7 +18,11 @@ every filter on the same data. Per scenario and filter:
   at ``t = RING_STEP`` s (:func:`ring_statistics`), mean over pairs;
 - ``log_evidence``: the marginal likelihood of each track's readings under the filter,
   ``Σ_k log p(z_k | z_{1:k−1})`` (nats), mean over pairs (for model comparison: higher
-  is better on the same data; ``None`` for runs checkpointed without it).
+  is better on the same data; ``None`` for runs checkpointed without it);
+- ``coverage95`` / ``mean_nees``: how honest the covariance is — per pair the fraction
+  of steps whose truth lies inside the 95 % ellipse and the time-averaged NEES
+  (:func:`gmfloc.studies.common.nees_coverage`; 0.95 and 2 for a consistent filter),
+  mean over pairs (``None``: runs without them, or an infinite NEES).
 
 Per scenario besides the filters: ``source_mean_error_m`` ``{filter: {source id: m}}``
 (``mean_error_m`` of each source's pairs) and ``late_readings`` ``{filter: count}``
@@ -80,7 +84,13 @@ from gmfloc.radio.localize import (
     validate_setup,
 )
 from gmfloc.studies.checkpoints import claim_manifest, has_pickled_runs, locked
-from gmfloc.studies.common import bound_cell, data_seed, filter_seed, markdown_table
+from gmfloc.studies.common import (
+    bound_cell,
+    data_seed,
+    filter_seed,
+    markdown_table,
+    nees_coverage,
+)
 from gmfloc.studies.montecarlo import default_workers, run_seed, run_study
 from gmfloc.studies.radio_fusion import check_fusion, fusion_run
 
@@ -113,6 +123,8 @@ FILTER_METRICS = (
     "log_evidence",
     "ring_circular_variance",
     "ring_radial_cv",
+    "coverage95",
+    "mean_nees",
 )
 
 #: step (s after the start) at which every run measures how ring-shaped each belief is
@@ -215,6 +227,9 @@ def radio_run(
                 "final": res["mean"][-1].tolist(),
                 "log_evidence": log_evidence_total(res),
             }
+            if track.source_xy is not None:  # the covariance against the error
+                per[name]["mean_nees"], per[name]["coverage95"] = nees_coverage(
+                    res["mean"], res["cov"], track.source_xy)
             if capture:
                 for s in snaps:
                     cap["beliefs"].setdefault(robot, {}).setdefault(s, {})[name] = res["beliefs"][s]
@@ -254,6 +269,9 @@ def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[
         by_source: dict[str, list[float]] = {}
         for (_, _, v), e in zip(pairs, mean_err, strict=True):
             by_source.setdefault(str(v.get("source_id")), []).append(float(e))
+        honest = [(v["filters"][name].get("mean_nees"), v["filters"][name].get("coverage95"))
+                  for _, _, v in pairs]
+        honest = [h for h in honest if h[1] is not None]  # runs of older code have none
         ring = [v["filters"][name]["ring"] for _, _, v in pairs]
         evidence = [v["filters"][name].get("log_evidence", np.nan) for _, _, v in pairs]
         ring_cv = [r["circular_variance"] for r in ring if np.isfinite(r["circular_variance"])]
@@ -269,6 +287,9 @@ def _summarize_scenario(results: Sequence[Mapping[str, Any]], filters: Sequence[
             "ring_circular_variance": float(np.mean(ring_cv)) if ring_cv else 0.0,
             "ring_radial_cv": float(np.mean(ring_rc)) if ring_rc else 0.0,
             "log_evidence": finite_or_none(float(np.mean(evidence))),
+            "coverage95": float(np.mean([c for _, c in honest])) if honest else None,
+            "mean_nees": finite_or_none(float(np.mean([n for n, _ in honest])))
+            if honest else None,
         }
         per_source[name] = {s: float(np.mean(v)) for s, v in by_source.items()}
         late[name] = int(sum(v["filters"][name].get("late", 0) for _, _, v in pairs))
@@ -529,14 +550,17 @@ def format_table(report: Mapping[str, Any]) -> str:
     out = []
     for s, sc in report["scenarios"].items():
         rows = [["filter", "avg error (m)", "final error (m)", "iteration (ms): median (IQR)",
-                 "mixtures"] + (["× bound¹"] if "bound" in sc else [])]
+                 "mixtures", "coverage95 / mean NEES"]
+                + (["× bound¹"] if "bound" in sc else [])]
         for name, m in sc["filters"].items():
+            cov, nees = m.get("coverage95"), m.get("mean_nees")
             rows.append([
                 name,
                 f"{m['mean_error_m']:.2f} ± {m['std_error_m']:.2f}",
                 f"{m['final_error_m']:.2f}",
                 f"{1e3 * m['iteration_time_s']:.3f} ({1e3 * m['iteration_time_iqr_s']:.3f})",
                 f"{m['mean_mixtures']:.1f}",
+                "–" if cov is None else f"{cov:.2f} / " + ("∞" if nees is None else f"{nees:.1f}"),
             ] + ([bound_cell(m)] if "bound" in sc else []))
         robots = len(sc["pairs"]) // max(sc["n_runs_ok"], 1)
         mode = report.get("config", {}).get("fusion", {}).get("mode", "independent")
@@ -548,7 +572,7 @@ def format_table(report: Mapping[str, Any]) -> str:
         )
         if "bound" in sc:
             b = sc["bound"]
-            rows.append(["PCRB", f"{b['time_avg_m']:.2f}", f"{b['terminal_m']:.2f}", "", "",
+            rows.append(["PCRB", f"{b['time_avg_m']:.2f}", f"{b['terminal_m']:.2f}", "", "", "",
                          "1 / 1"])
         out.append(markdown_table(rows))
         out.append("")

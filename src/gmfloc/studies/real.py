@@ -101,6 +101,7 @@ from gmfloc.radio.localize import (
 )
 from gmfloc.radio.logs import RadioLog, Track
 from gmfloc.radio.tempering import Tempering
+from gmfloc.studies.common import CHI2_2_95, nees_coverage
 from gmfloc.studies.montecarlo import run_study
 
 __all__ = [
@@ -141,8 +142,6 @@ Q_PER_S = 0.5
 TEST_RUNS: dict[str, tuple[str, ...]] = {"kolakowski-ble-flat": ("test_robot",)}
 #: prior std floor (m)
 MIN_PRIOR_STD = 2.0
-#: χ²₂(0.95): the squared Mahalanobis radius of the 2-D 95 % ellipse, ``−2 ln 0.05``
-CHI2_2_95 = -2.0 * math.log(0.05)
 #: the per-step figures averaged over runs and sources
 STEP_KEYS = ("mean_error_m", "final_error_m", "coverage95", "mean_nees")
 
@@ -243,24 +242,6 @@ def _sources_of_robots(log: RadioLog) -> dict[str, list[str]]:
     if not by_source or not any(log.track(r).n_readings for r in log.robots()):
         raise GmflocError("no readings at all (every snr is empty): nothing to evaluate")
     return by_source
-
-
-def nees_coverage(est: NDArray, cov: NDArray, truth: NDArray) -> tuple[float, float]:
-    """``(mean_nees, coverage95)`` of estimates ``est`` (K, 2) with covariances ``cov``
-    (K, 2, 2) against ``truth`` (2,) or per step (K, 2), metres: ``ε_k = e_kᵀ P_k⁻¹ e_k``,
-    ``e_k = est_k − truth_k``; ``mean_nees`` the mean of ``ε_k`` (a singular or
-    non-finite ``P_k`` counts as ``ε_k = inf``: the mean is then ``inf``), ``coverage95``
-    the fraction of steps with ``ε_k ≤`` :data:`CHI2_2_95`."""
-    est = np.asarray(est, dtype=float)
-    e = est - np.broadcast_to(np.asarray(truth, dtype=float)[..., :2], est.shape)
-    P = np.asarray(cov, dtype=float)
-    a, b, d = P[:, 0, 0], 0.5 * (P[:, 0, 1] + P[:, 1, 0]), P[:, 1, 1]
-    det = a * d - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        nees = (d * e[:, 0] ** 2 - 2 * b * e[:, 0] * e[:, 1] + a * e[:, 1] ** 2) / det
-    bad = ~(np.isfinite(nees) & (det > 0) & (a > 0))
-    nees = np.where(bad, np.inf, np.maximum(nees, 0.0))
-    return float(nees.mean()), float(np.mean(nees <= CHI2_2_95))
 
 
 def _errors(est: NDArray, truth: NDArray, cov: NDArray | None = None
