@@ -71,7 +71,8 @@ def test_gmf_preset_keeps_the_kalman_covariance_only_with_the_excess_spread(line
     rarely resamples, so its means contract and the MI bound ``h² Ĉ`` shrinks every
     component with them: 0.71 / 0.42 of the Kalman variances, the mean 15 standard
     errors off. ``mi_excess="spread"`` moves what the bound takes into the means and the
-    filter matches the Kalman posterior (measured: variances within 2.4 %)."""
+    filter matches the Kalman posterior (measured: variances within 2.4 %, the mean within
+    1.3 standard errors)."""
     model, zs, means, covs = linear2d
     preset = {"resample": "ess", "mean_noise": False, "weight_cov": "S"}
     out = {}

@@ -112,3 +112,21 @@ def test_indexed_draws_are_the_gathered_draws(n):
     a = g.sample_gaussian(np.random.default_rng(4), means, L, index=idx)
     b = g.sample_gaussian(np.random.default_rng(4), means, L[idx])
     np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.sampled_from([1, 2, 3]),
+       scale=st.floats(1e-6, 1e6), zero=st.booleans())
+def test_psd_part_root_factors_the_psd_part(seed, n, scale, zero):
+    """``R Rᵀ`` is the eigen-clipped PSD part of each symmetric ``D`` (closed form for
+    n = 2, ``eigh`` otherwise), for indefinite, semi-definite and diagonal matrices."""
+    rng = np.random.default_rng(seed)
+    D = scale * rng.normal(size=(40, n, n))
+    D = D + np.swapaxes(D, 1, 2)
+    if zero:
+        D[:5] = 0.0
+        D[5:10] *= np.eye(n)  # diagonal
+    R = g.psd_part_root(D)
+    lam, V = np.linalg.eigh(D)
+    ref = (V * np.maximum(lam, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
+    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), ref, atol=1e-12 * scale * (1 + n))

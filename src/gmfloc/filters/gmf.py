@@ -87,8 +87,8 @@ from gmfloc.numerics.gaussian import (
     log_gaussian,
     logsumexp,
     propagate_cov,
+    psd_part_root,
     sample_gaussian,
-    symmetrize,
 )
 from gmfloc.numerics.kalman import ekf_update, innovation_covariance, outlier_gated
 from gmfloc.numerics.mi_bound import mi_project, mi_replace, scaled_sample_covariance
@@ -370,8 +370,7 @@ def _spread_excess(x: NDArray, P_in: NDArray, P_out: NDArray, violated: NDArray,
     ``h² Ĉ`` shrinks with them and the belief grows overconfident: on a linear-Gaussian
     model, 0.42 of the Kalman variance (tests/filters/test_linear_exact.py)."""
     idx = np.flatnonzero(violated)
-    lam, V = np.linalg.eigh(symmetrize(P_in[idx] - P_out[idx]))
-    root = V * np.sqrt(np.maximum(lam, 0.0))[:, None, :]
+    root = psd_part_root(P_in[idx] - P_out[idx])
     out = x.copy()
     out[idx] += np.einsum("nij,nj->ni", root, rng.standard_normal((idx.size, x.shape[1])))
     return out

@@ -48,6 +48,7 @@ __all__ = [
     "mixture_log_pdf",
     "mixture_moments",
     "propagate_cov",
+    "psd_part_root",
     "sample_gaussian",
     "sqrt_psd",
     "symmetrize",
@@ -365,6 +366,28 @@ def sqrt_psd(Q: NDArray) -> NDArray:
     except np.linalg.LinAlgError:
         lam, V = np.linalg.eigh(Q)
         return V * np.sqrt(np.maximum(lam, 0.0))
+
+
+def psd_part_root(D: NDArray) -> NDArray:
+    """Factors ``R_i`` ``(N, n, n)`` with ``R_i R_iᵀ = D_i⁺``, the positive semi-definite
+    part of each symmetric ``D_i`` (its eigenvalues floored at 0): ``R_i = V_i √max(Λ_i, 0)``.
+
+    For ``n = 2`` in closed form (a batched ``eigh`` costs ~1 µs a matrix): with
+    ``D = [[a, b], [b, d]]``, ``λ = (a + d)/2 ± √(((a − d)/2)² + b²)`` and the first
+    eigenvector at the angle ``θ = ½ atan2(2b, a − d)``."""
+    D = np.asarray(D, dtype=float)
+    if D.shape[-1] != 2:
+        lam, V = np.linalg.eigh(symmetrize(D))
+        return V * np.sqrt(np.maximum(lam, 0.0))[..., None, :]
+    a, b, d = D[..., 0, 0], 0.5 * (D[..., 0, 1] + D[..., 1, 0]), D[..., 1, 1]
+    m, r = 0.5 * (a + d), np.hypot(0.5 * (a - d), b)
+    s1, s2 = np.sqrt(np.maximum(m + r, 0.0)), np.sqrt(np.maximum(m - r, 0.0))
+    th = 0.5 * np.arctan2(2.0 * b, a - d)
+    c, sn = np.cos(th), np.sin(th)
+    R = np.empty(D.shape)
+    R[..., 0, 0], R[..., 1, 0] = c * s1, sn * s1  # column 1: v₁ √λ₁
+    R[..., 0, 1], R[..., 1, 1] = -sn * s2, c * s2  # column 2: v₂ √λ₂
+    return R
 
 
 def weighted_mean_cov(x: NDArray, w: NDArray | None = None) -> tuple[NDArray, NDArray]:
