@@ -330,10 +330,11 @@ class Filter:
         if self._bounds is not None:
             self._apply_bounds()
 
-    def _n_replaced(self, fraction: float) -> int:
-        """``⌈fraction · N⌉`` (at least 1, at most ``N``), the count :meth:`rejuvenate`
-        replaces."""
-        return int(min(self.N, max(1, np.ceil(fraction * self.N - 1e-9))))
+    def _n_replaced(self, fraction: float, M: int | None = None) -> int:
+        """``⌈fraction · M⌉`` (at least 1, at most ``M``), the count :meth:`rejuvenate`
+        replaces among ``M`` particles or components (default ``N``)."""
+        M = self.N if M is None else int(M)
+        return int(min(M, max(1, np.ceil(fraction * M - 1e-9))))
 
     def _clip(self, x: NDArray) -> NDArray:
         """``x`` ``(N, n)`` projected into the bounds (unchanged rows stay bit-identical)."""

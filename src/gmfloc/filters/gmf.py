@@ -89,6 +89,7 @@ from gmfloc.numerics.gaussian import (
     propagate_cov,
     psd_part_root,
     sample_gaussian,
+    weighted_mean_cov,
 )
 from gmfloc.numerics.kalman import ekf_update, innovation_covariance, outlier_gated
 from gmfloc.numerics.mi_bound import mi_project, mi_replace, scaled_sample_covariance
@@ -283,8 +284,7 @@ class GMF(Filter):
 
     def _rejuvenate(self, fraction: float, mean: NDArray, cov: NDArray, L: NDArray,
                     weight: float | None = None) -> None:
-        M = self._x.shape[0]  # N, or fewer in a reduced mixture
-        count = int(min(M, max(1, np.ceil(fraction * M - 1e-9))))
+        count = self._n_replaced(fraction, self._x.shape[0])  # N, or fewer when reduced
         idx, self._log_w = replace_lowest(self._log_w, count, weight)
         x, P = self._x.copy(), self._P.copy()
         x[idx] = sample_gaussian(self.rng, mean, L, size=idx.size)
@@ -334,8 +334,6 @@ def reduce_mixture(log_w: NDArray, x: NDArray, P: NDArray, K: int,
     x_c)ᵀ) / w_c``, so the mixture's mean and covariance are unchanged. Returns the
     ``M ≤ K`` merged components (log-weights normalised)."""
     from scipy.cluster.vq import kmeans2  # SciPy's C vector quantiser; loads on first use
-
-    from gmfloc.numerics.gaussian import weighted_mean_cov
 
     w = np.exp(log_w - logsumexp(log_w))
     if K >= x.shape[0]:  # nothing to merge
