@@ -214,7 +214,7 @@ def test_evaluate_refuses_a_list_naming_nothing(sim_log, tmp_path, option):
     ["--area", "0,0,nan,1"],
     ["--area", "a,b,c,d"],
     ["--area", "0,0,1e300,1"],
-    ["--estimate-slope", "--estimate-offset"],
+    ["--model", "generik"],
 ])
 def test_track_refuses_absurd_settings_before_reading(monkeypatch, argv):
     monkeypatch.setattr(sys, "stdin", _NoRead())

@@ -147,7 +147,8 @@ def test_localize_one_robot(sim_log, tmp_path, capsys):
 def test_localize_several_robots_and_text_output(sim_log, tmp_path, capsys):
     out = tmp_path / "loc"
     s = _localize(capsys, sim_log, out, "--particles", "100")
-    assert set(s) == {"robots", "config"} and list(s["robots"]) == ["r1", "r2"]
+    assert set(s) == {"robots", "config", "warnings"} and list(s["robots"]) == ["r1", "r2"]
+    assert s["warnings"] == []
     for r in s["robots"].values():
         _check_summary(r)
     rows = _estimates(out)
@@ -229,6 +230,49 @@ def test_localize_model_file_changes_the_result(sim_log, tmp_path, capsys):
     model.write_text(json.dumps({"q_var": 0.5, "d_th": 15.5}))
     same = _localize(capsys, sim_log, tmp_path / "s", *base, "--model", str(model))
     assert _numbers(same) == _numbers(default)
+
+
+def _shifted_log(log, tmp_path, shift_db):
+    """``log`` with every reading moved by ``shift_db`` (a receiver logging dBm), its truth
+    kept (the side file without the fingerprint of the original CSV)."""
+    with open(log, newline="") as fh:
+        header = next(csv.reader(fh))
+    rows = [header] + [[*r[:-1], r[-1] if r[-1] == "" else repr(float(r[-1]) + shift_db)]
+                       for r in _input_rows(log)]
+    out = tmp_path / "shifted.csv"
+    with open(out, "w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    side = json.loads(log.with_suffix(".json").read_text())
+    side.pop("csv_sha256", None)
+    out.with_suffix(".json").write_text(json.dumps(side))
+    return out
+
+
+def test_localize_generic_model_does_not_depend_on_the_readings_scale(sim_log, tmp_path,
+                                                                      capsys):
+    """``--model generic`` (offset and slope in the state, the offset's prior centred on
+    the first reading): the log 100 dB lower gives the same estimates (to round-off),
+    where the default model with ``--estimate-offset`` is thrown off (measured on this
+    log's r1, N = 300: time-averaged error 9.4 → 21.2 m; generic 7.7 m on both)."""
+    base = ["--robot", "r1", "--particles", "300"]
+    low = _shifted_log(sim_log, tmp_path, -100.0)
+    a = _localize(capsys, sim_log, tmp_path / "a", *base, "--model", "generic")
+    b = _localize(capsys, low, tmp_path / "b", *base, "--model", "generic")
+    _check_summary(a)
+    np.testing.assert_allclose(a["final_estimate"], b["final_estimate"], atol=1e-6)
+    assert abs(a["mean_error_m"] - b["mean_error_m"]) < 1e-6
+    assert abs((a["final_offset_db"] - b["final_offset_db"]) - 100.0) < 1e-6
+    assert a["config"]["model"] == "generic"
+    off = _localize(capsys, sim_log, tmp_path / "c", *base, "--estimate-offset")
+    off_low = _localize(capsys, low, tmp_path / "d", *base, "--estimate-offset")
+    assert off_low["mean_error_m"] > 2.0 * a["mean_error_m"]
+    # … and says so: the readings lie below anything the model predicts in the area
+    assert a["warnings"] == b["warnings"] == off["warnings"] == []
+    assert len(off_low["warnings"]) == 1 and off_low["warnings"][0].startswith("robot 'r1'")
+    assert "--model generic" in off_low["warnings"][0]
+    both = _localize(capsys, sim_log, tmp_path / "e", *base, "--estimate-offset",
+                     "--estimate-slope")  # the two states together, offset prior at 0
+    _check_summary(both)
 
 
 def test_localize_same_seed_same_numbers(sim_log, tmp_path, capsys):

@@ -112,3 +112,28 @@ def test_calibration_of_a_log_with_heights_uses_3d_distances():
     assert "source_height" not in calibrate_log(flat)["model"]
     with pytest.raises(GmflocError, match="source_height"):
         source_distances(log, source_height=float("nan"))
+
+
+def test_scale_warning_names_readings_no_distance_explains():
+    """The default model predicts 9.6 … 65.9 dB from 0.5 to 46 m (± 3√R_max = 17.7 dB):
+    readings in dBm (median −62) are flagged, the simulator's own are not; an offset
+    state's prior std widens the band (root-sum-square with the noise), the slope's
+    prior alone does not reach that far."""
+    from gmfloc.models import RadioSNR
+    from gmfloc.radio.calibrate import scale_warning
+
+    m = RadioSNR()
+    z = np.random.default_rng(0).normal(30.0, 8.0, 500)
+    assert scale_warning(m, z, 46.0) is None
+    w = scale_warning(m, z - 92.0, 46.0)
+    assert w is not None and "below" in w and "--model generic" in w and "(-62.4 dB)" in w
+    assert "above" in scale_warning(m, z + 70.0, 46.0)
+    assert scale_warning(m, z - 92.0, 46.0, offset_std=25.0) is None
+    assert scale_warning(m, z - 92.0, 46.0, slope_std=0.3) is not None
+    assert scale_warning(m, np.full(5, np.nan), 46.0) is None  # no readings: nothing to say
+    # the band's lower edge: the lower line at 46 m minus 3σ
+    p = m.params
+    lo = min(p["p1_los"] * np.log10(46.0) + p["p2_los"], p["p1_nlos"] * np.log10(46.0)
+             + p["p2_nlos"]) - 3.0 * np.sqrt(p["R_max"])
+    assert scale_warning(m, np.full(3, lo + 0.01), 46.0) is None
+    assert scale_warning(m, np.full(3, lo - 0.01), 46.0) is not None

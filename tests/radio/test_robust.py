@@ -402,5 +402,39 @@ def test_estimate_slope_in_the_tracker():
     t = Tracker("gmf", 100, rng=1, warm_up=False, estimate_slope=True)
     est = t.step(0.0, 1.0, 2.0, 40.0)
     assert est.mean.shape == (2,) and t.filter.model.n == 3
-    with pytest.raises(GmflocError, match="one of them"):
-        Tracker("gmf", 100, rng=1, estimate_slope=True, estimate_offset=True)
+    both = Tracker("gmf", 100, rng=1, warm_up=False, estimate_slope=True, estimate_offset=True,
+                   offset_std=5.0)
+    assert both.filter.model.n == 4 and both.filter.model.offset_index == 3
+    mean, cov = both._with_offset(np.ones(2), 4.0 * np.eye(2))  # (x, y, a, b)
+    np.testing.assert_allclose(mean, [1.0, 1.0, 0.0, 0.0])
+    np.testing.assert_allclose(cov, np.diag([4.0, 4.0, 0.3**2, 5.0**2]))
+    est = both.step(0.0, 1.0, 2.0, 40.0)
+    assert est.mean.shape == (2,) and est.offset_db is not None
+
+
+def _generic_run(shift_db: float, rows: int = 120) -> list:
+    """The generic tracker over a simulated los walk with every reading shifted by
+    ``shift_db`` (a receiver logging in another scale, e.g. dBm); the first two inputs
+    have no reading."""
+    log = simulate(load_scenario("los"), np.random.default_rng(4)).log
+    tr = log.track(log.robots()[0])
+    t = Tracker("gmf", 300, model="generic", rng=2, warm_up=False)
+    out = []
+    for k in range(rows):
+        z = None if k < 2 else float(tr.snr[k]) + shift_db
+        out.append(t.step(float(tr.t[k]), *tr.xy[k], z))
+    return out
+
+
+def test_the_generic_tracker_is_blind_to_the_readings_scale():
+    """``model="generic"``: the offset's prior is centred on the first reading, so a log
+    100 dB lower (dBm instead of an SNR) gives the same estimates; before the first
+    reading the tracker returns the position prior without starting the filter."""
+    a, b = _generic_run(0.0), _generic_run(-100.0)
+    assert a[0].n_components == 0 and a[1].offset_db is None and a[2].offset_db is not None
+    np.testing.assert_allclose(a[0].mean, a[1].mean)
+    for x, y in zip(a[2:], b[2:], strict=True):
+        np.testing.assert_allclose(x.mean, y.mean, atol=1e-6)
+        assert abs((x.offset_db - y.offset_db) - 100.0) < 1e-6
+    with pytest.raises(GmflocError, match="generic"):
+        Tracker("gmf", 100, model="generik")

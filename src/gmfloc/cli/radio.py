@@ -57,10 +57,14 @@ from gmfloc.cli.radio_fusion import (
     write_localization,
 )
 from gmfloc.cli.radio_inputs import (
+    GENERIC,
+    MODEL_HELP,
     add_area_arguments,
     add_log_arguments,
     add_offset_arguments,
     add_study_arguments,
+    first_reading,
+    generic_flags,
     load_model,
     localize_config,
     offset_std,
@@ -68,6 +72,7 @@ from gmfloc.cli.radio_inputs import (
     prior_mean,
     read_radio_log,
     robot_list,
+    scale_warnings,
     with_slope,
 )
 from gmfloc.cli.radio_mcap import (
@@ -131,6 +136,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
 
     from gmfloc.filters import is_deterministic
     from gmfloc.models.offset import WithOffset
+    from gmfloc.radio.calibrate import unknown_radio_prior
     from gmfloc.radio.localize import (
         area_for,
         check_prior_std,
@@ -148,10 +154,10 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     if args.fuse and getattr(args, "mcap", None) is not None:
         raise UsageError("--mcap: not with --fuse yet (one robot's run per file)")
     recorder = open_recorder(args)
-    model, _ = load_model(args.model, args.source_height)
+    generic_flags(args)
+    radio, _ = load_model(args.model, args.source_height)
     area = parse_area(args.area)
-    if args.estimate_slope:
-        model = with_slope(model, args)
+    model = with_slope(radio, args) if args.estimate_slope else radio
     options = filter_options_from_cli(args.option, default_filter=args.filter)
     robots = robot_list(args.robot)
     try:
@@ -161,11 +167,17 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
 
-    def wrap(model: Any, priors: list) -> tuple[Any, list]:
-        """The model and priors with the slope or the offset in the state."""
+    def wrap(model: Any, priors: list, groups: list) -> tuple[Any, list]:
+        """The model and priors with the slope and / or the offset in the state
+        (``--model generic``: the offset centred on the first reading of each prior's
+        tracks, ``groups``)."""
+        if args.model == GENERIC:
+            model, std = WithOffset(model), offset_std(args)
+            return model, [unknown_radio_prior(model, m, P, first_reading(*g), std)
+                           for (m, P), g in zip(priors, groups, strict=True)]
         if args.estimate_slope:
             priors = [model.prior(m, P) for m, P in priors]
-        if args.estimate_offset:  # state (x, y, b): the source's SNR offset b (dB)
+        if args.estimate_offset:  # state (x, y, [a,] b): the source's SNR offset b (dB)
             model = WithOffset(model)
             std = offset_std(args)
             priors = [model.prior(m, P, 0.0, std) for m, P in priors]
@@ -181,7 +193,8 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
             check_track(tr)
         priors = [prior_for(log, tr, args.prior_std) for tr in tracks]
         areas = [area_for(log, tr, area) for tr in tracks]
-        model, priors = wrap(model, priors)
+        warnings = {} if args.model == GENERIC else scale_warnings(args, radio, tracks, areas)
+        model, priors = wrap(model, priors, [[tr] for tr in tracks])
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     per: dict[str, Any] = {}
@@ -201,6 +214,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
             per[tr.robot]["final_offset_db"] = float(res["offset"][-1])
         results.append(res)
     summary = per[tracks[0].robot] if len(tracks) == 1 else {"robots": per}
+    summary["warnings"] = [f"robot {r!r}: {w}" for r, w in warnings.items()]
     summary["config"] = localize_config(args, argv, opts[args.filter])
     if not write_localization(out, zip(tracks, results, strict=True), summary):
         return 2
@@ -359,10 +373,9 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
     from gmfloc.radio.tracking import Tracker, read_line
 
     require_positive("particles", args.particles)
+    generic_flags(args)
     model, _ = load_model(args.model, args.source_height)
     area = parse_area(args.area)
-    if args.estimate_slope:
-        with_slope(model, args)  # refused here, as for localize; the tracker wraps it
     options = filter_options_from_cli(args.option, default_filter=args.filter)[args.filter]
     mean = prior_mean(args.prior_mean)
     max_gap = None if args.max_gap == float("inf") else args.max_gap
@@ -370,7 +383,8 @@ def _track(args: argparse.Namespace, argv: list[str]) -> int:
         prior = None if mean is None else position_prior(mean, args.prior_std)
         offset = {"estimate_offset": True, "offset_std": offset_std(args)} \
             if args.estimate_offset else {}
-        tracker = Tracker(args.filter, args.particles, model=model,
+        tracker = Tracker(args.filter, args.particles,
+                          model=GENERIC if args.model == GENERIC else model,
                           rng=np.random.default_rng(args.seed), prior=prior,
                           prior_std=args.prior_std, max_gap_s=max_gap, area=area,
                           recovery=not args.no_recovery, tempering=not args.no_tempering,
@@ -460,7 +474,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     loc.add_argument("--robot", default=None, help="comma-separated robot ids (default: all)")
     loc.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                      help="a filter option, e.g. mi_bound=project (repeatable)")
-    loc.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
+    loc.add_argument("--model", default=None, help=MODEL_HELP)
     loc.add_argument("--prior-std", type=float, default=30.0,
                      help="prior std (m) around the first position when the log has no prior")
     add_offset_arguments(loc)
@@ -548,7 +562,7 @@ def add_radio_arguments(p: argparse.ArgumentParser) -> None:
     tr.add_argument("--seed", type=nonneg_int, default=1)
     tr.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a filter option, e.g. branches=split (repeatable)")
-    tr.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
+    tr.add_argument("--model", default=None, help=MODEL_HELP)
     tr.add_argument("--prior-std", type=float, default=30.0,
                     help="prior std (m): around --prior-mean, else the first position")
     tr.add_argument("--prior-mean", default=None, metavar="X,Y",

@@ -24,11 +24,12 @@ __all__ = ["error_texts", "localize_fused", "track_loop", "write_localization"]
 
 def localize_fused(args: argparse.Namespace, log: Any, model: Any, options: dict[str, Any],
                    area: Any, robots: Sequence[str] | None,
-                   wrap: Callable[[Any, list], tuple[Any, list]]) -> int:
+                   wrap: Callable[[Any, list, list], tuple[Any, list]]) -> int:
     """``localize --fuse``: every source of ``log`` (``robots``: only their readings)
     from all its robots' tracks; writes ``estimates.csv`` (with a ``source`` column: each
     row the joint estimate after its step) and ``summary.json`` (``{"sources": {id:
-    {...}}}``). ``wrap(model, priors)`` extends the model and priors (offset, slope)."""
+    {...}}}``). ``wrap(model, priors, tracks)`` extends the model and priors (offset,
+    slope; ``tracks``: each prior's tracks)."""
     import numpy as np
 
     from gmfloc.radio.fusion import localize_joint, rows_of_steps
@@ -48,7 +49,7 @@ def localize_fused(args: argparse.Namespace, log: Any, model: Any, options: dict
                           area_for(log, everyone, area)))
         if not units:
             raise GmflocError(f"{args.log}: no source is heard by the robots selected")
-        model, priors = wrap(model, [u[2] for u in units])
+        model, priors = wrap(model, [u[2] for u in units], [u[1] for u in units])
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     per: dict[str, Any] = {}

@@ -14,14 +14,18 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gmfloc.cli.common import UsageError, command_line, nonneg_int, split_names
+from gmfloc.cli.common import PROG, UsageError, command_line, nonneg_int, split_names
 from gmfloc.errors import GmflocError
 
 __all__ = [
+    "GENERIC",
+    "MODEL_HELP",
     "add_area_arguments",
     "add_log_arguments",
     "add_offset_arguments",
     "add_study_arguments",
+    "first_reading",
+    "generic_flags",
     "load_model",
     "localize_config",
     "offset_std",
@@ -29,6 +33,7 @@ __all__ = [
     "prior_mean",
     "read_radio_log",
     "robot_list",
+    "scale_warnings",
     "with_slope",
 ]
 
@@ -118,15 +123,50 @@ def add_study_arguments(p: argparse.ArgumentParser, runs: int, out: str | None) 
     p.set_defaults(_study_parser=p)
 
 
+#: ``--model generic``: a radio nothing was calibrated on
+GENERIC = "generic"
+#: ``--model`` of localize and track
+MODEL_HELP = ("JSON file of RadioSNR parameters (a model file of 'gmfloc radio calibrate'), "
+              "or 'generic': a radio nothing was calibrated on (a -25 dB/decade line whose "
+              "offset and slope are estimated online; implies --estimate-offset "
+              "--estimate-slope)")
+
+
+def generic_flags(args: argparse.Namespace) -> None:
+    """``--model generic`` estimates the offset and the slope: both flags set."""
+    if args.model == GENERIC:
+        args.estimate_offset = args.estimate_slope = True
+
+
+def first_reading(*tracks: Any) -> float:
+    """The earliest finite reading (dB) of ``tracks`` (what ``--model generic`` centres
+    the offset's prior on); :class:`GmflocError` when they have none."""
+    import numpy as np
+
+    got = [(float(tr.t[i]), float(tr.snr[i])) for tr in tracks
+           for i in np.flatnonzero(np.isfinite(tr.snr))[:1]]
+    if not got:
+        raise GmflocError("no reading at all to centre the offset's prior on")
+    return min(got)[1]
+
+
 def load_model(path: str | None, source_height: float | None = None
                ) -> tuple[Any, dict[str, Any]]:
     """``(RadioSNR model, its parameters)`` of the ``--model`` file ``path`` (a model
     file of ``gmfloc radio calibrate`` or a JSON object of parameters; ``None``: the
-    default model, ``{}``), with ``source_height`` (m) when given. Raises
-    :class:`UsageError`."""
+    default model, ``{}``; ``"generic"``: :data:`gmfloc.radio.calibrate.GENERIC_MODEL`,
+    whose offset and slope the caller puts in the state), with ``source_height`` (m)
+    when given. Raises :class:`UsageError`."""
     from gmfloc.models.radio import RadioSNR
+    from gmfloc.radio.calibrate import GENERIC_MODEL
 
     extra = {} if source_height is None else {"source_height": source_height}
+    if path == GENERIC:
+        params = {**GENERIC_MODEL, **extra}
+        try:
+            return RadioSNR(**params), params
+        except (GmflocError, TypeError) as exc:
+            raise UsageError(f"--source-height: {exc}") from None
     if path is None:
         try:
             return RadioSNR(**extra), dict(extra)
@@ -196,8 +236,11 @@ def read_radio_log(args: argparse.Namespace):
 
 
 def offset_std(args: argparse.Namespace) -> float:
-    """``--offset-std``, else the model file's ``calibration.offset_std_db``, else 10 dB."""
+    """``--offset-std``, else the model file's ``calibration.offset_std_db``, else
+    :data:`gmfloc.models.offset.DEFAULT_OFFSET_STD` (``--model generic``:
+    :data:`gmfloc.radio.calibrate.GENERIC_OFFSET_STD`)."""
     from gmfloc.models.offset import DEFAULT_OFFSET_STD, OFFSET_STD_RANGE
+    from gmfloc.radio.calibrate import GENERIC_OFFSET_STD
 
     lo, hi = OFFSET_STD_RANGE
     if args.offset_std is not None:
@@ -205,6 +248,8 @@ def offset_std(args: argparse.Namespace) -> float:
             raise UsageError(f"--offset-std: expected a number of dB in [{lo:g}, {hi:g}], "
                              f"got {args.offset_std}")
         return float(args.offset_std)
+    if args.model == GENERIC:
+        return GENERIC_OFFSET_STD
     if args.model is not None:
         doc = _read_json(args.model)  # read by load_model already
         cal = doc.get("calibration") if isinstance(doc, dict) else None
@@ -251,13 +296,33 @@ def robot_list(text: str | None, option: str = "--robot", what: str = "robot ids
     return names
 
 
+def scale_warnings(args: argparse.Namespace, radio: Any, tracks: list, areas: list
+                    ) -> dict[str, str]:
+    """``{robot: warning}`` of :func:`gmfloc.radio.calibrate.scale_warning` (the area's
+    diagonal as the farthest distance; the offset's and slope's prior std when they are
+    estimated), each printed on stderr as ``gmfloc: warning: ...``."""
+    import math
+    import sys
+
+    from gmfloc.models.slope import DEFAULT_SLOPE_STD
+    from gmfloc.radio.calibrate import scale_warning
+
+    off = offset_std(args) if args.estimate_offset else 0.0
+    slope = DEFAULT_SLOPE_STD if args.estimate_slope else 0.0
+    out = {}
+    for tr, box in zip(tracks, areas, strict=True):
+        w = scale_warning(radio, tr.snr, math.hypot(box[2] - box[0], box[3] - box[1]), off, slope)
+        if w is not None:
+            out[tr.robot] = w
+            print(f"{PROG}: warning: {args.log}: robot {tr.robot!r}: {w}", file=sys.stderr)
+    return out
+
+
 def with_slope(model: Any, args: argparse.Namespace) -> Any:
     """``--estimate-slope``: ``WithSlope(model)`` (the path-loss slope factor as a state
-    entry); :class:`UsageError` with ``--estimate-offset`` too (one extra state at a time)."""
+    entry; ``--estimate-offset`` adds the offset after it)."""
     from gmfloc import models
 
-    if args.estimate_offset:
-        raise UsageError("--estimate-slope and --estimate-offset: give one of them")
     cls = getattr(models, "WithSlope", None)
     if cls is None:
         raise UsageError("--estimate-slope: this gmfloc has no WithSlope model")

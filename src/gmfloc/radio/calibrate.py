@@ -21,6 +21,11 @@ sight.
 - :func:`calibrate_log` — all of it on a log with known sources (the readings'
   distances by :func:`source_distances`): the model file of
   ``gmfloc radio calibrate``.
+- :func:`scale_warning` — readings that no distance in the area explains under a model.
+- :data:`GENERIC_MODEL`, :func:`unknown_radio`, :func:`unknown_radio_prior` — a log
+  with nothing to calibrate on: a textbook line whose intercept (the offset ``b``) and
+  slope change ``a`` are both states, ``WithOffset(WithSlope(RadioSNR(**GENERIC_MODEL)))``,
+  the offset's prior centred on what the first reading says at the prior's 1σ distance.
 
 Memory is linear in the number of readings ``J`` with a small constant (about
 150 bytes a reading at the peak, whatever the number of ``d_th`` candidates):
@@ -40,17 +45,24 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
+from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import DEFAULTS, RadioSNR
+from gmfloc.models.slope import WithSlope
 from gmfloc.radio.logs import RadioLog
 
 __all__ = [
+    "GENERIC_MODEL",
+    "GENERIC_OFFSET_STD",
     "calibrate_log",
     "fit_log_distance",
     "fit_noise_levels",
     "fit_radio_model",
     "fit_threshold",
+    "scale_warning",
     "source_distances",
     "source_offsets",
+    "unknown_radio",
+    "unknown_radio_prior",
 ]
 
 
@@ -341,3 +353,75 @@ def calibrate_log(
             **extra,
         },
     }
+
+
+# --- a radio nothing was calibrated on ---------------------------------------------
+#: the uncalibrated model: one line for both branches, slope −10·2.5 dB/decade (a
+#: textbook path-loss exponent 2.5), intercept 0 (the offset state carries the power),
+#: ``R`` constant 36 dB²
+GENERIC_MODEL: dict[str, float] = {
+    "p1_los": -25.0,
+    "p2_los": 0.0,
+    "p1_nlos": -25.0,
+    "p2_nlos": 0.0,
+    "R_min": 36.0,
+    "R_max": 36.0,
+}
+#: the generic model's offset prior std (dB) around the first reading's offset
+GENERIC_OFFSET_STD = 10.0
+
+
+def unknown_radio(base: RadioSNR) -> WithOffset:
+    """``WithOffset(WithSlope(base))``: a radio of unknown power *and* path-loss slope,
+    state ``(x, y, a, b)`` (``a`` the slope change, ``b`` the offset, dB)."""
+    return WithOffset(WithSlope(base))
+
+
+def unknown_radio_prior(model: WithOffset, mean: ArrayLike, cov: ArrayLike,
+                        first_reading: float, offset_std: float = GENERIC_OFFSET_STD
+                        ) -> tuple[NDArray, NDArray]:
+    """The prior of :func:`unknown_radio`'s state: the position ``N(mean, cov)`` (m), the
+    slope change ``N(0, slope_std²)`` and the offset ``b ~ N(b0, offset_std²)`` with
+    ``b0 = z_1 − ẑ(σ)`` — what the first reading ``z_1`` (dB) says of the power if the
+    source were at the prior's 1σ distance ``σ = √cov[0, 0]`` (the line's value there,
+    :meth:`RadioSNR.h` of the innermost model)."""
+    if not (isinstance(model, WithOffset) and isinstance(model.base, WithSlope)):
+        raise GmflocError(f"model: expected unknown_radio(...), got {model!r}")
+    if not math.isfinite(first_reading):
+        raise GmflocError(f"first reading: expected a finite number of dB, got {first_reading!r}")
+    cov = np.asarray(cov, dtype=float)
+    radio = model.base.base
+    sigma = math.sqrt(float(cov[0, 0]))
+    line = float(radio.h(np.array([[sigma, 0.0]]), 0, np.zeros(2))[0, 0])
+    return model.prior(*model.base.prior(mean, cov), first_reading - line, offset_std)
+
+
+def scale_warning(model: RadioSNR, readings: ArrayLike, max_distance_m: float,
+                  offset_std: float = 0.0, slope_std: float = 0.0) -> str | None:
+    """A warning when the readings' median lies where the model predicts nothing: more
+    than ``3 σ`` below both lines at ``max_distance_m`` (m) or above both at ``d_min`` —
+    a log in another scale (RSSI in dBm against an SNR model) or of a much stronger or
+    weaker radio, which the model would read as a wrong distance. ``σ² = R_max +
+    offset_std² + (slope_std · max|p1| · log10 max_distance_m)²``: the noise and what an
+    offset or slope state (their prior std) may move the lines by. ``None`` when the
+    readings fit (or there are none)."""
+    z = np.asarray(readings, dtype=float)
+    z = z[np.isfinite(z)]
+    if z.size == 0:
+        return None
+    p = model.params
+    lines = [(p["p1_los"], p["p2_los"]), (p["p1_nlos"], p["p2_nlos"])]
+    far = math.log10(max(float(max_distance_m), p["d_min"]))
+    near = math.log10(p["d_min"])
+    lo = min(a * far + b for a, b in lines)
+    hi = max(a * near + b for a, b in lines)
+    slope = slope_std * max(abs(a) for a, _ in lines) * far
+    margin = 3.0 * math.sqrt(p["R_max"] + offset_std**2 + slope**2)
+    median = float(np.median(z))
+    if lo - margin <= median <= hi + margin:
+        return None
+    side = "below" if median < lo - margin else "above"
+    return (f"the readings' median ({median:.1f} dB) lies {side} anything the model predicts "
+            f"from {p['d_min']:g} to {max_distance_m:.0f} m ({lo:.1f} … {hi:.1f} dB, ± "
+            f"{margin:.1f}): a log in another scale (dBm?) or a radio of another power; "
+            "use --model generic, or a model file fitted by 'gmfloc radio calibrate'")

@@ -393,7 +393,7 @@ def localize_track(
             beliefs[i + 1] = filt.belief.copy()
     mean = means[:, :2].copy()  # the position (the state may add an offset)
     cov = covs[:, :2, :2].copy()
-    offset = means[:, 2].copy() if isinstance(model, WithOffset) else None  # (x, y, b)
+    offset = means[:, model.offset_index].copy() if isinstance(model, WithOffset) else None
     error = None
     if track.source_xy is not None:
         error = np.linalg.norm(mean - track.source_xy[None, :2], axis=1)

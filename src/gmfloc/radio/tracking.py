@@ -69,7 +69,7 @@ import math
 import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -81,6 +81,7 @@ from gmfloc.filters.run import filter_step
 from gmfloc.models.offset import DEFAULT_OFFSET_STD, WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.models.slope import WithSlope
+from gmfloc.radio.calibrate import GENERIC_MODEL, GENERIC_OFFSET_STD, unknown_radio_prior
 from gmfloc.radio.guard import Guard, Recovery
 from gmfloc.radio.localize import (
     MAX_ABS_POSITION_M,
@@ -311,7 +312,16 @@ class Tracker:
     throwaway step on a separate copy of the filter first (it never touches ``rng``),
     so that the first real iteration time is not that of loading compiled kernels.
     ``estimate_slope`` adds the path-loss slope factor to the state (``WithSlope``;
-    not with ``estimate_offset``). ``area``, ``recovery``, ``tempering``: the module
+    with ``estimate_offset`` too: ``WithOffset(WithSlope(model))``, state ``(x, y, a,
+    b)``). ``model="generic"``: a radio nothing was calibrated on
+    (:data:`~gmfloc.radio.calibrate.GENERIC_MODEL` with the offset and the slope in the
+    state, :func:`~gmfloc.radio.calibrate.unknown_radio`); the offset's prior is then
+    centred on what the first reading says
+    (:func:`~gmfloc.radio.calibrate.unknown_radio_prior`, ``offset_std`` default
+    :data:`~gmfloc.radio.calibrate.GENERIC_OFFSET_STD`), so the filter starts at the
+    first input with a reading (inputs before it return the position prior).
+    ``offset_std`` ``None``: :data:`~gmfloc.models.offset.DEFAULT_OFFSET_STD`.
+    ``area``, ``recovery``, ``tempering``: the module
     docstring (``True``/``False`` or a
     :class:`~gmfloc.radio.guard.Recovery` / :class:`~gmfloc.radio.tempering.Tempering`).
     """
@@ -320,13 +330,13 @@ class Tracker:
         self,
         filter: str = "gmf",
         n_particles: int = 3000,
-        model: RadioSNR | None = None,
+        model: RadioSNR | Literal["generic"] | None = None,
         rng: np.random.Generator | int | None = None,
         prior: tuple[ArrayLike, ArrayLike] | None = None,
         prior_std: float = PRIOR_STD_M,
         warm_up: bool = True,
         estimate_offset: bool = False,
-        offset_std: float = DEFAULT_OFFSET_STD,
+        offset_std: float | None = None,
         max_gap_s: float | None = DEFAULT_MAX_GAP_S,
         area: ArrayLike | None = None,
         recovery: bool | Recovery = True,
@@ -334,6 +344,14 @@ class Tracker:
         estimate_slope: bool = False,
         **options: Any,
     ) -> None:
+        self.generic = isinstance(model, str)
+        if self.generic and model != "generic":
+            raise GmflocError(f"model: expected a RadioSNR model or 'generic', got {model!r}")
+        if self.generic:
+            estimate_offset = estimate_slope = True
+            model = RadioSNR(**GENERIC_MODEL)
+        if offset_std is None:
+            offset_std = GENERIC_OFFSET_STD if self.generic else DEFAULT_OFFSET_STD
         self.model = model if model is not None else RadioSNR()
         if max_gap_s is not None and (
             isinstance(max_gap_s, bool) or not isinstance(max_gap_s, numbers.Real)
@@ -346,14 +364,12 @@ class Tracker:
         if dim != 2:
             raise GmflocError(f"model: expected a 2-D model (positions x, y), got n={dim!r}")
         self.offset_std = float(offset_std) if estimate_offset else None
-        if estimate_offset and estimate_slope:
-            raise GmflocError("estimate_offset and estimate_slope: give one of them")
         self.estimate_slope = bool(estimate_slope)
         if estimate_slope:
             self.model = WithSlope(self.model)
         if estimate_offset:
             self.model = WithOffset(self.model)
-            self.model.prior(np.zeros(2), np.eye(2), 0.0, offset_std)  # checks offset_std
+            self._with_offset(np.zeros(2), np.eye(2))  # checks offset_std
         self.filter_name = filter
         resolved = validate_setup([filter], n_particles, {filter: options}, self.model)
         self.options: dict[str, Any] = resolved[filter]
@@ -374,7 +390,7 @@ class Tracker:
                            (Tempering() if tempering is True else tempering) or None)
         if warm_up:
             self._warm_up(n_particles)
-        self._prior = None if prior is None else self._with_offset(*prior)
+        self._prior_position = prior
         self._initialized = False
         self.k = 0
         self.last_t: float | None = None
@@ -386,13 +402,18 @@ class Tracker:
         self.recoveries = 0
         self.out_of_range = 0
 
-    def _with_offset(self, mean: ArrayLike, cov: ArrayLike) -> tuple[NDArray, NDArray]:
-        """The position prior, extended with the offset's (or the slope's) when it is
-        estimated."""
-        if self.estimate_slope:
-            return self.model.prior(mean, cov)
+    def _with_offset(self, mean: ArrayLike, cov: ArrayLike, first_reading: float | None = None
+                     ) -> tuple[NDArray, NDArray]:
+        """The position prior, extended with the slope's and the offset's when they are
+        estimated (the generic model's offset centred on ``first_reading``)."""
+        if self.generic and first_reading is not None:
+            return unknown_radio_prior(self.model, mean, cov, first_reading, self.offset_std)
         if self.offset_std is None:
-            return np.asarray(mean, dtype=float), np.asarray(cov, dtype=float)
+            return self.model.prior(mean, cov) if self.estimate_slope else (
+                np.asarray(mean, dtype=float), np.asarray(cov, dtype=float))
+        base = self.model.base
+        if self.estimate_slope:
+            mean, cov = base.prior(mean, cov)
         return self.model.prior(mean, cov, 0.0, self.offset_std)
 
     def _warm_up(self, n_particles: int) -> None:
@@ -438,8 +459,17 @@ class Tracker:
         z = reading
         p = np.array([xv, yv] if zv is None else [xv, yv, zv])
         if not self._initialized:
-            prior = self._prior or self._with_offset(*position_prior(p[:2], self.prior_std))
-            self.guard.start(prior, p)
+            if self._prior_position is None:  # around the first input's position
+                self._prior_position = position_prior(p[:2], self.prior_std)
+            position = self._prior_position
+            if self.generic and z is None:  # no power to centre the offset on yet
+                self.k, self.last_t = self.k + 1, tv
+                mean, cov = (np.array(a, dtype=float) for a in position)
+                mean.setflags(write=False)
+                cov.setflags(write=False)
+                self.last = TrackEstimate(tv, mean, cov, 0, 0.0, self.k, False, None, False)
+                return self.last
+            self.guard.start(self._with_offset(*position, z), p)
             self._initialized = True
         k = self.k + 1
         mean, cov, dt, recovered, _ = self.guard.step(k, tv, z, p)
@@ -450,7 +480,7 @@ class Tracker:
             self.readings += 1
             self._times.append(float(dt))
         self._components += n
-        offset = None if self.offset_std is None else float(mean[2])
+        offset = None if self.offset_std is None else float(mean[self.model.offset_index])
         mean, cov = np.array(mean[:2], dtype=float), np.array(cov[:2, :2], dtype=float)
         mean.setflags(write=False)
         cov.setflags(write=False)

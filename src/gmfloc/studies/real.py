@@ -14,10 +14,12 @@ filters may know about ``s``'s radio is set by the
   ``d_th``, the adaptive noise levels) on the readings of the **other**
   sources of the data set, every run, and tested on ``s``. Nothing measured
   of ``s`` itself is used.
-- ``"generic"``: no calibration at all. The model is :data:`GENERIC_MODEL` (one
-  log-distance line of slope ``−25 dB/decade``, a textbook path-loss exponent
-  of 2.5, constant noise ``R = 36 dB²``) and the unknown reference power is
-  estimated online: requires ``estimate_offset=True``.
+- ``"generic"``: no calibration at all. The model is
+  :data:`gmfloc.radio.calibrate.GENERIC_MODEL` (one log-distance line of slope
+  ``−25 dB/decade``, a textbook path-loss exponent of 2.5, constant noise
+  ``R = 36 dB²``) and the unknown reference power and slope are estimated online
+  (:func:`gmfloc.radio.calibrate.unknown_radio`, state ``(x, y, a, b)``): requires
+  ``estimate_offset=True``.
 
 ``estimate_offset=True`` augments every filter's state with the SNR offset
 ``b`` (:class:`gmfloc.models.offset.WithOffset`), a slowly varying shift of
@@ -26,7 +28,8 @@ sources' readings each shifted by its own intercept
 (``calibrate_log(per_source_offset=True)``), ``σ_b`` the spread of those
 intercepts (≥ 3 dB); under
 ``generic``, ``b`` starts at the first reading's intercept for a source at the
-prior's 1σ distance, ``σ_b = 10 dB``.
+prior's 1σ distance, ``σ_b = 10 dB``
+(:func:`gmfloc.radio.calibrate.unknown_radio_prior`), the slope change ``a ~ N(0, 0.3²)``.
 
 Every run's model has the paper's random walk per second, ``q_var = 0.5 m²/s ·
 Δt`` with ``Δt`` the run's median time step (logs are not all at 1 Hz).
@@ -73,7 +76,6 @@ before it is localised — the stress suite's perturbations (:mod:`gmfloc.studie
 from __future__ import annotations
 
 import functools
-import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -87,7 +89,12 @@ from gmfloc.files import finite_or_none
 from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.baselines import baseline_strongest, batch_ls
-from gmfloc.radio.calibrate import calibrate_log
+from gmfloc.radio.calibrate import (
+    GENERIC_MODEL,
+    calibrate_log,
+    unknown_radio,
+    unknown_radio_prior,
+)
 from gmfloc.radio.fusion import localize_joint
 from gmfloc.radio.localize import (
     MAX_ABS_POSITION_M,
@@ -123,18 +130,6 @@ REFERENCE_METHODS = ("baseline-strongest", "batch-ls")
 METHODS = FILTER_METHODS + REFERENCE_METHODS
 PROTOCOLS = ("loo", "generic")
 
-#: the uncalibrated model of ``protocol="generic"``: one line (both branches alike),
-#: slope −10·2.5 dB/decade, intercept 0 (the offset state carries the power), R constant
-GENERIC_MODEL: dict[str, float] = {
-    "p1_los": -25.0,
-    "p2_los": 0.0,
-    "p1_nlos": -25.0,
-    "p2_nlos": 0.0,
-    "R_min": 36.0,
-    "R_max": 36.0,
-}
-#: offset prior std (dB) of the generic protocol; the floor of the loo one
-GENERIC_OFFSET_STD = 10.0
 MIN_OFFSET_STD = 3.0
 #: the source's random walk per second of the log (m²/s): the paper's Q = 0.5 at 1 Hz
 Q_PER_S = 0.5
@@ -188,14 +183,18 @@ def _model_for(
 
 
 def _track_model(
-    params: Mapping[str, float], track: Track, estimate_offset: bool
+    params: Mapping[str, float], track: Track, estimate_offset: bool, slope: bool = False
 ) -> RadioSNR | WithOffset:
     """The model of one run: ``params`` with the random walk scaled to the run's median
-    time step, ``q_var = Q_PER_S · Δt`` (the paper's ``Q = 0.5`` m² at 1 Hz)."""
+    time step, ``q_var = Q_PER_S · Δt`` (the paper's ``Q = 0.5`` m² at 1 Hz); the offset
+    in the state with ``estimate_offset``, the slope as well with ``slope`` (the generic
+    protocol)."""
     dt = np.diff(track.t)
     step = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 1.0
     base = RadioSNR(**{**params, "q_var": Q_PER_S * step})
-    return WithOffset(base) if estimate_offset else base
+    if not estimate_offset:
+        return base
+    return unknown_radio(base) if slope else WithOffset(base)
 
 
 def _prior(track: Track, model: RadioSNR | WithOffset, info: Mapping[str, Any]):
@@ -203,10 +202,7 @@ def _prior(track: Track, model: RadioSNR | WithOffset, info: Mapping[str, Any]):
     if not isinstance(model, WithOffset):
         return mean, cov
     if info["protocol"] == "generic":  # b from the first reading at the prior's 1σ distance
-        z1 = track.snr[np.isfinite(track.snr)][0]
-        b0 = float(z1 - model.base.h(np.array([[math.sqrt(cov[0, 0]), 0.0]]), 0,
-                                     np.zeros(2))[0, 0])
-        return model.prior(mean, cov, b0, GENERIC_OFFSET_STD)
+        return unknown_radio_prior(model, mean, cov, float(track.snr[np.isfinite(track.snr)][0]))
     return model.prior(mean, cov, 0.0, info["offset_std_db"])
 
 
@@ -314,7 +310,8 @@ def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
     for trk in trks:
         if setup.transform is not None:
             trk = setup.transform(trk, truth, track_rng(seed, trk.robot, "transform"), params)
-        model = _track_model(params, trk, setup.estimate_offset)
+        model = _track_model(params, trk, setup.estimate_offset,
+                             slope=info["protocol"] == "generic")
         prior = _prior(trk, model, info)
         res: dict[str, Any] = {}
         est: dict[str, NDArray] = {}
