@@ -438,3 +438,24 @@ def test_the_generic_tracker_is_blind_to_the_readings_scale():
         assert abs((x.offset_db - y.offset_db) - 100.0) < 1e-6
     with pytest.raises(GmflocError, match="generic"):
         Tracker("gmf", 100, model="generik")
+
+
+def test_the_tracker_warns_once_of_readings_in_another_scale():
+    """After its first 30 readings the tracker compares their median with the model
+    (:func:`gmfloc.radio.calibrate.scale_warning`): a dBm log against the default SNR
+    model is named once, in ``warnings`` and the summary; the log as simulated is not,
+    nor is the generic model's run on the dBm log."""
+    log = simulate(load_scenario("los"), np.random.default_rng(4)).log
+    tr = log.track(log.robots()[0])
+    out = {}
+    for name, shift, model in (("snr", 0.0, None), ("dbm", -100.0, None),
+                               ("generic", -100.0, "generic")):
+        t = Tracker("gmf", 100, model=model, rng=2, warm_up=False)
+        seen = []
+        for k in range(60):
+            t.step(float(tr.t[k]), *tr.xy[k], float(tr.snr[k]) + shift)
+            seen.append(len(t.warnings))
+        out[name] = (seen, t.summary()["warnings"])
+    assert out["snr"][1] == [] and out["generic"][1] == []
+    seen, warnings = out["dbm"]
+    assert seen.index(1) == 29 and seen[-1] == 1 and "--model generic" in warnings[0]

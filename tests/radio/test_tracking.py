@@ -37,7 +37,8 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT_KEYS = {"t", "k", "estimate", "cov", "n_components", "iteration_time_s", "measured"}
 SUMMARY_KEYS = {"filter", "inputs", "steps", "readings", "rejected", "iteration_time_s",
                 "iteration_time_iqr_s",
-                "mean_mixtures", "last", "lines", "end", "recoveries", "out_of_range", "area"}
+                "mean_mixtures", "last", "lines", "end", "recoveries", "out_of_range", "area",
+                "warnings"}
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -173,6 +174,7 @@ def track_loop(tracker: Any, lines: Callable[[], tuple[int, str | None, int]],
             out.flush()
 
     lineno, end, status = 0, "eof", 0
+    warned = 0
     try:
         while True:
             lineno, line, size = lines()
@@ -185,6 +187,10 @@ def track_loop(tracker: Any, lines: Callable[[], tuple[int, str | None, int]],
             try:
                 result = tracker.feed(line)
                 emit(result)
+                new = getattr(tracker, "warnings", [])[warned:]  # a single tracker's
+                for w in new:
+                    print(f"gmfloc: warning: {w}", file=sys.stderr, flush=True)
+                warned += len(new)
                 if on_estimate is not None and result is not None \
                         and not isinstance(result, list):
                     on_estimate(line, result)

@@ -80,8 +80,13 @@ from gmfloc.filters import is_deterministic, make_filter
 from gmfloc.filters.run import filter_step
 from gmfloc.models.offset import DEFAULT_OFFSET_STD, WithOffset
 from gmfloc.models.radio import RadioSNR
-from gmfloc.models.slope import WithSlope
-from gmfloc.radio.calibrate import GENERIC_MODEL, GENERIC_OFFSET_STD, unknown_radio_prior
+from gmfloc.models.slope import DEFAULT_SLOPE_STD, WithSlope
+from gmfloc.radio.calibrate import (
+    GENERIC_MODEL,
+    GENERIC_OFFSET_STD,
+    scale_warning,
+    unknown_radio_prior,
+)
 from gmfloc.radio.guard import Guard, Recovery
 from gmfloc.radio.localize import (
     MAX_ABS_POSITION_M,
@@ -163,6 +168,8 @@ class TrackEstimate:
 MAX_ABS_TIME_S = 1e10
 #: the default largest step forward in time between accepted inputs (s): one day
 DEFAULT_MAX_GAP_S = 86_400.0
+#: the readings whose median :meth:`Tracker._check_scale` compares with the model, once
+SCALE_CHECK_READINGS = 30
 #: the longest echo of a refused value in a message (characters)
 MAX_ECHO = 200
 #: the longest accepted input line (bytes, newline excluded): 1 MiB
@@ -353,6 +360,7 @@ class Tracker:
         if offset_std is None:
             offset_std = GENERIC_OFFSET_STD if self.generic else DEFAULT_OFFSET_STD
         self.model = model if model is not None else RadioSNR()
+        self._radio = self.model  # the RadioSNR the offset / slope states wrap
         if max_gap_s is not None and (
             isinstance(max_gap_s, bool) or not isinstance(max_gap_s, numbers.Real)
             or not 0 < max_gap_s <= MAX_ABS_TIME_S
@@ -401,6 +409,9 @@ class Tracker:
         self._components = 0
         self.recoveries = 0
         self.out_of_range = 0
+        self.warnings: list[str] = []
+        self._first: list[float] = []  # the first SCALE_CHECK_READINGS readings (dB)
+        self._slope_std = DEFAULT_SLOPE_STD if estimate_slope else 0.0
 
     def _with_offset(self, mean: ArrayLike, cov: ArrayLike, first_reading: float | None = None
                      ) -> tuple[NDArray, NDArray]:
@@ -479,6 +490,7 @@ class Tracker:
         if z is not None:
             self.readings += 1
             self._times.append(float(dt))
+            self._check_scale(z)
         self._components += n
         offset = None if self.offset_std is None else float(mean[self.model.offset_index])
         mean, cov = np.array(mean[:2], dtype=float), np.array(cov[:2, :2], dtype=float)
@@ -522,13 +534,28 @@ class Tracker:
         dec = self.planner.next(self.filter.belief, self._last_xy, self.model)
         return np.array(dec.goal, dtype=float)
 
+    def _check_scale(self, z: float) -> None:
+        """After :data:`SCALE_CHECK_READINGS` readings, once: a
+        :func:`~gmfloc.radio.calibrate.scale_warning` of their median against the model
+        in the search area (its diagonal as the farthest distance) joins
+        :attr:`warnings` (the generic model, which has no scale, is not checked)."""
+        if self.generic or len(self._first) >= SCALE_CHECK_READINGS:
+            return
+        self._first.append(z)
+        if len(self._first) == SCALE_CHECK_READINGS and self.guard.area is not None:
+            a = self.guard.area
+            w = scale_warning(self._radio, np.array(self._first), math.hypot(*(a[2:] - a[:2])),
+                              self.offset_std or 0.0, self._slope_std)
+            if w is not None:
+                self.warnings.append(w)
+
     def summary(self) -> dict[str, Any]:
         """JSON-able: ``{"filter", "inputs", "steps", "readings", "rejected",
         "iteration_time_s", "iteration_time_iqr_s"`` (median and interquartile range over
         the steps with a reading, ``None`` if none),
         ``"mean_mixtures", "recoveries", "out_of_range", "area"`` (the search area now,
         ``[xmin, ymin, xmax, ymax]``), ``"last"`` (the last :meth:`TrackEstimate.to_dict`
-        or ``None``)``}``."""
+        or ``None``), ``"warnings"`` (:attr:`warnings`)``}``."""
         return {
             "filter": self.filter_name,
             "inputs": self.k + self.rejected,
@@ -541,4 +568,5 @@ class Tracker:
             "out_of_range": self.out_of_range,
             "area": None if self.guard.area is None else floats(self.guard.area),
             "last": None if self.last is None else self.last.to_dict(),
+            "warnings": list(self.warnings),
         }
