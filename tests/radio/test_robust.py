@@ -398,6 +398,26 @@ def test_source_height_and_robot_heights_reach_the_model(monkeypatch):
     np.testing.assert_allclose(a.mean, b.mean)
 
 
+def test_a_logs_heights_reach_localize_track(tmp_path):
+    """A log with a ``z`` column (a drone 40 m above the source, the stress suite's
+    variant 7): ``localize_track`` takes the heights from the track and gives what the
+    explicit ``z=`` gives (measured, EKF: final error 14.9 m with the heights ignored, 2.8 m
+    with them; ``gmfloc radio localize`` of the log, GMF N = 1000: 21.9 → 4.6 m)."""
+    from gmfloc.radio.logs import read_log
+    from gmfloc.studies.stress import sim_variant, write_z_log
+
+    d = sim_variant(7, "los", np.random.default_rng(1))
+    tr = read_log(write_z_log(tmp_path / "drone.csv", d["track"], d["z"])).track("r1")
+    assert tr.z is not None and np.all(tr.z == 40.0)
+    opts = validate_setup(["ekf"], 1)["ekf"]
+    run = {name: localize_track(t, "ekf", 1, None, d["prior"], RadioSNR(), opts, **kw)
+           for name, t, kw in (("log", tr, {}), ("explicit", d["track"], {"z": d["z"]}),
+                               ("flat", d["track"], {}))}
+    np.testing.assert_allclose(run["log"]["mean"], run["explicit"]["mean"])
+    err = {k: float(np.linalg.norm(v["mean"][-1] - tr.source_xy)) for k, v in run.items()}
+    assert err["log"] < 0.5 * err["flat"], err
+
+
 def test_estimate_slope_in_the_tracker():
     t = Tracker("gmf", 100, rng=1, warm_up=False, estimate_slope=True)
     est = t.step(0.0, 1.0, 2.0, 40.0)

@@ -350,8 +350,8 @@ def localize_track(
     :class:`GmflocError` before the filter runs. ``area`` the search area
     ``(xmin, ymin, xmax, ymax)`` m (``None``: :func:`default_area` of the track);
     ``recovery`` and ``tempering`` ``True`` (the defaults), ``False`` (off) or the
-    object to use; ``z`` (K,) the robot's heights (m) when the model has a source
-    height.
+    object to use; ``z`` (K,) the robot's heights (m), default the track's own
+    (``track.z``, a log's ``z`` column; ``None`` there: 2-D distances).
 
     Returns ``{"mean" (K, 2), "cov" (K, 2, 2), "error" (K,) or None,
     "n_components" (K,), "iter_s" (K,), "measured" (K,) bool, "beliefs"
@@ -372,7 +372,8 @@ def localize_track(
     rec = (Recovery() if recovery is True else recovery) or None
     temp = (Tempering() if tempering is True else tempering) or None
     guard = Guard(filt, box, rec, temp)
-    pos = track.xy if z is None else np.column_stack([track.xy, np.asarray(z, float)])
+    # the receiver heights: ``z`` when given, else the track's own (a log's ``z`` column)
+    pos = track.positions if z is None else np.column_stack([track.xy, np.asarray(z, float)])
     measured = np.isfinite(track.snr)
     K, n = len(track), model.n
     means, covs = np.empty((K, n)), np.empty((K, n, n))
