@@ -131,6 +131,19 @@ def test_batch_ls_recovers_a_noise_free_source():
     assert fit["p1"] == pytest.approx(-27.0, abs=1e-3) and fit["rms_db"] < 1e-3
 
 
+def test_batch_ls_uses_the_receivers_heights():
+    """Readings of a drone 30 m above the source: with ``dz`` the fit finds the source
+    and the line; on plane distances it cannot (the line is not straight in log10 d)."""
+    rng = np.random.default_rng(5)
+    p = rng.uniform(-40, 40, (400, 2))
+    s = np.array([6.0, -4.0])
+    z = -27.0 * np.log10(np.hypot(np.linalg.norm(p - s, axis=1), 30.0)) + 40.0
+    fit = batch_ls(p, z, dz=np.full(400, 30.0))
+    np.testing.assert_allclose(fit["position"], s, atol=1e-3)
+    assert fit["p1"] == pytest.approx(-27.0, abs=1e-3) and fit["rms_db"] < 1e-3
+    assert batch_ls(p, z)["rms_db"] > 0.1
+
+
 def test_track_prior_uses_the_track_only():
     tr = Track("r", np.arange(3.0), np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 8.0]]),
                np.array([1.0, 2.0, 3.0]), np.array([100.0, 100.0]))

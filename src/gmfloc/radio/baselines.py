@@ -47,15 +47,19 @@ def _line_fit_sse(logd: NDArray, z: NDArray) -> NDArray:
 
 
 def batch_ls(
-    xy: NDArray, z: NDArray, d_min: float = 0.5, grid: int = 81
+    xy: NDArray, z: NDArray, d_min: float = 0.5, grid: int = 81,
+    dz: NDArray | None = None,
 ) -> dict[str, Any]:
     """Batch least squares of the source position ``s`` and its line ``(p1, p2)`` on
     all readings ``z`` (J,) taken at ``xy`` (J, 2): ``argmin Σ (z_j − p1 log10
-    max(‖s − p_j‖, d_min) − p2)²``. A ``grid × grid`` search over the readings'
-    bounding box widened by half its size each side (the line in closed form at each
-    node), then :func:`scipy.optimize.least_squares` from the best node."""
+    max(d_j, d_min) − p2)²``, ``d_j = √(‖s − p_j‖² + dz_j²)`` with ``dz`` (J,) the
+    receiver's height above the source (m; ``None``: 0, the plane distance). A
+    ``grid × grid`` search over the readings' bounding box widened by half its size
+    each side (the line in closed form at each node), then
+    :func:`scipy.optimize.least_squares` from the best node."""
     xy = np.asarray(xy, dtype=float)
     z = np.asarray(z, dtype=float)
+    h2 = 0.0 if dz is None else np.asarray(dz, dtype=float) ** 2
     if z.size < 4:
         raise GmflocError(f"batch_ls: need ≥ 4 readings, got {z.size}")
     lo, hi = xy.min(axis=0), xy.max(axis=0)
@@ -66,14 +70,14 @@ def batch_ls(
     sse = np.empty(len(nodes))
     for i in range(0, len(nodes), 512):  # chunks keep the (G, J) block small
         blk = nodes[i : i + 512]
-        d = np.linalg.norm(blk[:, None, :] - xy[None], axis=2)
+        d = np.sqrt(np.sum((blk[:, None, :] - xy[None]) ** 2, axis=2) + h2)
         sse[i : i + 512] = _line_fit_sse(np.log10(np.maximum(d, d_min)), z)
     s0 = nodes[int(np.argmin(sse))]
-    logd0 = np.log10(np.maximum(np.linalg.norm(xy - s0, axis=1), d_min))
+    logd0 = np.log10(np.maximum(np.sqrt(np.sum((xy - s0) ** 2, axis=1) + h2), d_min))
     (p1, p2), *_ = np.linalg.lstsq(np.column_stack([logd0, np.ones_like(z)]), z, rcond=None)
 
     def resid(theta: NDArray) -> NDArray:
-        d = np.maximum(np.linalg.norm(xy - theta[:2], axis=1), d_min)
+        d = np.maximum(np.sqrt(np.sum((xy - theta[:2]) ** 2, axis=1) + h2), d_min)
         return theta[2] * np.log10(d) + theta[3] - z
 
     fit = least_squares(resid, np.array([*s0, p1, p2]), method="lm")

@@ -298,9 +298,12 @@ def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
         return out_part
     every = [log.track(r) for r in setup.by_source[sid]]  # the batch fit sees all runs
     ok = [np.isfinite(t.snr) for t in every]
+    radio = RadioSNR(**params)
+    heights = None if any(t.z is None for t in every) else np.concatenate(
+        [t.z[o] - radio.source_height for t, o in zip(every, ok, strict=True)])
     bls = batch_ls(np.concatenate([t.xy[o] for t, o in zip(every, ok, strict=True)]),
                    np.concatenate([t.snr[o] for t, o in zip(every, ok, strict=True)]),
-                   d_min=RadioSNR(**params).d_min)
+                   d_min=radio.d_min, dz=heights)
     batch = {"position": [float(v) for v in bls["position"]], "p1": bls["p1"],
              "p2": bls["p2"], "rms_db": bls["rms_db"],
              "error_m": float(np.linalg.norm(bls["position"] - truth))}
