@@ -63,7 +63,7 @@ def errors(results: Path, out: Path) -> None:
         for f in sc["detail"]:
             traces = {mode: np.asarray(scenarios[s]["detail"][f]["error_mean_k"], float)[None]
                       for mode, scenarios in by_mode.items() if s in scenarios}
-            plot_error_vs_time(traces, out / f"error_{s}_{f}.png",
+            plot_error_vs_time(traces, out / f"error_{s}_{f}.png", unit="study mean",
                                title=f"{s}, {f}: position error over time (each curve the "
                                      "mean over its runs and pairs)")
 

@@ -59,6 +59,20 @@ def main() -> None:
     if dec:
         late = {s: sc["late_readings"] for s, sc in dec.items()}
         print(f"\nlate readings (decentralised): {json.dumps(late)}")
+    print("\n| scenario | filter | independent: coverage95 / mean NEES | joint | "
+          "decentralised |")
+    print("|---|---|---:|---:|---:|")
+
+    def honest(sc: dict | None, f: str) -> str:
+        m = None if sc is None else sc["filters"].get(f, {})
+        if not m or m.get("coverage95") is None:
+            return "–"
+        return f"{m['coverage95']:.2f} / {m['mean_nees']:.1f}"
+
+    for s, jsc in rep["joint"]["scenarios"].items():
+        for f in jsc["filters"]:
+            print(f"| {s} | {f} | {honest(rep['independent']['scenarios'][s], f)} | "
+                  f"{honest(jsc, f)} | {honest(dec.get(s), f)} |")
     ds = base / "datasets.json"
     if ds.exists():
         print("\n| data set | filter | sources | joint wins | mean joint (m) | mean best single "

@@ -210,6 +210,7 @@ def test_two_robots_with_the_same_readings_hold_the_same_belief(sim):
     on = fuse_arrivals(tracks, [t.t for t in tracks], tracks[0].t, "gmf", 200,
                        np.random.default_rng(2), PRIOR)
     np.testing.assert_array_equal(on["mean"], joint["mean"])
+    np.testing.assert_array_equal(on["cov"], joint["cov"])  # the covariance read with it
     np.testing.assert_array_equal(rows_of_steps(joint["t"], [-1.0, 0.0, 0.5, 39.0]),
                                   [-1, 0, 0, 39])
 
@@ -307,6 +308,8 @@ def test_bench_fusion_modes_run_and_report_per_source(tmp_path):
     for r in (j, d):
         assert set(r["source_mean_error_m"]["pf"]) == {"s1", "s2"}
         assert r["filters"]["pf"]["mean_error_m"] < 10.0 and r["late_readings"] == {"pf": 0}
+        assert 0.0 <= r["filters"]["pf"]["coverage95"] <= 1.0  # honest uncertainty, too
+        assert r["filters"]["pf"]["mean_nees"] > 0.0
     assert reports["decentralised"]["config"]["fusion"] == {
         "mode": "decentralised", "link_drop": 0.2, "link_delay": 3.0}
     rc, _, err = run_cli(["radio", "bench", "--fusion", "decentralised", "--link-drop", "2",

@@ -353,10 +353,10 @@ def fuse_arrivals(
     the times ``eval_t`` (E,) — after every row that has arrived by then is pushed and
     :meth:`JointFilter.advance` has run with ``now = eval_t``.
 
-    Returns ``{"t" (E,), "mean" (E, 2), "error" (E,) or None, "steps" (the applied
-    steps, as :func:`localize_joint`'s arrays), "late", "received", "dropped",
-    "beliefs" {e: Mixture}}`` — ``beliefs`` at the 1-based evaluations ``e`` in
-    ``capture``; before its first step the estimate is the prior mean.
+    Returns ``{"t" (E,), "mean" (E, 2), "cov" (E, 2, 2), "error" (E,) or None, "steps"
+    (the applied steps, as :func:`localize_joint`'s arrays), "late", "received",
+    "dropped", "beliefs" {e: Mixture}}`` — ``beliefs`` at the 1-based evaluations ``e``
+    in ``capture``; before its first step the estimate is the prior.
     """
     joint, box = _joint_filter(tracks, filter_name, n_particles, rng, prior, model, options,
                                area, recovery, tempering, latency_s, step_s)
@@ -375,7 +375,9 @@ def fuse_arrivals(
     events.sort(key=lambda e: e[:3])
     eval_t = np.asarray(eval_t, dtype=float).reshape(-1)
     prior_mean = np.asarray(prior[0], dtype=float)[:2]
+    prior_cov = np.asarray(prior[1], dtype=float)[:2, :2]
     mean = np.empty((eval_t.shape[0], 2))
+    cov = np.empty((eval_t.shape[0], 2, 2))
     steps: list[FusedStep] = []
     wanted = {int(c) for c in capture}
     beliefs = {}
@@ -385,13 +387,16 @@ def fuse_arrivals(
             joint.push(events[j][3])
             j += 1
         steps += joint.advance(float(now))
-        mean[e] = joint.last.mean[:2] if joint.last is not None else prior_mean
+        last = joint.last
+        mean[e], cov[e] = (prior_mean, prior_cov) if last is None else (
+            last.mean[:2], last.cov[:2, :2])
         if e + 1 in wanted:
             beliefs[e + 1] = joint.guard.filt.belief.copy()
     truth = tracks[0].source_xy
     return {
         "t": eval_t,
         "mean": mean,
+        "cov": cov,
         "error": None if truth is None else np.linalg.norm(mean - truth[None, :2], axis=1),
         "steps": _stack(steps, truth, box, joint),
         "late": int(joint.late),

@@ -38,7 +38,7 @@ from gmfloc.filters import make_filter
 from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.fusion import JointFilter, Reading, fuse_arrivals, localize_joint
 from gmfloc.radio.guard import Guard
-from gmfloc.studies.common import data_seed, filter_seed
+from gmfloc.studies.common import data_seed, filter_seed, nees_coverage
 
 __all__ = ["FUSION_MODES", "check_fusion", "fusion_run", "step_cost"]
 
@@ -129,6 +129,10 @@ def fusion_run(
                     "late": int(res["late"]),
                     "readings": steps["readings"],
                 }
+                truth = tracks[0].source_xy
+                if truth is not None:  # the covariance against the error
+                    per[name]["mean_nees"], per[name]["coverage95"] = nees_coverage(
+                        res["mean"], res["cov"], truth)
             pairs[sid if me is None else f"{me}/{sid}"] = {
                 **common, "steps": len(error), "filters": per}
     return {"run": int(run_index), "robots": pairs}
