@@ -479,3 +479,14 @@ def test_the_tracker_warns_once_of_readings_in_another_scale():
     assert out["snr"][1] == [] and out["generic"][1] == []
     seen, warnings = out["dbm"]
     assert seen.index(1) == 29 and seen[-1] == 1 and "--model generic" in warnings[0]
+
+
+def test_a_tempering_fed_elsewhere_does_not_break_the_first_step():
+    """A Tempering whose last reading was at this place and time (another run fed it):
+    the first step of a new filter is not a merged row (there is no estimate to hold),
+    it counts in full."""
+    temp = Tempering()
+    temp.scale(0.0, np.array([1.0, 2.0]), 30.0)
+    t = Tracker("gmf", 100, rng=1, warm_up=False, tempering=temp)
+    est = t.step(0.0, 1.0, 2.0, 30.0)
+    assert est.measured and np.all(np.isfinite(est.mean))

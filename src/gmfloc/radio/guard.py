@@ -264,6 +264,8 @@ class Guard:
         if scale == math.inf and self._last is not None:  # merged: the estimate is held
             mean, cov = self._last
             return mean, cov, time.perf_counter() - t0, False, scale
+        if scale == math.inf:  # merged before this filter's first step (a Tempering that
+            scale = 1.0        # another run has fed): the first step counts in full
         ctx = radio_context(p, scale)
         zk = None if z is None else np.array([z])
         watch = None
