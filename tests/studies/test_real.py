@@ -389,3 +389,40 @@ def test_evaluate_takes_the_tempering_cell(danis_report):
         evaluate_dataset(ds, ["gmf"], 100, sources=["sensor20"], tempering={"cel_m": 2.0})
     with pytest.raises(GmflocError, match="cell_m"):
         evaluate_dataset(ds, ["gmf"], 100, sources=["sensor20"], tempering={"cell_m": -1.0})
+
+
+def test_evaluate_a_log_with_receiver_heights_models_them():
+    """Three sources heard from 15 m above (a ``z`` column): the leave-one-out calibration,
+    the filters and the batch fit use 3-D distances, with the sources at
+    ``source_height``; the model records it. The calibration then finds the readings' own
+    line (LOS slope −22.1 dB/decade against the model's −22.14); with the heights dropped
+    it is fitted on plane distances and comes out far too flat (−8.2). Measured, source
+    s1, N = 300: GMF 3.34 / 3.86 m time-averaged with / without the heights (the flat line
+    absorbs much of the geometry), the batch fit 2.14 / 3.32 m."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(3)
+    model = RadioSNR(R_min=9.0, R_max=9.0)
+    t, robot, xy, zs, snr = [], [], [], [], []
+    K = 300
+    for sid, s in SOURCES.items():
+        ang = np.linspace(0, 4 * np.pi, K) + rng.uniform(0, 6)
+        p = np.column_stack([15 * np.cos(ang), 15 * np.sin(0.7 * ang), np.full(K, 16.0)])
+        snr.append(model.simulate_readings(np.array(s), p, rng))  # source at 1 m: dz = 15
+        t.append(np.arange(K, dtype=float))
+        robot += [f"r{sid}"] * K
+        xy.append(p[:, :2])
+        zs.append(p[:, 2] + 1.0)  # heights measured from 1 m below the sources' floor
+    meta = {"sources": SOURCES, "assignment": {f"r{s}": s for s in SOURCES}}
+    cols = (np.concatenate(t), np.array(robot), np.concatenate(xy), np.concatenate(snr), meta)
+    high = SimpleNamespace(name="drone", log=RadioLog(*cols, z=np.concatenate(zs)))
+    flat = SimpleNamespace(name="flat", log=RadioLog(*cols))
+    kw = {"sources": ["s1"], "workers": 1}
+    a = evaluate_dataset(high, ["gmf"], 300, seed=2, source_height=2.0, **kw)
+    b = evaluate_dataset(flat, ["gmf"], 300, seed=2, **kw)
+    ma, mb = a["models"]["s1"]["model"], b["models"]["s1"]["model"]
+    assert ma["source_height"] == 2.0 and mb["source_height"] == 0.0
+    assert abs(ma["p1_los"] - model.p1_los) < 1.5 and mb["p1_los"] > model.p1_los + 8.0
+    ea, eb = a["sources"]["s1"], b["sources"]["s1"]
+    assert ea["gmf"]["mean_error_m"] < eb["gmf"]["mean_error_m"]
+    assert ea["batch-ls"]["mean_error_m"] < 0.8 * eb["batch-ls"]["mean_error_m"]

@@ -320,7 +320,8 @@ def _evaluate(args: argparse.Namespace, argv: list[str]) -> int:
             keep_tracks=out is not None and not args.no_figures, progress=progress,
             workers=args.workers if args.workers is not None else default_workers(),
             scheduler=args.scheduler,
-            **({} if area is None else {"area": area}))
+            **({} if area is None else {"area": area}),
+            **({} if args.source_height is None else {"source_height": args.source_height}))
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     tracks = report.pop("tracks", None)

@@ -61,16 +61,16 @@ def add_offset_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_area_arguments(p: argparse.ArgumentParser, robust: bool = True) -> None:
-    """``--area``; with ``robust`` also ``--source-height``, ``--estimate-slope``,
+    """``--area`` and ``--source-height``; with ``robust`` also ``--estimate-slope``,
     ``--no-recovery`` and ``--no-tempering`` (see :func:`parse_area`)."""
     p.add_argument("--area", default=None, metavar="XMIN,YMIN,XMAX,YMAX",
                    help="the search area (m): the estimate never leaves it (default: the "
                         "log's or scenario's, else the walked path grown by max(20 m, 50 %% "
                         "of its diagonal))")
-    if not robust:
-        return
     p.add_argument("--source-height", type=float, default=None, metavar="METRES",
                    help="the source's height (m): 3-D distances to robot heights (z)")
+    if not robust:
+        return
     p.add_argument("--estimate-slope", action="store_true",
                    help="estimate the path-loss slope factor online (a state entry)")
     p.add_argument("--no-recovery", action="store_true",
@@ -227,7 +227,7 @@ def read_radio_log(args: argparse.Namespace):
         snr, dropped = drop_invalid_readings(log.snr, args.sentinel)
         if dropped:
             meta = {**log.meta, "dropped": {**(log.meta.get("dropped") or {}), **dropped}}
-            log = RadioLog(log.t, log.robot, log.xy, snr, meta)
+            log = RadioLog(log.t, log.robot, log.xy, snr, meta, z=log.z, source=log.source)
     dropped = {k: v for k, v in (log.meta.get("dropped") or {}).items() if v}
     if dropped:
         print(f"gmfloc: {args.log}: dropped readings (never used): "

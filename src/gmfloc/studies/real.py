@@ -152,18 +152,23 @@ def track_prior(track: Track) -> tuple[NDArray, NDArray]:
 
 # --- the protocols -----------------------------------------------------------------
 def _source_log(log: RadioLog, robots: Sequence[str]) -> RadioLog:
-    """The rows of ``robots`` (one data set's tracks of some sources), truth kept."""
+    """The rows of ``robots`` (one data set's tracks of some sources), truth, receiver
+    heights and source column kept."""
     sel = np.isin(log.robot, list(robots))
-    return RadioLog(log.t[sel], log.robot[sel], log.xy[sel], log.snr[sel], log.meta)
+    return RadioLog(log.t[sel], log.robot[sel], log.xy[sel], log.snr[sel], log.meta,
+                    z=None if log.z is None else log.z[sel],
+                    source=None if log.source is None else log.source[sel])
 
 
 def _model_for(
     log: RadioLog, robots_by_source: Mapping[str, list[str]], source: str, protocol: str,
-    estimate_offset: bool,
+    estimate_offset: bool, source_height: float = 0.0,
 ) -> tuple[dict[str, float], dict[str, Any]]:
-    """The model the filters get for ``source`` and what it was made of (JSON-able)."""
+    """The model the filters get for ``source`` and what it was made of (JSON-able); a
+    log with receiver heights is modelled (and calibrated) with the sources at
+    ``source_height`` (m)."""
     if protocol == "generic":
-        params = {**GENERIC_MODEL}
+        params = {**GENERIC_MODEL, "source_height": float(source_height)}
         info: dict[str, Any] = {"protocol": "generic", "model": params}
     else:
         others = {s: r for s, r in robots_by_source.items() if s != source}
@@ -174,9 +179,10 @@ def _model_for(
         if not any(log.track(r).n_readings for r in train):
             raise GmflocError(f"protocol 'loo': the other sources of {source!r} "
                               f"({', '.join(sorted(others))}) have no readings to calibrate on")
-        cal = calibrate_log(_source_log(log, train), per_source_offset=estimate_offset)
-        params = cal["model"]
-        info = {"protocol": "loo", "calibrated_on": sorted(others), **cal}
+        cal = calibrate_log(_source_log(log, train), per_source_offset=estimate_offset,
+                            source_height=source_height)
+        params = {**cal["model"], "source_height": float(source_height)}
+        info = {"protocol": "loo", "calibrated_on": sorted(others), **cal, "model": params}
         if estimate_offset:
             info["offset_std_db"] = max(cal["calibration"]["offset_std_db"], MIN_OFFSET_STD)
     return params, info
@@ -280,6 +286,7 @@ class _EvalSetup:
     area: Sequence[float] | None
     transform: Callable[..., Track] | None
     tempering: dict[str, float]
+    source_height: float = 0.0
 
 
 def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
@@ -289,7 +296,8 @@ def _evaluate_source(setup: _EvalSetup, wanted: Sequence[str], index: int,
     the numbers do not depend on ``workers``)."""
     sid = wanted[index]
     log, filters, seed = setup.log, setup.filters, setup.seed
-    params, info = _model_for(log, setup.by_source, sid, setup.protocol, setup.estimate_offset)
+    params, info = _model_for(log, setup.by_source, sid, setup.protocol, setup.estimate_offset,
+                              setup.source_height)
     out_part: dict[str, Any] = {"model": info, "runs": None}
     truth = np.asarray(log.meta["sources"][sid], dtype=float)[:2]
     trks = [log.track(r) for r in setup.by_source[sid] if setup.run_of[r] in setup.test_runs]
@@ -365,9 +373,12 @@ def evaluate_dataset(
     workers: int | None = None,
     scheduler: str | None = None,
     tempering: Mapping[str, float] | None = None,
+    source_height: float = 0.0,
 ) -> dict[str, Any]:
     """Evaluate ``filters`` and the two references on every source of ``dataset`` (a
     :class:`gmfloc.radio.datasets.Dataset`) under ``protocol`` (module docstring).
+    ``source_height``: the sources' height (m) for a log with receiver heights (``z``:
+    3-D distances in the calibration, the filters and the batch fit).
     ``tempering``: keyword arguments of :class:`gmfloc.radio.tempering.Tempering` for
     every track (e.g. ``{"cell_m": 30.0}``, the shadowing's decorrelation distance;
     ``None``: its defaults), recorded in the report's ``"tempering"``.
@@ -393,6 +404,10 @@ def evaluate_dataset(
     """
     if protocol not in PROTOCOLS:
         raise GmflocError(f"protocol: expected one of {list(PROTOCOLS)}, got {protocol!r}")
+    if isinstance(source_height, bool) or not isinstance(source_height, int | float) or not (
+            np.isfinite(source_height) and abs(source_height) <= 1e7):
+        raise GmflocError(f"source_height: expected a finite number of metres within ±1e7, "
+                          f"got {source_height!r}")
     if protocol == "generic" and not estimate_offset:
         raise GmflocError("protocol 'generic' needs estimate_offset=True (--estimate-offset): "
                           "without calibration the source's power is unknown")
@@ -424,7 +439,7 @@ def evaluate_dataset(
                        filters=filters, n_particles=int(n_particles), seed=int(seed),
                        protocol=protocol, estimate_offset=bool(estimate_offset), opts=opts,
                        keep_tracks=bool(keep_tracks), area=area, transform=transform,
-                       tempering=temp_kw)
+                       tempering=temp_kw, source_height=float(source_height))
     if callable(progress):  # the former per-source callback: announce each source first
         for sid in wanted:
             progress(sid)
