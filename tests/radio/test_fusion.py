@@ -261,6 +261,7 @@ def test_localize_fuse_and_simulate_every_source(tmp_path):
     rc, out, err = run_cli(["radio", "localize", log, "--fuse", "--filter", "pf",
                             "--particles", "100", "--out", tmp_path / "o", "--json"])
     assert rc == 0, err
+    assert json.loads(out)["warnings"] == [] and "warning" not in err
     s = json.loads(out)["sources"]
     assert set(s) == {"s1", "s2"} and s["s1"]["robots"] == ["r1", "r2"]
     assert s["s1"]["steps"] == 300 and s["s1"]["max_readings_per_step"] == 2
@@ -271,6 +272,19 @@ def test_localize_fuse_and_simulate_every_source(tmp_path):
     rc, out, err = run_cli(["radio", "localize", log, "--filter", "pf", "--particles", "100",
                             "--out", tmp_path / "p", "--json"])  # default: robot r its source
     assert rc == 0 and set(json.loads(out)["robots"]) == {"r1", "r2"}
+    # the same log in dBm: the fusion warns of it too, per robot
+    rows = log.read_text().splitlines()
+    i = rows[0].split(",").index("snr")
+    low = [rows[0]] + [",".join(c[:i] + ([repr(float(c[i]) - 100.0)] if c[i] else [""])
+                                 + c[i + 1:]) for c in (r.split(",") for r in rows[1:])]
+    (tmp_path / "low.csv").write_text("\n".join(low) + "\n")
+    side = json.loads(log.with_suffix(".json").read_text())
+    side.pop("csv_sha256", None)
+    (tmp_path / "low.json").write_text(json.dumps(side))
+    rc, out, err = run_cli(["radio", "localize", tmp_path / "low.csv", "--fuse", "--filter",
+                            "pf", "--particles", "100", "--out", tmp_path / "q", "--json"])
+    assert rc == 0 and [w[:9] for w in json.loads(out)["warnings"]] == ["robot 'r1", "robot 'r2"]
+    assert err.count("gmfloc: warning:") == 2
 
 
 def test_track_takes_robot_and_source_fields(monkeypatch, sim):

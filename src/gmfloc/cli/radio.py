@@ -164,6 +164,8 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         opts = validate_setup([args.filter], args.particles, options, model)
         check_prior_std(args.prior_std)
         log = read_radio_log(args)
+        tracks = [log.track(r) for r in (robots or log.robots())]
+        areas = [area_for(log, tr, area) for tr in tracks]
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
 
@@ -184,16 +186,15 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
         return model, priors
 
     if args.fuse:
-        return localize_fused(args, log, model, opts[args.filter], area, robots, wrap)
+        return localize_fused(args, log, model, opts[args.filter], area, robots, wrap,
+                              scale_warnings(args, radio, tracks, areas))
     try:
-        tracks = [log.track(r) for r in (robots or log.robots())]
         for tr in tracks:
             if tr.n_readings == 0:
                 raise GmflocError(f"{args.log}: robot {tr.robot!r} has no readings at all")
             check_track(tr)
         priors = [prior_for(log, tr, args.prior_std) for tr in tracks]
-        areas = [area_for(log, tr, area) for tr in tracks]
-        warnings = {} if args.model == GENERIC else scale_warnings(args, radio, tracks, areas)
+        warnings = scale_warnings(args, radio, tracks, areas)
         model, priors = wrap(model, priors, [[tr] for tr in tracks])
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
@@ -214,7 +215,7 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
             per[tr.robot]["final_offset_db"] = float(res["offset"][-1])
         results.append(res)
     summary = per[tracks[0].robot] if len(tracks) == 1 else {"robots": per}
-    summary["warnings"] = [f"robot {r!r}: {w}" for r, w in warnings.items()]
+    summary["warnings"] = warnings
     summary["config"] = localize_config(args, argv, opts[args.filter])
     if not write_localization(out, zip(tracks, results, strict=True), summary):
         return 2

@@ -25,12 +25,13 @@ __all__ = ["error_texts", "localize_fused", "track_loop", "write_localization"]
 
 def localize_fused(args: argparse.Namespace, log: Any, model: Any, options: dict[str, Any],
                    area: Any, robots: Sequence[str] | None,
-                   wrap: Callable[[Any, list, list], tuple[Any, list]]) -> int:
+                   wrap: Callable[[Any, list, list], tuple[Any, list]],
+                   warnings: Sequence[str] = ()) -> int:
     """``localize --fuse``: every source of ``log`` (``robots``: only their readings)
     from all its robots' tracks; writes ``estimates.csv`` (with a ``source`` column: each
     row the joint estimate after its step) and ``summary.json`` (``{"sources": {id:
-    {...}}}``). ``wrap(model, priors, tracks)`` extends the model and priors (offset,
-    slope; ``tracks``: each prior's tracks)."""
+    {...}}, "warnings"}``). ``wrap(model, priors, tracks)`` extends the model and priors
+    (offset, slope; ``tracks``: each prior's tracks); ``warnings`` go into the summary."""
     import numpy as np
 
     from gmfloc.radio.fusion import localize_joint, rows_of_steps
@@ -73,7 +74,7 @@ def localize_fused(args: argparse.Namespace, log: Any, model: Any, options: dict
             rows.append((tr, {"mean": res["mean"][i], "cov": res["cov"][i], "error": err,
                               "n_components": res["n_components"][i],
                               "iter_s": res["iter_s"][i]}))
-    summary = {"fusion": "joint", "sources": per}
+    summary = {"fusion": "joint", "sources": per, "warnings": list(warnings)}
     if not write_localization(out, rows, summary, with_source=True):
         return 2
     if args.json:

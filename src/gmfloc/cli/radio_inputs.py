@@ -297,23 +297,26 @@ def robot_list(text: str | None, option: str = "--robot", what: str = "robot ids
 
 
 def scale_warnings(args: argparse.Namespace, radio: Any, tracks: list, areas: list
-                    ) -> dict[str, str]:
-    """``{robot: warning}`` of :func:`gmfloc.radio.calibrate.scale_warning` (the area's
-    diagonal as the farthest distance; the offset's and slope's prior std when they are
-    estimated), each printed on stderr as ``gmfloc: warning: ...``."""
+                   ) -> list[str]:
+    """``["robot 'r1': <warning>", ...]``: :func:`gmfloc.radio.calibrate.scale_warning` of
+    each track (the area's diagonal as the farthest distance; the offset's and slope's
+    prior std when they are estimated; none for ``--model generic``, which has no scale),
+    each also printed on stderr as ``gmfloc: warning: ...``."""
     import math
     import sys
 
     from gmfloc.models.slope import DEFAULT_SLOPE_STD
     from gmfloc.radio.calibrate import scale_warning
 
+    if args.model == GENERIC:
+        return []
     off = offset_std(args) if args.estimate_offset else 0.0
     slope = DEFAULT_SLOPE_STD if args.estimate_slope else 0.0
-    out = {}
+    out = []
     for tr, box in zip(tracks, areas, strict=True):
         w = scale_warning(radio, tr.snr, math.hypot(box[2] - box[0], box[3] - box[1]), off, slope)
         if w is not None:
-            out[tr.robot] = w
+            out.append(f"robot {tr.robot!r}: {w}")
             print(f"{PROG}: warning: {args.log}: robot {tr.robot!r}: {w}", file=sys.stderr)
     return out
 
