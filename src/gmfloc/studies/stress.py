@@ -55,8 +55,6 @@ job, what the variant's data is (row ratio, fraction of changed readings, distan
 from __future__ import annotations
 
 import functools
-import json
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -73,7 +71,7 @@ from gmfloc.models.radio import RadioSNR
 from gmfloc.models.slope import WithSlope
 from gmfloc.radio.baselines import baseline_strongest
 from gmfloc.radio.localize import localize_track, validate_setup
-from gmfloc.radio.logs import Track
+from gmfloc.radio.logs import RadioLog, Track, write_log
 from gmfloc.studies.real import evaluate_dataset, nees_coverage
 
 __all__ = [
@@ -312,18 +310,13 @@ def sim_variant(variant: int, scenario: str, rng: np.random.Generator,
 
 def write_z_log(path: str | Path, track: Track, z: NDArray) -> Path:
     """Write ``track`` with the receiver heights ``z`` (K,) m as a CSV log with the
-    columns ``t,robot,x,y,z,snr`` and its JSON side file (the true source, assigned)."""
-    path = Path(path)
-    lines = ["t,robot,x,y,z,snr"]
-    for t, (x, y), h, s in zip(track.t.tolist(), track.xy.tolist(), np.asarray(z).tolist(),
-                               track.snr.tolist(), strict=True):
-        lines.append(f"{t!r},{track.robot},{x!r},{y!r},{h!r},"
-                     f"{'' if not math.isfinite(s) else repr(s)}")
-    path.write_text("\n".join(lines) + "\n")
+    columns ``t,robot,x,y,z,snr`` and its JSON side file (the true source, assigned;
+    :func:`gmfloc.radio.logs.write_log`)."""
     src = [float(v) for v in track.source_xy] if track.source_xy is not None else None
     meta = {"sources": {"s1": src}, "assignment": {track.robot: "s1"}}
-    path.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
-    return path
+    log = RadioLog(track.t, np.full(len(track), track.robot), track.xy, track.snr, meta,
+                   z=np.asarray(z, dtype=float))
+    return write_log(path, log)[0]
 
 
 def _z_track(track: Track, z: NDArray, where: Path) -> tuple[Track | None, str | None]:
