@@ -112,7 +112,7 @@ def test_quick_cli_run_reports_every_variant_and_method(tmp_path, capsys):
     for vid, v in rep["variants"].items():
         d = v["data"]["los"]
         assert set(d["methods"]) == {"gmf", "pf", "pgm-ds", "pgm-du", "ekf", "gmf+offset",
-                                     "gmf+slope", "baseline-strongest"}
+                                     "gmf+slope", "gmf+generic", "baseline-strongest"}
         for name, m in d["methods"].items():
             if "status" in m:
                 assert m["status"].startswith("not available")
@@ -234,3 +234,17 @@ def test_an_option_over_the_preset_reaches_every_method_of_its_filter(tmp_path, 
     args = p.parse_args(argv)
     with pytest.raises(Exception, match="bandwidth"):
         args._radio(args, ["radio", *argv])
+
+
+def test_the_generic_method_is_blind_to_the_readings_scale(tmp_path):
+    """``gmf+generic`` (the generic model, its offset's prior centred on the first
+    reading) gives the same figures on variant 6 (every reading 15 dB higher) as on the
+    unchanged data, where the fixed-power GMF is thrown off."""
+    from gmfloc.studies.stress import run_stress
+
+    rep = run_stress(variants=[0, 6], datasets=["los"], filters=["gmf", "gmf+generic"],
+                     n_particles=100, n_seeds=1, quick=True, workers=1, tmp_dir=tmp_path)
+    m0, m6 = (rep["variants"][v]["data"]["los"]["methods"] for v in ("0", "6"))
+    assert m6["gmf+generic"]["final_error_m"] == pytest.approx(
+        m0["gmf+generic"]["final_error_m"], abs=1e-6)
+    assert m6["gmf"]["final_error_m"] != pytest.approx(m0["gmf"]["final_error_m"], abs=0.1)

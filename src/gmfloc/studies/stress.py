@@ -41,9 +41,11 @@ the source is the one with the most readings in that run, the run cut to its fir
 Per variant, data and method (GMF, PF, PGM-DS, PGM-DU, EKF, the GMF estimating the
 transmit power's offset — ``gmf+offset``, :class:`gmfloc.models.offset.WithOffset`, the
 offset prior ``N(0, DEFAULT_OFFSET_STD²)`` — and the path-loss slope — ``gmf+slope``,
-:class:`gmfloc.models.slope.WithSlope` (simulator only), the strongest-reading
-baseline; any ``NAME+offset`` / ``NAME+slope`` of a registered filter may be asked
-for): ``final_error_m``, ``mean_error_m``, ``coverage95`` and ``mean_nees``
+:class:`gmfloc.models.slope.WithSlope` (simulator only) —, the generic model of a radio
+nothing was calibrated on — ``gmf+generic``, :func:`gmfloc.radio.calibrate.unknown_radio`,
+its offset's prior centred on the first reading — and the strongest-reading baseline;
+any ``NAME+offset`` / ``NAME+slope`` / ``NAME+generic`` of a registered filter may be
+asked for): ``final_error_m``, ``mean_error_m``, ``coverage95`` and ``mean_nees``
 (:func:`gmfloc.studies.real.nees_coverage`; ``None`` for the baseline), ``recovery_s``
 for variant 5, averaged over the seeds; a method that raises is reported as
 ``{"status": "not available: …"}``. Each (variant, data, seed) is one job of the Monte
@@ -70,6 +72,7 @@ from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.models.slope import WithSlope
 from gmfloc.radio.baselines import baseline_strongest
+from gmfloc.radio.calibrate import GENERIC_MODEL, unknown_radio, unknown_radio_prior
 from gmfloc.radio.localize import localize_track, validate_setup
 from gmfloc.radio.logs import RadioLog, Track, write_log
 from gmfloc.studies.real import evaluate_dataset, nees_coverage
@@ -109,9 +112,10 @@ LOG_VARIANTS = (0, 1, 2, 3, 6, 8)
 SIM_DATASETS = ("los", "nlos")
 REAL_DATASETS = ("kolakowski-ble-flat", "danis-ble-tracks", "powder-frs-walking")
 DEFAULT_DATASETS = SIM_DATASETS + REAL_DATASETS
-DEFAULT_FILTERS = ("gmf", "pf", "pgm-ds", "pgm-du", "ekf", "gmf+offset", "gmf+slope")
+DEFAULT_FILTERS = ("gmf", "pf", "pgm-ds", "pgm-du", "ekf", "gmf+offset", "gmf+slope",
+                   "gmf+generic")
 #: the model wrappers a method name may ask for (``NAME+offset``, ``NAME+slope``)
-WRAPPERS = ("offset", "slope")
+WRAPPERS = ("offset", "slope", "generic")
 BASELINE = "baseline-strongest"
 #: the valid reading range (dB) the junk is drawn from
 JUNK_RANGE: tuple[float, float] = tuple(getattr(radio_model, "SNR_RANGE", (-200.0, 200.0)))
@@ -343,11 +347,16 @@ def split_method(method: str) -> tuple[str, str | None]:
     return name, (wrap or None)
 
 
-def _wrapped(model: RadioSNR, wrap: str | None, prior: tuple[NDArray, NDArray]
-             ) -> tuple[Any, tuple[NDArray, NDArray]]:
-    """The model and prior of one method: the base ones, or augmented by ``wrap``."""
+def _wrapped(model: RadioSNR, wrap: str | None, prior: tuple[NDArray, NDArray],
+             track: Track) -> tuple[Any, tuple[NDArray, NDArray]]:
+    """The model and prior of one method: the base ones, or augmented by ``wrap``
+    (``"generic"``: the generic line with the base's random walk and geometry)."""
     if wrap is None:
         return model, prior
+    if wrap == "generic":
+        keep = {k: model.params[k] for k in ("q_var", "source_height", "d_min")}
+        aug = unknown_radio(RadioSNR(**{**GENERIC_MODEL, **keep}))
+        return aug, unknown_radio_prior(aug, *prior, float(track.snr[np.isfinite(track.snr)][0]))
     aug = WithOffset(model) if wrap == "offset" else WithSlope(model)
     return aug, aug.prior(*prior)
 
@@ -402,7 +411,7 @@ def _run_sim(job: Mapping[str, Any], rng_data: np.random.Generator, seed: int,
     for method in job["filters"]:
         name, wrap = split_method(method)
         try:
-            model, prior = _wrapped(RadioSNR(**params), wrap, data["prior"])
+            model, prior = _wrapped(RadioSNR(**params), wrap, data["prior"], trk)
             out = localize_track(trk, name, job["particles"],
                                  np.random.default_rng([seed, zlib_key(method)]),
                                  prior, model=model, options=opts[name])
@@ -458,7 +467,8 @@ def _run_real(job: Mapping[str, Any], seed: int) -> dict[str, Any]:
     def evaluate(names: list[str], wrap: str | None) -> dict[str, Any]:
         given = job.get("options") or {}
         return evaluate_dataset(ds, names, job["particles"], seed, sources=[sid], runs=[run],
-                                transform=transform, estimate_offset=wrap == "offset",
+                                transform=transform, estimate_offset=wrap is not None,
+                                protocol="generic" if wrap == "generic" else "loo",
                                 options={n: given[n] for n in names if n in given})
 
     for wrap, names in groups.items():
