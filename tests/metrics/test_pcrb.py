@@ -95,6 +95,29 @@ def test_radio_score_is_the_gradient_of_the_log_likelihood(params, robot):
     np.testing.assert_allclose(g, _fd_score(model, z[:, 0], x, 0, robot), rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.parametrize("wrap", ["offset", "slope", "both"])
+@pytest.mark.parametrize("robot", [np.array([3.0, -2.0]), np.array([1.0, 2.0, 1.5])])
+def test_the_wrappers_scores_are_the_gradients_of_their_log_likelihoods(wrap, robot):
+    """WithOffset / WithSlope / both (the generic radio's state (x, y, a, b)): the score of
+    the shifted or turned branches is the gradient of the wrapper's own log-likelihood in
+    every state entry, so :func:`pcrb` bounds a radio of unknown power or slope too."""
+    from gmfloc.models import WithOffset, WithSlope
+
+    base = RadioSNR()
+    model = {"offset": lambda: WithOffset(base), "slope": lambda: WithSlope(base),
+             "both": lambda: WithOffset(WithSlope(base))}[wrap]()
+    rng = np.random.default_rng(9)
+    xy = _away_from_kinks(base, rng.uniform(-30, 30, (50, 2)), robot)
+    extra = rng.normal(0.0, [0.2, 5.0][: model.n - 2] if wrap == "both" else
+                       (0.2 if wrap == "slope" else 5.0), (xy.shape[0], model.n - 2))
+    x = np.column_stack([xy, extra])
+    z = model.sample_readings(x, 0, robot, rng)
+    assert z.shape == (x.shape[0], 1)
+    g = model.score(z, x, 0, robot)
+    assert g.shape == x.shape
+    np.testing.assert_allclose(g, _fd_score(model, z[:, 0], x, 0, robot), rtol=1e-5, atol=1e-7)
+
+
 def test_radio_fisher_information_matches_finite_differences():
     """J_z from the analytic score equals the mean outer product of finite-difference
     scores of the log-likelihood at the same readings (the same draws)."""
@@ -198,6 +221,15 @@ def test_bad_input_is_refused_with_a_clear_error():
         pcrb(model, MU0, P0, 3, rng, n_trajectories=1)
     with pytest.raises(GmflocError, match="noise does not reach"):
         pcrb(_Drifting(), [0.0, 0.0], np.eye(2), 3, rng, n_trajectories=20)
+    class _NoScore(RadioSNR):  # a mixture likelihood without the score hooks
+        score = None
+        sample_readings = None
+
     with pytest.raises(GmflocError, match="sample_readings and score"):
-        pcrb(WithOffset(RadioSNR()), [0.0, 0.0, 0.0], np.eye(3), 2, rng, n_trajectories=5,
+        pcrb(_NoScore(), [0.0, 0.0], np.eye(2), 2, rng, n_trajectories=5,
              contexts=[np.array([1.0, 1.0])] * 3)
+
+
+    with pytest.raises(GmflocError, match="needs a radio model"):  # an offset over no radio
+        pcrb(WithOffset(LinearGaussian(np.eye(1), np.eye(1), np.eye(1), np.eye(1))),
+             [0.0, 0.0], np.eye(2), 2, rng, n_trajectories=5)

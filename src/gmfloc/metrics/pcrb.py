@@ -31,7 +31,9 @@ The reading's information ``J_z``:
   ``sample_readings(x, k, context, rng)`` (N, m_k) and ``score(z, x, k, context)`` (N, n),
   the gradient of ``log p(z_i | x_i)`` per row; ``J_z`` is then the Monte Carlo mean of
   ``score scoreᵀ`` over readings drawn at each trajectory (``n_readings`` per trajectory),
-  the radio model's LOS/NLOS mixture for one.
+  the radio model's LOS/NLOS mixture for one, and its wrappers ``WithOffset`` /
+  ``WithSlope`` (a radio of unknown power or path-loss slope: the same mixture score of
+  their shifted or turned branches, with the offset's or slope's own entry).
 
 Approximations, stated: a state-dependent ``Γ`` enters through ``Q̃ = E[Γ Q Γᵀ]`` (the
 transition density's dependence of its covariance on ``x`` is left out); exact when ``Γ`` is

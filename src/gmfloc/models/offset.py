@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import numbers
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -214,6 +215,20 @@ class WithOffset(Model):
     def residual(self, z: NDArray, zhat: NDArray) -> NDArray:
         return self.base.residual(z, zhat)
 
+    def sample_readings(self, x: NDArray, k: int, context: object,
+                        rng: np.random.Generator) -> NDArray:
+        """One reading (N, 1) per row of ``x`` from the shifted branches (the radio base's
+        sampler, :meth:`gmfloc.models.radio.RadioSNR.sample_readings`): what
+        :func:`gmfloc.metrics.pcrb` draws for the Fisher information of ``(x, b)``."""
+        return _radio_base(self).readings_of_branches(self.branches(x, k, context), context,
+                                                      rng)
+
+    def score(self, z: NDArray, x: NDArray, k: int, context: object = None) -> NDArray:
+        """``∂ log p(z_i | x_i, b_i) / ∂(x_i, b_i)`` (N, n + 1): the radio base's mixture
+        score (:meth:`gmfloc.models.radio.RadioSNR.score`) of the shifted branches, whose
+        ``∂ẑ/∂b = 1``."""
+        return _radio_base(self).score_of_branches(self.branches(x, k, context), z, context)
+
     def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
         """The base branches, each shifted by ``b`` and with ``∂ẑ/∂b = 1`` appended."""
         n0 = self.base.n
@@ -245,3 +260,14 @@ def _shifted(branches: list[Branch], b: NDArray) -> list[Branch]:
     """``branches`` of the base with the offset ``b`` ``(N, 1)`` added to ``ẑ`` and
     ``∂ẑ/∂b = 1`` appended to ``H``."""
     return [Branch(br.log_prior, br.zhat + b, _append_ones(br.H)) for br in branches]
+
+
+def _radio_base(model: Model) -> Any:
+    """The innermost model with a mixture score (the radio model under the wrappers)."""
+    m = model.base
+    while not hasattr(m, "score_of_branches"):
+        m = getattr(m, "base", None)
+        if m is None:
+            raise GmflocError(f"{type(model).__name__}: the readings' score needs a radio "
+                              "model (RadioSNR) under the wrappers")
+    return m

@@ -78,6 +78,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -533,8 +534,14 @@ class RadioSNR(Model):
         drawn from this model at the receiver ``context``: an outlier, uniform over
         :data:`SNR_RANGE`, with probability ``outlier_prob``; else the branch by its prior
         ``π_b`` and ``N(ẑ_b, R(ẑ_b) · r_scale)`` (as :meth:`simulate_readings`)."""
-        los, nlos = self.branches(x, k, context)
-        N = x.shape[0]
+        return self.readings_of_branches(self.branches(x, k, context), context, rng)
+
+    def readings_of_branches(self, br: Sequence[Branch], context: object,
+                             rng: np.random.Generator) -> NDArray:
+        """:meth:`sample_readings` of the branches ``br`` (LOS, NLOS) — this model's, or
+        those of a wrapper that shifts or turns its lines (the offset, the slope)."""
+        los, nlos = br
+        N = los.zhat.shape[0]
         pick_los = rng.random(N) < np.exp(los.log_prior)
         zhat = np.where(pick_los, los.zhat[:, 0], nlos.zhat[:, 0])
         var = self.adaptive_var(zhat) * self._robot(context)[1]
@@ -553,13 +560,18 @@ class RadioSNR(Model):
         ``r_b = π_b N(z; ẑ_b, R) / p_clean`` the branch's responsibility and ``ε U`` the
         outlier part (``R`` depends on the reading, not on ``x``). ``π_b`` is treated as
         locally constant (its step at ``d_th`` has zero gradient almost everywhere)."""
-        N = x.shape[0]
+        return self.score_of_branches(self.branches(x, k, context), z, context)
+
+    def score_of_branches(self, br: Sequence[Branch], z: NDArray, context: object
+                          ) -> NDArray:
+        """:meth:`score` with the branches ``br`` — this model's, or a wrapper's whose
+        ``H_b`` carry its own state entries (the gradient then has their width)."""
+        N, n = br[0].H.shape[0], br[0].H.shape[2]
         z = np.asarray(z, dtype=float).reshape(N)
         R = self.adaptive_var(z) * self._robot(context)[1]
-        br = self.branches(x, k, context)
         terms = _branch_log_densities(br, z, R, np.log(R))
         ll = np.logaddexp.reduce(np.stack(terms), axis=0)
-        g = np.zeros((N, self.n))
+        g = np.zeros((N, n))
         for b, t in zip(br, terms, strict=True):
             g += (np.exp(t - ll) * (z - b.zhat[:, 0]) / R)[:, None] * b.H[:, 0, :]
         eps = self.outlier_prob

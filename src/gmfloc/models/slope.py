@@ -195,6 +195,17 @@ class WithSlope(Model):
     def residual(self, z: NDArray, zhat: NDArray) -> NDArray:
         return self.base.residual(z, zhat)
 
+    def sample_readings(self, x: NDArray, k: int, context: object,
+                        rng: np.random.Generator) -> NDArray:
+        """One reading (N, 1) per row of ``x`` from the turned branches (the base's
+        sampler, :meth:`gmfloc.models.radio.RadioSNR.sample_readings`)."""
+        return self.base.readings_of_branches(self.branches(x, k, context), context, rng)
+
+    def score(self, z: NDArray, x: NDArray, k: int, context: object = None) -> NDArray:
+        """``∂ log p(z_i | x_i, a_i) / ∂(x_i, a_i)`` (N, n + 1): the base's mixture score
+        of the turned branches (``∂ẑ_β/∂a = p1_β log10 d``, ``∂ẑ_β/∂x = (1 + a) H_β``)."""
+        return self.base.score_of_branches(self.branches(x, k, context), z, context)
+
     def shifted_log_likelihood(self, z: NDArray, x: NDArray, k: int, context: object,
                                shift: NDArray) -> NDArray:
         """:meth:`log_likelihood` with every branch's ``ẑ`` shifted by ``shift`` (N,) dB
