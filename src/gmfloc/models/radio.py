@@ -86,12 +86,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError, ShapeError
-from gmfloc.models.protocol import (
-    Branch,
-    MeasurementTerms,
-    Model,
-    generic_measurement_terms,
-)
+from gmfloc.models.protocol import Branch, MeasurementTerms, Model, generic_measurement_terms
 from gmfloc.numerics.gaussian import LOG_2PI, log_gaussian
 
 __all__ = ["BOUNDS", "DEFAULTS", "SNR_RANGE", "RadioContext", "RadioSNR"]
@@ -137,17 +132,9 @@ DEFAULTS: dict[str, float] = {
 #: the closed range ``(lo, hi)`` each parameter must lie in (module docstring); the LOS
 #: priors are checked separately, in the open interval ``(0, 1)``
 BOUNDS: dict[str, tuple[float, float]] = {
-    "p1_los": (-1e3, 1e3),
-    "p2_los": (-1e3, 1e3),
-    "p1_nlos": (-1e3, 1e3),
-    "p2_nlos": (-1e3, 1e3),
-    "d_th": (1e-3, 1e7),
-    "d_min": (1e-3, 1e7),
-    "R_min": (1e-3, 1e6),
-    "R_max": (1e-3, 1e6),
-    "z_lo": (-1e3, 1e3),
-    "z_hi": (-1e3, 1e3),
-    "q_var": (1e-12, 1e10),
+    "p1_los": (-1e3, 1e3), "p2_los": (-1e3, 1e3), "p1_nlos": (-1e3, 1e3), "p2_nlos": (-1e3, 1e3),
+    "d_th": (1e-3, 1e7), "d_min": (1e-3, 1e7), "R_min": (1e-3, 1e6), "R_max": (1e-3, 1e6),
+    "z_lo": (-1e3, 1e3), "z_hi": (-1e3, 1e3), "q_var": (1e-12, 1e10),
     "source_height": (-_MAX_POSITION_M, _MAX_POSITION_M),
     "outlier_prob": (0.0, _MAX_OUTLIER_PROB),
 }
@@ -527,45 +514,41 @@ class RadioSNR(Model):
         return self.mix_outlier(np.logaddexp.reduce(np.stack(terms), axis=0), z)
 
     # --- the Fisher information of a reading (gmfloc.metrics.pcrb) ---------------
-    def sample_readings(
-        self, x: NDArray, k: int, context: object, rng: np.random.Generator
-    ) -> NDArray:
-        """One reading (N, 1) dB per row of ``x`` (N, n) (each row a source position),
-        drawn from this model at the receiver ``context``: an outlier, uniform over
-        :data:`SNR_RANGE`, with probability ``outlier_prob``; else the branch by its prior
-        ``π_b`` and ``N(ẑ_b, R(ẑ_b) · r_scale)`` (as :meth:`simulate_readings`)."""
+    def sample_readings(self, x: NDArray, k: int, context: object,
+                        rng: np.random.Generator) -> NDArray:
+        """One reading (N, 1) dB per row of ``x`` (N, n) (each row a source position) at
+        the receiver ``context``: :meth:`readings_of_branches` of this model's branches."""
         return self.readings_of_branches(self.branches(x, k, context), context, rng)
 
     def readings_of_branches(self, br: Sequence[Branch], context: object,
                              rng: np.random.Generator) -> NDArray:
-        """:meth:`sample_readings` of the branches ``br`` (LOS, NLOS) — this model's, or
-        those of a wrapper that shifts or turns its lines (the offset, the slope)."""
+        """One reading (N, 1) dB per row of the branches ``br`` (LOS, NLOS: this model's, or
+        a wrapper's that shifts or turns its lines): an outlier, uniform over
+        :data:`SNR_RANGE`, with probability ``outlier_prob``; else the branch by its prior
+        ``π_b`` and ``N(ẑ_b, R(ẑ_b) · r_scale)`` (as :meth:`simulate_readings`)."""
         los, nlos = br
         N = los.zhat.shape[0]
-        pick_los = rng.random(N) < np.exp(los.log_prior)
-        zhat = np.where(pick_los, los.zhat[:, 0], nlos.zhat[:, 0])
-        var = self.adaptive_var(zhat) * self._robot(context)[1]
-        z = zhat + np.sqrt(var) * rng.standard_normal(N)
+        zhat = np.where(rng.random(N) < np.exp(los.log_prior), los.zhat[:, 0], nlos.zhat[:, 0])
+        z = zhat + np.sqrt(self.adaptive_var(zhat) * self._robot(context)[1]) * \
+            rng.standard_normal(N)
         if self.outlier_prob > 0.0:
             junk = rng.random(N) < self.outlier_prob
             z[junk] = rng.uniform(*SNR_RANGE, size=int(junk.sum()))
         return z[:, None]
 
     def score(self, z: NDArray, x: NDArray, k: int, context: object = None) -> NDArray:
-        """``∂ log p(z_i | x_i) / ∂x_i`` (N, n): the gradient of :meth:`log_likelihood`
-        for row ``i`` of ``x`` with its own reading ``z_i`` (``z`` (N,) or (N, 1)),
-
-            ∇ log p = (1 − ε) p_clean / p · Σ_b r_b H_bᵀ (z − ẑ_b) / R(z),
-
-        ``r_b = π_b N(z; ẑ_b, R) / p_clean`` the branch's responsibility and ``ε U`` the
-        outlier part (``R`` depends on the reading, not on ``x``). ``π_b`` is treated as
-        locally constant (its step at ``d_th`` has zero gradient almost everywhere)."""
+        """``∂ log p(z_i | x_i) / ∂x_i`` (N, n), the gradient of :meth:`log_likelihood` for
+        row ``i`` of ``x`` with its own reading ``z_i``: :meth:`score_of_branches`."""
         return self.score_of_branches(self.branches(x, k, context), z, context)
 
     def score_of_branches(self, br: Sequence[Branch], z: NDArray, context: object
                           ) -> NDArray:
-        """:meth:`score` with the branches ``br`` — this model's, or a wrapper's whose
-        ``H_b`` carry its own state entries (the gradient then has their width)."""
+        """The score of the branches ``br`` (this model's, or a wrapper's whose ``H_b``
+        carry its own state entries: the gradient then has their width) at the readings
+        ``z`` (N,) or (N, 1): ``∇ log p = (1 − ε) p_clean / p · Σ_b r_b H_bᵀ (z − ẑ_b) / R(z)``,
+        ``r_b = π_b N(z; ẑ_b, R) / p_clean`` the branch's responsibility and ``ε U`` the
+        outlier part (``R`` depends on the reading, not on ``x``). ``π_b`` is treated as
+        locally constant (its step at ``d_th`` has zero gradient almost everywhere)."""
         N, n = br[0].H.shape[0], br[0].H.shape[2]
         z = np.asarray(z, dtype=float).reshape(N)
         R = self.adaptive_var(z) * self._robot(context)[1]
