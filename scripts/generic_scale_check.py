@@ -20,7 +20,12 @@ import numpy as np
 
 from gmfloc.models import RadioSNR, WithOffset
 from gmfloc.models.offset import DEFAULT_OFFSET_STD
-from gmfloc.radio.calibrate import GENERIC_MODEL, unknown_radio, unknown_radio_prior
+from gmfloc.radio.calibrate import (
+    GENERIC_MODEL,
+    first_readings,
+    unknown_radio,
+    unknown_radio_prior,
+)
 from gmfloc.radio.localize import (
     area_for,
     localize_track,
@@ -46,7 +51,7 @@ def _localize(case: str, log: RadioLog, robot: str, n: int, opts: dict) -> tuple
         prior = model.prior(*prior, 0.0, DEFAULT_OFFSET_STD)
     else:
         model = unknown_radio(RadioSNR(**GENERIC_MODEL))
-        prior = unknown_radio_prior(model, *prior, float(tr.snr[np.isfinite(tr.snr)][0]))
+        prior = unknown_radio_prior(model, *prior, first_readings(tr.snr))
     out = localize_track(tr, "gmf", n, track_rng(1, robot), prior, model, opts,
                          area=area_for(log, tr, None))
     err = np.linalg.norm(out["mean"] - tr.source_xy[:2], axis=1)

@@ -227,9 +227,10 @@ PROTOCOL_NOTES = """- `loo`: calibrated on the other sources, no offset state �
 - `generic-offset`: no calibration at all — slope −25 dB/decade (a textbook path-loss exponent
   of 2.5), `R = 36` dB², the offset *and* the slope estimated online (state `(x, y, a, b)`,
   `gmfloc.radio.calibrate.unknown_radio`; what `gmfloc radio localize --model generic`
-  runs), the offset's prior centred on the first reading. With the slope in the state
-  (before: the offset only) GMF / PF went 3.91 / 3.92 → 3.80 / 3.83 m (Kolakowski),
-  6.20 / 6.31 → 6.16 / 6.25 m (Daniş), 581.73 / 586.98 → 566.96 / 558.37 m (POWDER).
+  runs), the offset's prior centred on the first five readings' median. With the slope in
+  the state (before: the offset only, centred on the first reading alone) GMF / PF went
+  3.91 / 3.92 → 3.78 / 3.81 m (Kolakowski), 6.20 / 6.31 → 6.24 / 6.25 m (Daniş),
+  581.73 / 586.98 → 568.67 / 552.00 m (POWDER).
 """
 
 TIME_NOTES = """Loading `walking.json` (the largest file) and localising all its 25

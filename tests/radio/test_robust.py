@@ -447,13 +447,14 @@ def _generic_run(shift_db: float, rows: int = 120) -> list:
 
 
 def test_the_generic_tracker_is_blind_to_the_readings_scale():
-    """``model="generic"``: the offset's prior is centred on the first reading, so a log
-    100 dB lower (dBm instead of an SNR) gives the same estimates; before the first
-    reading the tracker returns the position prior without starting the filter."""
+    """``model="generic"``: the offset's prior is centred on the first readings, so a log
+    100 dB lower (dBm instead of an SNR) gives the same estimates; until the fifth reading
+    (input 6 here) the tracker returns the position prior without starting the filter."""
     a, b = _generic_run(0.0), _generic_run(-100.0)
-    assert a[0].n_components == 0 and a[1].offset_db is None and a[2].offset_db is not None
-    np.testing.assert_allclose(a[0].mean, a[1].mean)
-    for x, y in zip(a[2:], b[2:], strict=True):
+    assert all(e.n_components == 0 and e.k == 0 and e.offset_db is None for e in a[:6])
+    assert a[6].k == 7 and a[6].offset_db is not None
+    np.testing.assert_allclose(a[0].mean, a[5].mean)
+    for x, y in zip(a[6:], b[6:], strict=True):
         np.testing.assert_allclose(x.mean, y.mean, atol=1e-6)
         assert abs((x.offset_db - y.offset_db) - 100.0) < 1e-6
     with pytest.raises(GmflocError, match="generic"):

@@ -92,6 +92,40 @@ def test_tracker_equals_localize_track(track, name):
     assert all(e.iteration_time_s > 0 for e in got)
 
 
+def test_generic_tracker_equals_localize_track_once_started(track):
+    """``model="generic"``: the filter starts at the fifth reading with the offset centred
+    on the first five's median and replays the inputs before it — from then on the same
+    numbers as localize_track on unknown_radio(...) with that prior; a junk first reading
+    (+60 dB) does not move the centre (the median)."""
+    from gmfloc.models import RadioSNR
+    from gmfloc.radio.calibrate import (
+        GENERIC_MODEL,
+        first_readings,
+        unknown_radio,
+        unknown_radio_prior,
+    )
+
+    prior = (np.array([30.0, 20.0]), np.diag([30.0, 20.0]) ** 2)
+    model = unknown_radio(RadioSNR(**GENERIC_MODEL))
+    opts = validate_setup(["gmf"], N, None, model)["gmf"]
+    area = default_area(track.xy)
+    first = first_readings(track.snr)
+    assert first.size == 5
+    ref = localize_track(track, "gmf", N, np.random.default_rng(3),
+                         unknown_radio_prior(model, *prior, first), model, opts, area=area)
+    tracker = Tracker("gmf", N, model="generic", rng=np.random.default_rng(3), prior=prior,
+                      area=area)
+    got = _run_tracker(tracker, track)
+    start = next(i for i, e in enumerate(got) if e.k > 0)
+    assert start == np.flatnonzero(np.isfinite(track.snr))[4]
+    np.testing.assert_array_equal(np.array([e.mean for e in got[start:]]), ref["mean"][start:])
+    junk = first.copy()
+    junk[0] += 60.0  # one junk reading moves the centre by at most the readings' own spread
+    shift = (unknown_radio_prior(model, *prior, junk)[0][3]
+             - unknown_radio_prior(model, *prior, first)[0][3])
+    assert abs(shift) <= np.ptp(first) and abs(shift) < 60.0 / 5
+
+
 @pytest.mark.parametrize("name", ["gmf", "pf"])
 def test_tracker_with_offset_equals_localize_track_with_offset(track, name):
     """estimate_offset: the state (x, y, b), the same numbers as localize_track on

@@ -63,7 +63,7 @@ from gmfloc.cli.radio_inputs import (
     add_log_arguments,
     add_offset_arguments,
     add_study_arguments,
-    first_reading,
+    first_readings_of,
     generic_flags,
     load_model,
     localize_config,
@@ -171,11 +171,11 @@ def _localize(args: argparse.Namespace, argv: list[str]) -> int:
 
     def wrap(model: Any, priors: list, groups: list) -> tuple[Any, list]:
         """The model and priors with the slope and / or the offset in the state
-        (``--model generic``: the offset centred on the first reading of each prior's
+        (``--model generic``: the offset centred on the first readings of each prior's
         tracks, ``groups``)."""
         if args.model == GENERIC:
             model, std = WithOffset(model), offset_std(args)
-            return model, [unknown_radio_prior(model, m, P, first_reading(*g), std)
+            return model, [unknown_radio_prior(model, m, P, first_readings_of(*g), std)
                            for (m, P), g in zip(priors, groups, strict=True)]
         if args.estimate_slope:
             priors = [model.prior(m, P) for m, P in priors]

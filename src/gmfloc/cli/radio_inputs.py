@@ -24,7 +24,7 @@ __all__ = [
     "add_log_arguments",
     "add_offset_arguments",
     "add_study_arguments",
-    "first_reading",
+    "first_readings_of",
     "generic_flags",
     "load_model",
     "localize_config",
@@ -138,16 +138,19 @@ def generic_flags(args: argparse.Namespace) -> None:
         args.estimate_offset = args.estimate_slope = True
 
 
-def first_reading(*tracks: Any) -> float:
-    """The earliest finite reading (dB) of ``tracks`` (what ``--model generic`` centres
-    the offset's prior on); :class:`GmflocError` when they have none."""
+def first_readings_of(*tracks: Any) -> Any:
+    """The first readings (dB) of ``tracks`` in time order
+    (:func:`gmfloc.radio.calibrate.first_readings`: what ``--model generic`` centres the
+    offset's prior on); :class:`GmflocError` when they have none."""
     import numpy as np
 
-    got = [(float(tr.t[i]), float(tr.snr[i])) for tr in tracks
-           for i in np.flatnonzero(np.isfinite(tr.snr))[:1]]
-    if not got:
+    from gmfloc.radio.calibrate import first_readings
+
+    z = first_readings(np.concatenate([tr.snr for tr in tracks]),
+                       np.concatenate([tr.t for tr in tracks]))
+    if z.size == 0:
         raise GmflocError("no reading at all to centre the offset's prior on")
-    return min(got)[1]
+    return z
 
 
 def load_model(path: str | None, source_height: float | None = None

@@ -25,7 +25,8 @@ sight.
 - :data:`GENERIC_MODEL`, :func:`unknown_radio`, :func:`unknown_radio_prior` — a log
   with nothing to calibrate on: a textbook line whose intercept (the offset ``b``) and
   slope change ``a`` are both states, ``WithOffset(WithSlope(RadioSNR(**GENERIC_MODEL)))``,
-  the offset's prior centred on what the first reading says at the prior's 1σ distance.
+  the offset's prior centred on what the first readings say (their median) at the prior's
+  1σ distance.
 
 Memory is linear in the number of readings ``J`` with a small constant (about
 150 bytes a reading at the peak, whatever the number of ``d_th`` candidates):
@@ -51,9 +52,11 @@ from gmfloc.models.slope import WithSlope
 from gmfloc.radio.logs import RadioLog
 
 __all__ = [
+    "GENERIC_FIRST_READINGS",
     "GENERIC_MODEL",
     "GENERIC_OFFSET_STD",
     "calibrate_log",
+    "first_readings",
     "fit_log_distance",
     "fit_noise_levels",
     "fit_radio_model",
@@ -367,8 +370,10 @@ GENERIC_MODEL: dict[str, float] = {
     "R_min": 36.0,
     "R_max": 36.0,
 }
-#: the generic model's offset prior std (dB) around the first reading's offset
+#: the generic model's offset prior std (dB) around the first readings' offset
 GENERIC_OFFSET_STD = 10.0
+#: how many first readings the generic offset's prior is centred on (their median)
+GENERIC_FIRST_READINGS = 5
 
 
 def unknown_radio(base: RadioSNR) -> WithOffset:
@@ -377,23 +382,35 @@ def unknown_radio(base: RadioSNR) -> WithOffset:
     return WithOffset(WithSlope(base))
 
 
+def first_readings(snr: ArrayLike, t: ArrayLike | None = None) -> NDArray:
+    """The first :data:`GENERIC_FIRST_READINGS` finite readings (dB) of ``snr`` (K,), in
+    the order of the times ``t`` (K,) when given (several tracks side by side): what
+    :func:`unknown_radio_prior` centres the offset on."""
+    z = np.asarray(snr, dtype=float).reshape(-1)
+    order = np.arange(z.size) if t is None else np.argsort(np.asarray(t, float), kind="stable")
+    z = z[order]
+    return z[np.isfinite(z)][:GENERIC_FIRST_READINGS]
+
+
 def unknown_radio_prior(model: WithOffset, mean: ArrayLike, cov: ArrayLike,
-                        first_reading: float, offset_std: float = GENERIC_OFFSET_STD
+                        readings: ArrayLike, offset_std: float = GENERIC_OFFSET_STD
                         ) -> tuple[NDArray, NDArray]:
     """The prior of :func:`unknown_radio`'s state: the position ``N(mean, cov)`` (m), the
     slope change ``N(0, slope_std²)`` and the offset ``b ~ N(b0, offset_std²)`` with
-    ``b0 = z_1 − ẑ(σ)`` — what the first reading ``z_1`` (dB) says of the power if the
-    source were at the prior's 1σ distance ``σ = √cov[0, 0]`` (the line's value there,
+    ``b0 = median(z_1 … z_m) − ẑ(σ)`` — what the first readings (:func:`first_readings`,
+    dB; their median, so that one fade or junk reading does not set it) say of the power if
+    the source were at the prior's 1σ distance ``σ = √cov[0, 0]`` (the line's value there,
     :meth:`RadioSNR.h` of the innermost model)."""
     if not (isinstance(model, WithOffset) and isinstance(model.base, WithSlope)):
         raise GmflocError(f"model: expected unknown_radio(...), got {model!r}")
-    if not math.isfinite(first_reading):
-        raise GmflocError(f"first reading: expected a finite number of dB, got {first_reading!r}")
+    z = np.asarray(readings, dtype=float).reshape(-1)
+    if z.size == 0 or not np.all(np.isfinite(z)):
+        raise GmflocError(f"first readings: expected finite numbers of dB, got {readings!r}")
     cov = np.asarray(cov, dtype=float)
     radio = model.base.base
     sigma = math.sqrt(float(cov[0, 0]))
     line = float(radio.h(np.array([[sigma, 0.0]]), 0, np.zeros(2))[0, 0])
-    return model.prior(*model.base.prior(mean, cov), first_reading - line, offset_std)
+    return model.prior(*model.base.prior(mean, cov), float(np.median(z)) - line, offset_std)
 
 
 def scale_warning(model: RadioSNR, readings: ArrayLike, max_distance_m: float,

@@ -82,6 +82,7 @@ from gmfloc.models.offset import DEFAULT_OFFSET_STD, WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.models.slope import DEFAULT_SLOPE_STD, WithSlope
 from gmfloc.radio.calibrate import (
+    GENERIC_FIRST_READINGS,
     GENERIC_MODEL,
     GENERIC_OFFSET_STD,
     scale_warning,
@@ -323,10 +324,12 @@ class Tracker:
     b)``). ``model="generic"``: a radio nothing was calibrated on
     (:data:`~gmfloc.radio.calibrate.GENERIC_MODEL` with the offset and the slope in the
     state, :func:`~gmfloc.radio.calibrate.unknown_radio`); the offset's prior is then
-    centred on what the first reading says
-    (:func:`~gmfloc.radio.calibrate.unknown_radio_prior`, ``offset_std`` default
+    centred on what the first readings say (their median,
+    :func:`~gmfloc.radio.calibrate.unknown_radio_prior`, ``offset_std`` default
     :data:`~gmfloc.radio.calibrate.GENERIC_OFFSET_STD`), so the filter starts at the
-    first input with a reading (inputs before it return the position prior).
+    input with the :data:`~gmfloc.radio.calibrate.GENERIC_FIRST_READINGS`-th reading and
+    replays the inputs before it (which return the position prior, ``k`` 0): then the
+    same numbers as :func:`~gmfloc.radio.localize.localize_track`.
     ``offset_std`` ``None``: :data:`~gmfloc.models.offset.DEFAULT_OFFSET_STD`.
     ``area``, ``recovery``, ``tempering``: the module
     docstring (``True``/``False`` or a
@@ -399,6 +402,7 @@ class Tracker:
         if warm_up:
             self._warm_up(n_particles)
         self._prior_position = prior
+        self._pending: list[tuple[float, NDArray, float | None, tuple[float, float]]] = []
         self._initialized = False
         self.k = 0
         self.last_t: float | None = None
@@ -413,12 +417,12 @@ class Tracker:
         self._first: list[float] = []  # the first SCALE_CHECK_READINGS readings (dB)
         self._slope_std = DEFAULT_SLOPE_STD if estimate_slope else 0.0
 
-    def _with_offset(self, mean: ArrayLike, cov: ArrayLike, first_reading: float | None = None
-                     ) -> tuple[NDArray, NDArray]:
+    def _with_offset(self, mean: ArrayLike, cov: ArrayLike,
+                     first_readings: list[float] | None = None) -> tuple[NDArray, NDArray]:
         """The position prior, extended with the slope's and the offset's when they are
-        estimated (the generic model's offset centred on ``first_reading``)."""
-        if self.generic and first_reading is not None:
-            return unknown_radio_prior(self.model, mean, cov, first_reading, self.offset_std)
+        estimated (the generic model's offset centred on ``first_readings``)."""
+        if self.generic and first_readings is not None:
+            return unknown_radio_prior(self.model, mean, cov, first_readings, self.offset_std)
         if self.offset_std is None:
             return self.model.prior(mean, cov) if self.estimate_slope else (
                 np.asarray(mean, dtype=float), np.asarray(cov, dtype=float))
@@ -472,16 +476,31 @@ class Tracker:
         if not self._initialized:
             if self._prior_position is None:  # around the first input's position
                 self._prior_position = position_prior(p[:2], self.prior_std)
-            position = self._prior_position
-            if self.generic and z is None:  # no power to centre the offset on yet
-                self.k, self.last_t = self.k + 1, tv
-                mean, cov = (np.array(a, dtype=float) for a in position)
-                mean.setflags(write=False)
-                cov.setflags(write=False)
-                self.last = TrackEstimate(tv, mean, cov, 0, 0.0, self.k, False, None, False)
-                return self.last
-            self.guard.start(self._with_offset(*position, z), p)
-            self._initialized = True
+            if self.generic:  # the offset is centred on the first readings: wait for them
+                self._pending.append((tv, p, z, (xv, yv)))
+                first = [r for *_, r, _ in self._pending if r is not None]
+                if len(first) < GENERIC_FIRST_READINGS:
+                    self.last_t = tv
+                    mean, cov = (np.array(a, dtype=float) for a in self._prior_position)
+                    mean.setflags(write=False)
+                    cov.setflags(write=False)
+                    self.last = TrackEstimate(tv, mean, cov, 0, 0.0, 0, z is not None, None,
+                                              False)
+                    return self.last
+                self.guard.start(self._with_offset(*self._prior_position, first),
+                                 self._pending[0][1])
+                self._initialized = True
+                for row in self._pending[:-1]:  # the inputs before, replayed in the filter
+                    self._advance(*row)
+                self._pending = []
+            else:
+                self.guard.start(self._with_offset(*self._prior_position), p)
+                self._initialized = True
+        return self._advance(tv, p, z, (xv, yv))
+
+    def _advance(self, tv: float, p: NDArray, z: float | None, xy: tuple[float, float]
+                 ) -> TrackEstimate:
+        """One filter step (predict / update / recovery / estimate) of an accepted input."""
         k = self.k + 1
         mean, cov, dt, recovered, _ = self.guard.step(k, tv, z, p)
         n = int(self.filter.n_components)
@@ -497,7 +516,7 @@ class Tracker:
         mean.setflags(write=False)
         cov.setflags(write=False)
         self.last = TrackEstimate(tv, mean, cov, n, dt, k, z is not None, offset, recovered)
-        self._last_xy = (xv, yv)
+        self._last_xy = xy
         return self.last
 
     def refuse(self, problem: str) -> TrackInputError:

@@ -27,8 +27,8 @@ filters may know about ``s``'s radio is set by the
 sources' readings each shifted by its own intercept
 (``calibrate_log(per_source_offset=True)``), ``σ_b`` the spread of those
 intercepts (≥ 3 dB); under
-``generic``, ``b`` starts at the first reading's intercept for a source at the
-prior's 1σ distance, ``σ_b = 10 dB``
+``generic``, ``b`` starts at the first readings' intercept (their median) for a source at
+the prior's 1σ distance, ``σ_b = 10 dB``
 (:func:`gmfloc.radio.calibrate.unknown_radio_prior`), the slope change ``a ~ N(0, 0.3²)``.
 
 Every run's model has the paper's random walk per second, ``q_var = 0.5 m²/s ·
@@ -92,6 +92,7 @@ from gmfloc.radio.baselines import baseline_strongest, batch_ls
 from gmfloc.radio.calibrate import (
     GENERIC_MODEL,
     calibrate_log,
+    first_readings,
     unknown_radio,
     unknown_radio_prior,
 )
@@ -207,8 +208,8 @@ def _prior(track: Track, model: RadioSNR | WithOffset, info: Mapping[str, Any]):
     mean, cov = track_prior(track)
     if not isinstance(model, WithOffset):
         return mean, cov
-    if info["protocol"] == "generic":  # b from the first reading at the prior's 1σ distance
-        return unknown_radio_prior(model, mean, cov, float(track.snr[np.isfinite(track.snr)][0]))
+    if info["protocol"] == "generic":  # b from the first readings at the prior's 1σ distance
+        return unknown_radio_prior(model, mean, cov, first_readings(track.snr))
     return model.prior(mean, cov, 0.0, info["offset_std_db"])
 
 

@@ -43,7 +43,7 @@ transmit power's offset — ``gmf+offset``, :class:`gmfloc.models.offset.WithOff
 offset prior ``N(0, DEFAULT_OFFSET_STD²)`` — and the path-loss slope — ``gmf+slope``,
 :class:`gmfloc.models.slope.WithSlope` (simulator only) —, the generic model of a radio
 nothing was calibrated on — ``gmf+generic``, :func:`gmfloc.radio.calibrate.unknown_radio`,
-its offset's prior centred on the first reading — and the strongest-reading baseline;
+its offset's prior centred on the first readings — and the strongest-reading baseline;
 any ``NAME+offset`` / ``NAME+slope`` / ``NAME+generic`` of a registered filter may be
 asked for): ``final_error_m``, ``mean_error_m``, ``coverage95`` and ``mean_nees``
 (:func:`gmfloc.studies.real.nees_coverage`; ``None`` for the baseline), ``recovery_s``
@@ -71,8 +71,8 @@ from gmfloc.files import finite_or_none
 from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.models.slope import WithSlope
+from gmfloc.radio import calibrate
 from gmfloc.radio.baselines import baseline_strongest
-from gmfloc.radio.calibrate import GENERIC_MODEL, unknown_radio, unknown_radio_prior
 from gmfloc.radio.localize import localize_track, validate_setup
 from gmfloc.radio.logs import RadioLog, Track, write_log
 from gmfloc.studies.real import evaluate_dataset, nees_coverage
@@ -355,8 +355,9 @@ def _wrapped(model: RadioSNR, wrap: str | None, prior: tuple[NDArray, NDArray],
         return model, prior
     if wrap == "generic":
         keep = {k: model.params[k] for k in ("q_var", "source_height", "d_min")}
-        aug = unknown_radio(RadioSNR(**{**GENERIC_MODEL, **keep}))
-        return aug, unknown_radio_prior(aug, *prior, float(track.snr[np.isfinite(track.snr)][0]))
+        aug = calibrate.unknown_radio(RadioSNR(**{**calibrate.GENERIC_MODEL, **keep}))
+        return aug, calibrate.unknown_radio_prior(aug, *prior,
+                                                  calibrate.first_readings(track.snr))
     aug = WithOffset(model) if wrap == "offset" else WithSlope(model)
     return aug, aug.prior(*prior)
 
