@@ -15,6 +15,7 @@ over the tracks. Quoted in docs/radio.md ("The generic model").
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import numpy as np
 
@@ -71,7 +72,7 @@ def main() -> None:
         rows: dict[str, dict[str, list]] = {"as simulated": {}, "100 dB lower": {}}
         for seed in range(1, args.seeds + 1):
             log = simulate(load_scenario(scenario), np.random.default_rng(seed)).log
-            low = RadioLog(log.t, log.robot, log.xy, log.snr + SHIFT_DB, log.meta)
+            low = replace(log, snr=log.snr + SHIFT_DB)
             for label, lg in (("as simulated", log), ("100 dB lower", low)):
                 for case in CASES:
                     for robot in lg.robots():

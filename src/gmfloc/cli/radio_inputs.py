@@ -8,6 +8,7 @@ arguments name (the ``--model`` file, the log or ROS bag, ``--offset-std``,
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -219,7 +220,7 @@ def read_radio_log(args: argparse.Namespace):
     elif args.pose_topic is None or args.signal_topic is None:
         raise GmflocError(f"{args.log}: a ROS bag needs --pose-topic and --signal-topic")
     else:
-        from gmfloc.radio.logs import RadioLog, drop_invalid_readings
+        from gmfloc.radio.logs import drop_invalid_readings
         from gmfloc.radio.rosbag import read_bag
 
         log = read_bag(args.log, pose_topic=args.pose_topic, signal_topic=args.signal_topic,
@@ -230,7 +231,7 @@ def read_radio_log(args: argparse.Namespace):
         snr, dropped = drop_invalid_readings(log.snr, args.sentinel)
         if dropped:
             meta = {**log.meta, "dropped": {**(log.meta.get("dropped") or {}), **dropped}}
-            log = RadioLog(log.t, log.robot, log.xy, snr, meta, z=log.z, source=log.source)
+            log = dataclasses.replace(log, snr=snr, meta=meta)  # every other column kept
     dropped = {k: v for k, v in (log.meta.get("dropped") or {}).items() if v}
     if dropped:
         print(f"gmfloc: {args.log}: dropped readings (never used): "
@@ -305,9 +306,6 @@ def scale_warnings(args: argparse.Namespace, radio: Any, tracks: list, areas: li
     each track (the area's diagonal as the farthest distance; the offset's and slope's
     prior std when they are estimated; none for ``--model generic``, which has no scale),
     each also printed on stderr as ``gmfloc: warning: ...``."""
-    import math
-    import sys
-
     from gmfloc.models.slope import DEFAULT_SLOPE_STD
     from gmfloc.radio.calibrate import scale_warning
 

@@ -529,8 +529,8 @@ class RadioSNR(Model):
         los, nlos = br
         N = los.zhat.shape[0]
         zhat = np.where(rng.random(N) < np.exp(los.log_prior), los.zhat[:, 0], nlos.zhat[:, 0])
-        z = zhat + np.sqrt(self.adaptive_var(zhat) * self._robot(context)[1]) * \
-            rng.standard_normal(N)
+        var = self.adaptive_var(zhat) * self._robot(context)[1]
+        z = zhat + np.sqrt(var) * rng.standard_normal(N)
         if self.outlier_prob > 0.0:
             junk = rng.random(N) < self.outlier_prob
             z[junk] = rng.uniform(*SNR_RANGE, size=int(junk.sum()))

@@ -60,6 +60,10 @@ def batch_ls(
     xy = np.asarray(xy, dtype=float)
     z = np.asarray(z, dtype=float)
     h2 = 0.0 if dz is None else np.asarray(dz, dtype=float) ** 2
+
+    def dist(s: NDArray) -> NDArray:  # d_j of source position(s) s (..., 2): (..., J)
+        return np.sqrt(np.sum((s[..., None, :] - xy) ** 2, axis=-1) + h2)
+
     if z.size < 4:
         raise GmflocError(f"batch_ls: need ≥ 4 readings, got {z.size}")
     lo, hi = xy.min(axis=0), xy.max(axis=0)
@@ -70,14 +74,14 @@ def batch_ls(
     sse = np.empty(len(nodes))
     for i in range(0, len(nodes), 512):  # chunks keep the (G, J) block small
         blk = nodes[i : i + 512]
-        d = np.sqrt(np.sum((blk[:, None, :] - xy[None]) ** 2, axis=2) + h2)
+        d = dist(blk)
         sse[i : i + 512] = _line_fit_sse(np.log10(np.maximum(d, d_min)), z)
     s0 = nodes[int(np.argmin(sse))]
-    logd0 = np.log10(np.maximum(np.sqrt(np.sum((xy - s0) ** 2, axis=1) + h2), d_min))
+    logd0 = np.log10(np.maximum(dist(s0), d_min))
     (p1, p2), *_ = np.linalg.lstsq(np.column_stack([logd0, np.ones_like(z)]), z, rcond=None)
 
     def resid(theta: NDArray) -> NDArray:
-        d = np.maximum(np.sqrt(np.sum((xy - theta[:2]) ** 2, axis=1) + h2), d_min)
+        d = np.maximum(dist(theta[:2]), d_min)
         return theta[2] * np.log10(d) + theta[3] - z
 
     fit = least_squares(resid, np.array([*s0, p1, p2]), method="lm")

@@ -415,7 +415,6 @@ class Tracker:
         self.out_of_range = 0
         self.warnings: list[str] = []
         self._first: list[float] = []  # the first SCALE_CHECK_READINGS readings (dB)
-        self._slope_std = DEFAULT_SLOPE_STD if estimate_slope else 0.0
 
     def _with_offset(self, mean: ArrayLike, cov: ArrayLike,
                      first_readings: list[float] | None = None) -> tuple[NDArray, NDArray]:
@@ -564,7 +563,8 @@ class Tracker:
         if len(self._first) == SCALE_CHECK_READINGS and self.guard.area is not None:
             a = self.guard.area
             w = scale_warning(self._radio, np.array(self._first), math.hypot(*(a[2:] - a[:2])),
-                              self.offset_std or 0.0, self._slope_std)
+                              self.offset_std or 0.0,
+                              DEFAULT_SLOPE_STD if self.estimate_slope else 0.0)
             if w is not None:
                 self.warnings.append(w)
 
