@@ -206,3 +206,23 @@ def test_one_info_decision_is_fast(grid):
             pol.decide({"s": bel}, robot)
             ts.append(time.perf_counter() - t0)
     assert min(ts) < 0.25
+
+
+def test_information_objective_reads_the_walls(los):
+    # the map-aware model's predicted readings at a cell: the mapped line minus the walls
+    # between the cell and each point, mixed with the unmapped line (not the walls between
+    # the origin and the offsets, as a translation of the paper's lines would give)
+    from gmfloc.models.walls import WithWalls
+    from gmfloc.radio.search.policies import _moment_matched
+
+    m = WithWalls(los.floorplan, unmapped_prob=0.05)
+    points = np.random.default_rng(2).uniform([10, 5], [50, 35], (64, 2))
+    where = np.array([[29.0, 3.0], [20.0, 18.0]])
+    mu, sd = _moment_matched(m, points, where, 3.0)
+    for q, cell in enumerate(where):
+        mapped, unmapped = m.branches(points, 0, cell)
+        want = np.maximum(0.95 * mapped.zhat[:, 0] + 0.05 * unmapped.zhat[:, 0], 3.0)
+        np.testing.assert_allclose(mu[q], want, rtol=1e-12)
+    assert np.all(sd > 0)
+    paper, _ = _moment_matched(m.paper, points, where, 3.0)
+    assert np.any(paper - mu > 5.0)  # some points are behind walls from the cells

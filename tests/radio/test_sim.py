@@ -538,3 +538,17 @@ def test_ros_map_images_of_16_bits_and_png_read_as_their_8_bit_twins(tmp_path):
     with pytest.raises(GmflocError, match=r"map\.pgm: cannot read map image") as info:
         load_occupancy_map(tmp_path / "map.yaml")
     assert "\n" not in str(info.value)
+
+
+def test_compiled_wall_losses_are_the_table_sums():
+    # the compiled sum (kernels on) and the crossing table times the losses: the same
+    # numbers to the last bit, for paths in both broadcast directions and through the
+    # hand cases' end points
+    fp = load_scenario("nlos").floorplan
+    rng = np.random.default_rng(5)
+    q = np.vstack([rng.uniform(0, 60, (500, 2)) * [1, 40 / 60], fp.walls[:, 0, :]])
+    for p in (np.array([20.0, 3.0]), fp.walls[7, 1, :], rng.uniform(0, 40, (q.shape[0], 2))):
+        table = fp.crossings(p, q).astype(float) @ fp.wall_loss_db
+        np.testing.assert_array_equal(fp.wall_losses(p, q), table)
+        np.testing.assert_array_equal(fp.wall_losses(q, p),
+                                      fp.crossings(q, p).astype(float) @ fp.wall_loss_db)

@@ -11,6 +11,8 @@ import pytest
 from tests.support import run_cli
 
 from gmfloc.errors import GmflocError
+from gmfloc.models.radio import RadioSNR
+from gmfloc.models.walls import WithWalls
 from gmfloc.radio.sim import load_scenario
 from gmfloc.radio.tracking import Tracker
 from gmfloc.studies.montecarlo import run_seed
@@ -83,6 +85,17 @@ def test_search_model_keeps_the_users_parameters():
     assert search_model({"q_var": 0.5, "R_min": 9.0}).params["R_min"] == 9.0
 
 
+def test_search_model_with_the_maps_walls(los):
+    m = search_model({"walls": True, "R_min": 9.0, "unmapped_prob": 0.1}, los.floorplan)
+    assert isinstance(m, WithWalls) and m.walls is los.floorplan
+    assert m.q_var == 0.05 and m.params["R_min"] == 9.0 and m.unmapped_prob == 0.1
+    assert type(search_model({"walls": False}, los.floorplan)) is RadioSNR
+    with pytest.raises(GmflocError, match="walls: expected true or false"):
+        search_model({"walls": "yes"}, los.floorplan)
+    with pytest.raises(GmflocError, match="needs the scenario's floor plan"):
+        search_model({"walls": True})
+
+
 def test_summary_metrics(los):
     s1, s2 = los.sources["s1"], los.sources["s2"]
 
@@ -124,6 +137,19 @@ def test_search_command_writes_the_report(tmp_path):
         assert (out / name).stat().st_size > 0
     assert not (out / ".runs").exists()
     assert (out / "los_search.gif").read_bytes()[:6] == b"GIF89a"
+
+
+def test_search_command_walls(tmp_path):
+    out = tmp_path / "w"
+    rc, stdout, err = run_cli(["radio", "search", "--scenario", "nlos", "--policy", "info",
+                               "--runs", "1", "--particles", "100", "--max-time", "8",
+                               "--walls", "--workers", "1", "--out", out, "--json",
+                               "--no-progress"])
+    assert rc == 0, err
+    rep = json.loads(stdout)
+    assert rep["config"]["model_params"] == {"walls": True}
+    assert rep["config"]["model"]["walls"]["n_walls"] == 98
+    assert rep["scenarios"]["nlos"]["policies"]["info"]["decision_time_ms"] > 0
 
 
 @pytest.mark.parametrize("args, message", [

@@ -74,6 +74,8 @@ def _new_config(args: argparse.Namespace) -> dict[str, Any]:
         settings[key] = v
     options = filter_options_from_cli(args.option, default_filter=args.filter)
     _, model_params = load_model(args.model)
+    if args.walls:
+        model_params = {**model_params, "walls": True}
     return {"scenarios": _scenarios(args.scenario), "policies": split_names(args.policy),
             "filter": args.filter, "particles": args.particles, "runs": args.runs,
             "seed": args.seed, "robots": args.robots, "settings": settings,
@@ -170,6 +172,9 @@ def add_search_action(sub: argparse._SubParsersAction) -> None:
                    help="a filter option (repeatable)")
     p.add_argument("--model", default=None, help="JSON file of RadioSNR parameters (on top "
                                                  "of the search's q_var = 0.05)")
+    p.add_argument("--walls", action="store_true",
+                   help="the filters' model knows the map's walls (gmfloc.models.walls: "
+                        "their losses subtracted from the LOS line)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: CPU count)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
     p.add_argument("--out", default=None, help="output directory (required); finished runs "

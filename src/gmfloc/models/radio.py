@@ -89,7 +89,7 @@ from gmfloc.errors import GmflocError, ShapeError
 from gmfloc.models.protocol import Branch, MeasurementTerms, Model, generic_measurement_terms
 from gmfloc.numerics.gaussian import LOG_2PI, log_gaussian
 
-__all__ = ["BOUNDS", "DEFAULTS", "SNR_RANGE", "RadioContext", "RadioSNR"]
+__all__ = ["BOUNDS", "DEFAULTS", "SNR_RANGE", "RadioContext", "RadioSNR", "branch_log_densities"]
 
 _LN10 = math.log(10.0)
 
@@ -185,6 +185,8 @@ class RadioSNR(Model):
     """
 
     m = 1
+    #: how far (dB) a subclass's lines fall below these (the outlier bound widens them)
+    below_db = 0.0
 
     def __init__(self, *, dim: int = 2, **params: float) -> None:
         unknown = sorted(set(params) - set(DEFAULTS))
@@ -348,7 +350,7 @@ class RadioSNR(Model):
                 np.multiply(g, unit[:, j], out=H_dom[:, 0, j])
         ll = None
         if z0 is not None:
-            ll = np.logaddexp(*_branch_log_densities(out, z0, R, math.log(R)))
+            ll = np.logaddexp(*branch_log_densities(out, z0, R, math.log(R)))
         return zhat_dom, H_dom, out, ll
 
     def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
@@ -371,26 +373,27 @@ class RadioSNR(Model):
             np.multiply(g, unit[:, j], out=H[:, 0, j])
         return H
 
-    def measurement_terms(
-        self, x: NDArray, k: int, context: object = None, z: NDArray | None = None,
-        branches: bool = True,
-    ) -> MeasurementTerms:
+    def measurement_terms(self, x: NDArray, k: int, context: object = None,
+                          z: NDArray | None = None, branches: bool = True) -> MeasurementTerms:
         """``h``, ``H``, ``branches`` and (given ``z``) ``log_likelihood`` from one geometry
         (the optional fused method of :func:`gmfloc.models.protocol.measurement_terms`; the same
-        values as the four protocol methods). A subclass that overrides any of them gets
-        the generic path."""
-        if type(self) is not RadioSNR and any(
-            getattr(type(self), name) is not getattr(RadioSNR, name)
+        values as the four protocol methods): :meth:`fused_terms`."""
+        return self.fused_terms(RadioSNR, x, k, context, z, branches)
+
+    def fused_terms(self, owner: type, x: NDArray, k: int, context: object = None,
+                    z: NDArray | None = None, branches: bool = True) -> MeasurementTerms:
+        """:meth:`measurement_terms` from :meth:`_terms`, which ``owner`` (this class or a
+        subclass that redefines ``_terms`` with its protocol methods) keeps consistent with
+        them; a further subclass that overrides any of them gets the generic path."""
+        if type(self) is not owner and any(
+            getattr(type(self), name) is not getattr(owner, name)
             for name in ("h", "H", "branches", "log_likelihood", "R", "residual", "_geometry",
-                         "noise_var")
-        ):
+                         "noise_var", "_terms")):
             return generic_measurement_terms(self, x, k, context, z, branches)
         if z is None:
-            zhat, H, br, _ = self._terms(x, context)
-            return MeasurementTerms(zhat, H, br, None)
-        R = self.noise_var(z, context)
+            return MeasurementTerms(*self._terms(x, context)[:3], None)
         z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
-        zhat, H, br, ll = self._terms(x, context, z0, R)
+        zhat, H, br, ll = self._terms(x, context, z0, self.noise_var(z, context))
         return MeasurementTerms(zhat, H, br, self.mix_outlier(ll, z))
 
     def noise_var(self, z: NDArray, context: object = None) -> float:
@@ -441,7 +444,7 @@ class RadioSNR(Model):
             a0, a1 = p1 * l0 + p2, p1 * l1 + p2
             far_end = -math.inf if p1 < 0 else math.inf if p1 > 0 else a1
             for (e0, e1), pi in (((a0, a1), pis[0]), ((a1, far_end), pis[1])):
-                lo, hi = min(e0, e1) - slack_db, max(e0, e1) + slack_db
+                lo, hi = min(e0, e1) - slack_db - self.below_db, max(e0, e1) + slack_db
                 gap = z0 - min(max(z0, lo), hi)
                 bound += pi * math.exp(-0.5 * gap * gap / R) / math.sqrt(2.0 * math.pi * R)
         out = eps * u
@@ -552,7 +555,7 @@ class RadioSNR(Model):
         N, n = br[0].H.shape[0], br[0].H.shape[2]
         z = np.asarray(z, dtype=float).reshape(N)
         R = self.adaptive_var(z) * self._robot(context)[1]
-        terms = _branch_log_densities(br, z, R, np.log(R))
+        terms = branch_log_densities(br, z, R, np.log(R))
         ll = np.logaddexp.reduce(np.stack(terms), axis=0)
         g = np.zeros((N, n))
         for b, t in zip(br, terms, strict=True):
@@ -589,7 +592,7 @@ class RadioSNR(Model):
         return out
 
 
-def _branch_log_densities(branches: list[Branch], z: Any, R: Any, log_R: Any) -> list[NDArray]:
+def branch_log_densities(branches: list[Branch], z: Any, R: Any, log_R: Any) -> list[NDArray]:
     """``log π_b + log N(z; ẑ_b, R)`` (N,) per branch (eq. 17); ``z, R``: floats or (N,)."""
     return [b.log_prior - 0.5 * ((z - b.zhat[:, 0]) ** 2 / R + log_R + LOG_2PI)
             for b in branches]

@@ -20,7 +20,10 @@ arithmetic one component at a time in compiled loops (`numba
 - :func:`cluster_moments` — the counts, means and covariances of labelled clusters of
   rows (the PGM filters), two passes over the rows whatever the number of clusters;
 - :func:`cholesky_stack` and :func:`sample_indexed` — the GMF resampling draw (eq. 14):
-  one factor per distinct parent, ``x_i = μ_i + L_{a_i} ε_i`` without gathering factors.
+  one factor per distinct parent, ``x_i = μ_i + L_{a_i} ε_i`` without gathering factors;
+- :func:`wall_losses` — the total loss of the walls each straight path crosses (the
+  simulator's multi-wall term and the map-aware radio model's), without the ``(K, W)``
+  crossing table.
 
 The DBSCAN kernels are in :mod:`gmfloc.numerics.dbscan_kernels` (same switch).
 
@@ -55,6 +58,7 @@ __all__ = [
     "on_warm_up",
     "propagate_cov",
     "sample_indexed",
+    "wall_losses",
     "warm_up",
 ]
 
@@ -384,7 +388,34 @@ def _compiled() -> SimpleNamespace:
                     covs[c, b, a] = covs[c, a, b]
         return counts, means, covs
 
+    @_jit
+    def _wall_losses(p, q, a, s, loss):  # pragma: no cover - compiled
+        # the segment test of FloorPlan.crossings, path k against wall w, summed; p may
+        # be one point (1, 2) for every path
+        K, W = q.shape[0], a.shape[0]
+        one = p.shape[0] == 1
+        out = np.zeros(K)
+        for k in range(K):
+            j = 0 if one else k
+            px, py = p[j, 0], p[j, 1]
+            rx, ry = q[k, 0] - px, q[k, 1] - py
+            acc = 0.0
+            for w in range(W):
+                denom = rx * s[w, 1] - ry * s[w, 0]
+                if denom == 0.0:
+                    continue
+                apx, apy = a[w, 0] - px, a[w, 1] - py
+                t = (apx * s[w, 1] - apy * s[w, 0]) / denom
+                if not (0.0 < t < 1.0):
+                    continue
+                u = (apx * ry - apy * rx) / denom
+                if 0.0 <= u < 1.0:
+                    acc += loss[w]
+            out[k] = acc
+        return out
+
     return SimpleNamespace(
+        wall_losses=_wall_losses,
         cluster_moments=_cluster_moments,
         cholesky_stack=_cholesky_stack,
         sample_indexed=_sample_indexed,
@@ -427,6 +458,7 @@ def warm_up() -> None:
     cholesky_stack(P)
     sample_indexed(np.zeros((2, 2)), P, np.zeros(2, dtype=np.int64), np.zeros((2, 2)))
     cluster_moments(np.zeros((2, 2)), np.zeros(2, dtype=np.int64), 1)
+    wall_losses(np.zeros((1, 2)), np.ones((2, 2)), np.zeros((1, 2)), np.ones((1, 2)), np.ones(1))
     _WARM = True
 
 
@@ -505,3 +537,13 @@ def ekf_update_scalar(
         float(R[0, 0]),
     )
     return xn, Pn, S[:, None, None]
+
+
+def wall_losses(p: NDArray, q: NDArray, a: NDArray, s: NDArray, loss: NDArray) -> NDArray:
+    """``(K,)`` total loss of the walls ``a_w + u s_w`` (``u ∈ [0, 1)``; ``a``, ``s``
+    ``(W, 2)``, ``loss`` ``(W,)``) that the open paths ``p_k → q_k`` cross (``q`` ``(K, 2)``,
+    ``p`` ``(K, 2)`` or ``(1, 2)``): the sum over
+    :meth:`gmfloc.radio.sim.FloorPlan.crossings` without the table."""
+    c = np.ascontiguousarray
+    return _compiled().wall_losses(c(p, dtype=float), c(q, dtype=float), c(a, dtype=float),
+                                   c(s, dtype=float), c(loss, dtype=float))

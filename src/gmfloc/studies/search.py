@@ -63,6 +63,7 @@ from numpy.typing import NDArray
 import gmfloc
 from gmfloc.errors import GmflocError, check_positive_int
 from gmfloc.models.radio import RadioSNR
+from gmfloc.models.walls import WithWalls
 from gmfloc.radio.localize import validate_setup
 from gmfloc.radio.search import (
     FoundRule,
@@ -166,10 +167,21 @@ class RadioSensor:
         return np.asarray(true_xy, float)[:2] + self.rng.normal(0.0, self.sc.pose_noise_m, 2)
 
 
-def search_model(model_params: Mapping[str, Any] | None = None) -> RadioSNR:
+def search_model(model_params: Mapping[str, Any] | None = None, floorplan: Any = None
+                 ) -> RadioSNR:
     """The filters' model of a search: :data:`SEARCH_MODEL_DEFAULTS` under
-    ``model_params``."""
-    return RadioSNR(**{**SEARCH_MODEL_DEFAULTS, **dict(model_params or {})})
+    ``model_params``. ``"walls": true`` among them (with ``"unmapped_prob"``, optional)
+    makes it the map-aware model, :class:`~gmfloc.models.walls.WithWalls` on the scenario's
+    ``floorplan``: the robots plan on the map, and their filters read it too."""
+    params = {**SEARCH_MODEL_DEFAULTS, **dict(model_params or {})}
+    walls = params.pop("walls", False)
+    if not isinstance(walls, bool):
+        raise GmflocError(f"walls: expected true or false, got {walls!r}")
+    if not walls:
+        return RadioSNR(**params)
+    if floorplan is None:
+        raise GmflocError("walls: the map-aware model needs the scenario's floor plan")
+    return WithWalls(floorplan, **params)
 
 
 def _settings(settings: Mapping[str, float] | None) -> dict[str, float]:
@@ -333,7 +345,7 @@ def search_run(
     the figures' capture)."""
     sc = load_scenario(scenario)
     grid = PlanningGrid(sc.floorplan, sc.grid_resolution_m, sc.clearance_m)
-    model = search_model(model_params)
+    model = search_model(model_params, sc.floorplan)
     capture = run_index == 0 if capture is None else capture
     return {"run": int(run_index), "policies": {
         p: closed_loop(sc, p, seed_seq, n_particles, filter_name, options, model, settings,
@@ -419,7 +431,8 @@ def run_search_study(
     cfg = _settings(settings)
     for sc in loaded.values():
         _team(sc, n_robots)
-    model = search_model(model_params)
+    models = {s: search_model(model_params, loaded[s].floorplan) for s in scenarios}
+    model = models[scenarios[0]]
     resolved = validate_setup([filter_name], n_particles, options, model)
     config = {
         "benchmark": "search", "scenarios": scenarios, "policies": policies,
@@ -448,7 +461,7 @@ def run_search_study(
             checkpoint_dir=(None if checkpoint_dir is None
                             else scenario_checkpoint_dir(checkpoint_dir, scenarios, j)),
             fingerprint={**config, "scenario": s, "scenario_spec": loaded[s].to_dict(),
-                         "model": model.to_dict()},
+                         "model": models[s].to_dict()},
         )
         backend = study.backend
         report["failed_runs"] += [{"scenario": s, **f} for f in study.failures]

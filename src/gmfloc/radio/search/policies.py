@@ -37,7 +37,9 @@ Policies (the registry :data:`POLICIES`, like the filters'):
 1. the belief is subsampled to ``M = n_points`` equally weighted points ``s_j`` by
    systematic resampling of its weights (component means; the GMF's components are narrow);
 2. each reading is the model's two-branch mixture moment-matched to one Gaussian: mean
-   ``μ = π_LOS ẑ_LOS + π_NLOS ẑ_NLOS`` (paper eq. 17, :meth:`RadioSNR.branches`), clipped
+   ``μ = π_LOS ẑ_LOS + π_NLOS ẑ_NLOS`` (paper eq. 17, :meth:`RadioSNR.branches`; for the
+   map-aware model, :class:`~gmfloc.models.walls.WithWalls`, its mapped and unmapped
+   lines, the walls between the cell and each point subtracted), clipped
    below at the noise floor (a point whose reading would be missing predicts the floor), and
    variance ``σ² = R(μ̄) + mean_j π_LOS π_NLOS (ẑ_LOS − ẑ_NLOS)²`` shared by the points
    (``R`` the model's adaptive noise at the points' mean prediction ``μ̄``);
@@ -247,9 +249,14 @@ def _moment_matched(model: Any, points: NDArray, where: NDArray, floor_db: float
     shared standard deviation ``(Q,)`` (module docstring, step 2)."""
     Q, M = where.shape[0], points.shape[0]
     diff = (points[None, :, :2] - where[:, None, :]).reshape(Q * M, 2)
-    los, nlos = model.branches(diff, 0, np.zeros(2))
+    walls = getattr(model, "walls", None)  # a map-aware model: its lines, then the walls
+    los, nlos = (model.paper if walls is not None else model).branches(diff, 0, np.zeros(2))
     pi = np.exp(los.log_prior).reshape(Q, M)
     zl, zn = los.zhat[:, 0].reshape(Q, M), nlos.zhat[:, 0].reshape(Q, M)
+    if walls is not None:
+        zl = zl - walls.wall_losses(np.repeat(where, M, axis=0),
+                                    np.tile(points[:, :2], (Q, 1))).reshape(Q, M)
+        pi = np.full((Q, M), 1.0 - model.unmapped_prob)
     mu = np.maximum(pi * zl + (1.0 - pi) * zn, floor_db)
     spread = np.mean(pi * (1.0 - pi) * (zl - zn) ** 2, axis=1)
     zbar = mu.mean(axis=1)

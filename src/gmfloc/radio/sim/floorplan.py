@@ -53,6 +53,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError, ShapeError
+from gmfloc.numerics import kernels
 
 __all__ = ["FloorPlan", "load_occupancy_map"]
 
@@ -168,7 +169,16 @@ class FloorPlan:
         return out
 
     def wall_losses(self, p: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
-        """``(K,)`` total wall loss (dB) crossed by the paths ``p[k] → q[k]``."""
+        """``(K,)`` total wall loss (dB) crossed by the paths ``p[k] → q[k]`` (shapes as
+        :meth:`crossings`): compiled (:func:`gmfloc.numerics.kernels.wall_losses`) when the
+        kernels are on, else the crossing table times the losses — the same sums."""
+        if kernels.ENABLED and self.n_walls:
+            p, q = _points("p", p), _points("q", q)
+            if q.shape[0] == 1 and p.shape[0] > 1:
+                q = np.broadcast_to(q, p.shape)
+            if p.shape[0] in (1, q.shape[0]):
+                a = self.walls[:, 0, :]
+                return kernels.wall_losses(p, q, a, self.walls[:, 1, :] - a, self.wall_loss_db)
         return self.crossings(p, q).astype(float) @ self.wall_loss_db
 
     def line_of_sight(self, p: ArrayLike, q: ArrayLike) -> NDArray[np.bool_]:

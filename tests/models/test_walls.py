@@ -1,0 +1,116 @@
+"""The map-aware radio model: the map's walls subtracted from the LOS line."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gmfloc.errors import GmflocError
+from gmfloc.models.protocol import generic_measurement_terms
+from gmfloc.models.radio import RadioSNR
+from gmfloc.models.walls import UNMAPPED_PROB, WithWalls
+from gmfloc.radio.localize import localize_track
+from gmfloc.radio.sim import FloorPlan, load_scenario, simulate
+
+BOX = (-20.0, -20.0, 20.0, 20.0)
+#: one 8 dB wall on x = 0, |y| <= 5
+WALL = FloorPlan(walls=np.array([[[0.0, -5.0], [0.0, 5.0]]]), wall_loss_db=[8.0], area=BOX,
+                 start_box=BOX, bounds=BOX)
+
+
+def _points(n=200, seed=0):
+    return np.random.default_rng(seed).uniform(-10, 10, (n, 2))
+
+
+def test_lines_are_the_paper_los_line_minus_the_walls_and_its_nlos_line():
+    m, paper = WithWalls(WALL), RadioSNR()
+    x, p = _points(), np.array([3.0, 1.0])
+    mapped, unmapped = m.branches(x, 0, p)
+    los, nlos = paper.branches(x, 0, p)
+    loss = np.where((x[:, 0] < 0) & (np.abs(p[1] + (x[:, 1] - p[1]) * (0 - p[0])
+                                             / (x[:, 0] - p[0])) < 5), 8.0, 0.0)
+    np.testing.assert_allclose(mapped.zhat[:, 0], los.zhat[:, 0] - loss, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(unmapped.zhat, nlos.zhat)
+    np.testing.assert_array_equal(mapped.H, los.H)
+    np.testing.assert_allclose(np.exp(mapped.log_prior), 1 - UNMAPPED_PROB)
+    np.testing.assert_allclose(np.exp(unmapped.log_prior), UNMAPPED_PROB)
+    # the dominant branch is the mapped one
+    np.testing.assert_array_equal(m.h(x, 0, p), mapped.zhat)
+    np.testing.assert_array_equal(m.H(x, 0, p), mapped.H)
+
+
+def test_jacobian_against_finite_differences_away_from_walls():
+    m = WithWalls(WALL)
+    p = np.array([6.0, 1.0])
+    x = np.random.default_rng(1).uniform([-9, -9], [-2, 9], (50, 2))
+    x = x[np.abs(x[:, 1]) > 7]  # paths that stay clear of the wall's ends
+    eps = 1e-6
+    fd = np.stack([(m.h(x + eps * e, 0, p) - m.h(x - eps * e, 0, p))[:, 0] / (2 * eps)
+                   for e in np.eye(2)], axis=1)
+    np.testing.assert_allclose(m.H(x, 0, p)[:, 0, :], fd, rtol=1e-6, atol=1e-8)
+
+
+def test_fused_terms_equal_the_protocol_methods_and_the_likelihood_formula():
+    m = WithWalls(WALL, outlier_prob=0.02)
+    x, p, z = _points(), np.array([3.0, -2.0]), np.array([31.0])
+    t, g = m.measurement_terms(x, 0, p, z), generic_measurement_terms(m, x, 0, p, z)
+    np.testing.assert_array_equal(t.zhat, g.zhat)
+    np.testing.assert_array_equal(t.H, g.H)
+    np.testing.assert_allclose(t.log_lik, g.log_lik, rtol=1e-12)
+    R = m.noise_var(z)
+    mapped, unmapped = m.branches(x, 0, p)
+    clean = sum(np.exp(b.log_prior) * np.exp(-0.5 * (z[0] - b.zhat[:, 0]) ** 2 / R)
+                / math.sqrt(2 * math.pi * R) for b in (mapped, unmapped))
+    want = np.log(0.98 * clean + 0.02 / 400.0)
+    np.testing.assert_allclose(m.log_likelihood(z, x, 0, p), want, rtol=1e-10)
+
+
+def test_outlier_bound_covers_the_walls_and_still_flags_junk():
+    # a reading the mapped line explains at 2 m behind 12 dB of walls (27 dB) is as clean
+    # as the LOS line's own readings; one 100 dB above every line is still junk
+    plan = FloorPlan(walls=np.array([[[0.0, -5.0], [0.0, 5.0]]] * 2), wall_loss_db=[6.0, 6.0],
+                     area=BOX, start_box=BOX, bounds=BOX)
+    m = WithWalls(plan, outlier_prob=0.02)
+    x, p = np.array([[-1.0, 0.0]]), np.array([1.0, 0.0])
+    z = m.h(x, 0, p)[0]
+    rho = m.outlier_responsibility(z, p)
+    clean = math.exp(m.log_likelihood(z, x, 0, p)[0])  # the best source explains it
+    assert rho <= 0.02 / 400 / (0.02 / 400 + 0.98 * clean * 0.98)
+    assert m.outlier_responsibility(np.array([170.0]), p) > 0.99
+
+
+def test_time_step_dict_and_bad_input():
+    m = WithWalls(WALL, unmapped_prob=0.1, q_var=0.2)
+    m2 = m.for_time_step(0.5)
+    assert isinstance(m2, WithWalls) and m2.walls is WALL and m2.q_var == pytest.approx(0.1)
+    assert m2.unmapped_prob == 0.1
+    d = m.to_dict()
+    assert d["walls"] == {"n_walls": 1, "total_loss_db": 8.0} and d["unmapped_prob"] == 0.1
+    assert "1 walls" in repr(m)
+    with pytest.raises(GmflocError, match="walls: expected a map"):
+        WithWalls([[0, 0, 1, 1]])
+    for bad in (0.0, 0.7, True, "x"):
+        with pytest.raises(GmflocError, match="unmapped_prob"):
+            WithWalls(WALL, unmapped_prob=bad)
+    with pytest.raises(GmflocError, match="unknown parameter"):
+        WithWalls(WALL, p3=1.0)
+
+
+def test_a_radio_behind_walls_is_found_where_the_paper_model_misplaces_it():
+    # nlos: the radios are in closed rooms; the particle filter on the map-aware model
+    # ends within a few metres, on the paper's model much farther (5 runs' mean: measured
+    # 3.6 vs 7.5 m final at N = 1000)
+    sc = load_scenario("nlos")
+    prior = (sc.prior_mean(), sc.prior_cov())
+    errs = {"paper": [], "walls": []}
+    for run in range(2):
+        log = simulate(sc, np.random.default_rng(100 + run)).log
+        for robot in log.robots():
+            tr = log.track(robot)
+            for name, model in (("paper", RadioSNR()), ("walls", WithWalls(sc.floorplan))):
+                r = localize_track(tr, "pf", 500, np.random.default_rng(run), prior, model, {})
+                errs[name].append(float(np.mean(r["error"][-50:])))
+    assert np.mean(errs["walls"]) < 0.6 * np.mean(errs["paper"])
+    assert np.mean(errs["walls"]) < 5.0
