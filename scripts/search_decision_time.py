@@ -21,6 +21,7 @@ from threadpoolctl import threadpool_limits
 
 from gmfloc.radio.search import PlanningGrid, RobotState, make_policy
 from gmfloc.radio.sim import load_scenario
+from gmfloc.radio.tempering import Tempering
 from gmfloc.studies.montecarlo import run_seed
 from gmfloc.studies.search import closed_loop, search_model
 
@@ -45,7 +46,13 @@ def main() -> None:
                 belief = cap["capture"]["stop_beliefs"]["r1"]
                 xy = cap["capture"]["tracks"]["r1"][-1]
                 pol = make_policy("info", grid, model, np.random.default_rng(0))
-                robot = [RobotState("r1", xy, "s1")]
+                # the readings' weights as the loop's filter counted them (its track, 1 Hz)
+                temp = Tempering()
+                mean, cov = belief.moments()
+                for k, p in enumerate(cap["capture"]["tracks"]["r1"]):
+                    temp.scale(float(k), p, range_m=float(np.sqrt(
+                        np.sum((p - mean[:2]) ** 2) + np.trace(cov[:2, :2]))))
+                robot = [RobotState("r1", xy, "s1", temp)]
                 pol.decide({"s1": belief}, robot)
                 ts = []
                 for _ in range(args.repeat):

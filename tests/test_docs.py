@@ -135,6 +135,23 @@ def test_committed_search_results_match_the_docs():
             assert row in doc and row in readme, row
 
 
+def test_committed_walls_search_results_match_the_docs():
+    """The map-aware search's rows in docs/results/search.md are those of
+    docs/results/search_walls/results.json (20 runs, 2 robots, N = 3000, --walls)."""
+    report = json.loads((ROOT / "docs/results/search_walls/results.json").read_text())
+    c = report["config"]
+    assert (c["particles"], c["runs"], c["robots"]) == (3000, 20, 2)
+    assert c["model_params"] == {"walls": True}
+    assert c["options"]["gmf"]["bandwidth"] == 0.05
+    doc = (ROOT / "docs/results/search.md").read_text()
+    for s in ("los", "nlos"):
+        for p, m in report["scenarios"][s]["policies"].items():
+            t = m["median_time_to_find_s"]
+            row = (f"| {s} | {p} | {100 * m['success_rate']:.0f} % | "
+                   f"{'–' if t is None else format(t, '.0f')} |")
+            assert row in doc, row
+
+
 def test_bound_doc_quotes_bound_json():
     """docs/bound.md's table is docs/results/tricyclist/bound.json, whose filters are the
     committed study's (results.json) over the bound."""

@@ -183,6 +183,29 @@ def test_cells_grow_with_the_range():
         Tempering(cell_angle=-0.1)
 
 
+def test_worth_is_what_scale_would_give_and_changes_nothing():
+    """``Tempering.worth``: the look-ahead of the next readings' weights — the same numbers
+    as :meth:`scale` on the same readings 1 s apart (near and far ranges, revisits of
+    cells read before), and the cells untouched."""
+    rng = np.random.default_rng(4)
+    temp = Tempering()
+    for k in range(30):  # a history: a walk that comes back on itself
+        temp.scale(float(k), [abs(15 - k) * 0.7, 1.0 + 0.1 * k], range_m=8.0)
+    # ten readings over the old walk at ranges up to 400 m (coarse cells), ten new places
+    pos = np.column_stack([np.r_[np.linspace(0, 12, 10), np.arange(20.5, 40, 2)],
+                           np.full(20, 2.5)])
+    rng_m = np.r_[rng.uniform(3, 400, 10), np.full(10, 5.0)]
+    w = temp.worth(pos, rng_m)
+    assert np.array_equal(temp.worth(pos, rng_m), w)  # the cells did not change
+    want = [1.0 / temp.scale(30.0 + j, p, range_m=r)
+            for j, (p, r) in enumerate(zip(pos, rng_m, strict=True))]
+    np.testing.assert_allclose(w, want, rtol=1e-12)
+    assert w[:10].max() < 0.2 and np.all(w[10:] == 1.0)  # read-out places, new ones
+    # a fresh tempering: the readings of one 2 m cell add I(1), I(2) − I(1), …
+    np.testing.assert_allclose(Tempering().worth([[0.5, 0.5]] * 3, 5.0),
+                               np.diff(information(np.arange(4), 0.5)))
+
+
 def test_the_localisation_sizes_cells_by_the_belief_range():
     """A walk 1 km from the source (1 m/s, 120 s, prior sd 1 km): the guard gives the
     tempering the belief's range, so the cells of tens of metres count the walk as ~13

@@ -226,3 +226,24 @@ def test_information_objective_reads_the_walls(los):
     assert np.all(sd > 0)
     paper, _ = _moment_matched(m.paper, points, where, 3.0)
     assert np.any(paper - mu > 5.0)  # some points are behind walls from the cells
+
+
+def test_information_counts_readings_as_the_filter_will(los, grid):
+    # a robot whose filter has read the places around it many times: the readings it would
+    # take there are worth little (the tempering), so the same paths gain less; without a
+    # tempering every reading counts as a new one
+    from gmfloc.radio.tempering import Tempering
+
+    bel = _cloud((30.0, 15.0), 3.0)
+    here = (30.0, 8.0)
+    temp = Tempering()
+    for k in range(400):  # 400 s of driving to and fro within 6 m of here
+        temp.scale(float(k), [30.0 + 6.0 * math.sin(k / 7.0), 8.0 + 1.5 * math.cos(k / 5.0)],
+                   range_m=8.0)
+    fresh = make_policy("info", grid, RadioSNR(), np.random.default_rng(0))
+    worn = make_policy("info", grid, RadioSNR(), np.random.default_rng(0))
+    plain = make_policy("info", grid, RadioSNR(), np.random.default_rng(0))
+    a = fresh.decide({"s": bel}, [RobotState("r", here, "s", Tempering())])["r"]
+    b = worn.decide({"s": bel}, [RobotState("r", here, "s", temp)])["r"]
+    c = plain.decide({"s": bel}, [RobotState("r", here, "s")])["r"]
+    assert b.gain_nats < 0.8 * a.gain_nats and a.gain_nats <= c.gain_nats

@@ -216,6 +216,28 @@ class Tempering:
         alpha = float(information(n0 + dn, self.rho) - information(n0, self.rho))
         return 1.0 / alpha if alpha > 1.0 / MAX_R_SCALE else MAX_R_SCALE
 
+    def worth(self, positions: ArrayLike, range_m: ArrayLike) -> NDArray:
+        """``α`` (L,): what readings taken next at ``positions`` (L, 2) m, one after the
+        other a ``tau_s`` or more apart, would each be worth (``1 / r_scale`` of
+        :meth:`scale`), at the belief's ranges ``range_m`` (L,) m — the cells' counts so
+        far, plus the earlier ones of these readings; the cells are not changed (a search
+        policy's look-ahead: a place read often is worth little more)."""
+        pos = np.asarray(positions, dtype=float).reshape(-1, 2)
+        rng = np.broadcast_to(np.asarray(range_m, dtype=float), pos.shape[:1])
+        levels = [self.level(float(d)) for d in rng]
+        used = sorted(set(levels))  # a reading counts at every level: those asked suffice
+        extra: dict[tuple[int, int, int], float] = {}
+        n0 = np.empty(pos.shape[0])
+        for j, ((x, y), own) in enumerate(zip(pos, levels, strict=True)):
+            for lv in used:
+                side = self.cell_m * 2.0**lv
+                key = (lv, math.floor(x / side), math.floor(y / side))
+                if lv == own:
+                    cell = self._cells.get(key)
+                    n0[j] = (cell[0] if cell is not None else 0.0) + extra.get(key, 0.0)
+                extra[key] = extra.get(key, 0.0) + 1.0
+        return information(n0 + 1.0, self.rho) - information(n0, self.rho)
+
     def _see_reading(self, seen: list, xy: NDArray, z: float) -> None:
         """The change test's bookkeeping: a reading within :data:`CHANGE_MATCH_M` of
         readings already taken in its cell (the last :data:`CHANGE_KEEP` there) gives the

@@ -281,7 +281,8 @@ def closed_loop(
                                         >= cfg["replan_s"] - 1e-9))]
         if not due:
             continue
-        states = [RobotState(rid, bots[rid]["xy"], bots[rid]["source"]) for rid in due]
+        states = [RobotState(rid, bots[rid]["xy"], bots[rid]["source"],
+                             bots[rid]["tracker"].guard.tempering) for rid in due]
         beliefs = {bots[rid]["source"]: bots[rid]["tracker"].filter.belief for rid in due}
         t0 = time.perf_counter()
         decisions = pol.decide(beliefs, states)

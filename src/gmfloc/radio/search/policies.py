@@ -47,7 +47,12 @@ Policies (the registry :data:`POLICIES`, like the filters'):
    ``I(S; Z) = H(Z) − H(Z | S)``; the pairwise-distance estimator of Kolchinsky & Tracey
    ("Estimating mixture entropy with pairwise distances", Entropy 2017) with the
    Bhattacharyya distance ``D_ij = ‖(μ_i − μ_j)/σ‖² / 8`` gives the lower bound
-   ``Î = −(1/M) Σ_i log (1/M) Σ_j exp(−D_ij)`` (nats, ``0 ≤ Î ≤ log M``).
+   ``Î = −(1/M) Σ_i log (1/M) Σ_j exp(−D_ij)`` (nats, ``0 ≤ Î ≤ log M``);
+4. each reading counts as the robot's filter will weigh it: with the filter's tempering in
+   the :class:`RobotState` its term in ``D_ij`` is multiplied by ``α_l`` (its noise by
+   ``1/α_l``), the weight :meth:`gmfloc.radio.tempering.Tempering.worth` gives it after the
+   cells' readings so far and the path's earlier ones (cells sized by the belief's RMS range
+   ``√(‖p − μ‖² + tr P)``) — a place read often is worth little more.
 
 **Several robots** (coordinated sequential greedy, as in Charrow et al.): robots decide in
 order; a robot sharing a belief with robots that already chose counts their planned
@@ -104,6 +109,9 @@ class RobotState:
     id: str
     xy: Any
     belief: Hashable
+    #: the robot's filter's reading weights (a :class:`~gmfloc.radio.tempering.Tempering`)
+    #: or ``None``: ``info`` then counts a reading at a place read before as the filter will
+    tempering: Any = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -266,6 +274,19 @@ def _moment_matched(model: Any, points: NDArray, where: NDArray, floor_db: float
     return mu, np.sqrt(R + spread)
 
 
+def _worth(tempering: Any, xy: NDArray, valid: NDArray, mean: NDArray, tr_P: float
+           ) -> NDArray:
+    """``α`` ``(C, L)`` of the readings along each path (positions ``xy`` ``(C, L, 2)``,
+    ``valid`` ``(C, L)``; 0 where not valid) under the filter's tempering, at the belief's
+    RMS range ``√(‖p − μ‖² + tr P)`` (:meth:`gmfloc.radio.tempering.Tempering.worth`)."""
+    rng = np.sqrt(np.sum((xy - mean) ** 2, axis=-1) + tr_P)
+    out = np.zeros(valid.shape)
+    for c in range(valid.shape[0]):
+        v = valid[c]
+        out[c, v] = tempering.worth(xy[c, v], rng[c, v])
+    return out
+
+
 def reading_information(sq: NDArray, overwrite: bool = False) -> NDArray:
     """The pairwise-distance estimate ``Î = −(1/M) Σ_i log (1/M) Σ_j exp(−sq_ij / 8)``
     (nats, ``(...,)``) from standardised squared distances ``sq`` ``(..., M, M)`` between
@@ -324,13 +345,17 @@ class Info(Policy):
     def decide(self, beliefs: Mapping[Hashable, Mixture], robots: Sequence[RobotState]
                ) -> dict[str, Decision]:
         points: dict[Hashable, NDArray] = {}
+        spread: dict[Hashable, tuple[NDArray, float]] = {}
         planned: dict[Hashable, NDArray] = {}
         out = {}
         for r in robots:
             if r.belief not in points:
                 points[r.belief] = self._points(beliefs[r.belief])
+                mean, cov = beliefs[r.belief].moments()
+                spread[r.belief] = (np.asarray(mean, float)[:2],
+                                    float(np.trace(np.asarray(cov, float)[:2, :2])))
             pts = points[r.belief]
-            dec, sq = self._best(r, pts, planned.get(r.belief))
+            dec, sq = self._best(r, pts, planned.get(r.belief), spread[r.belief])
             planned[r.belief] = sq if r.belief not in planned else planned[r.belief] + sq
             out[r.id] = dec
         return out
@@ -357,8 +382,8 @@ class Info(Policy):
             cells = np.sort(self.rng.choice(cells, n, replace=False))
         return cells, dist, pred
 
-    def _best(self, r: RobotState, pts: NDArray, prior_sq: NDArray | None
-              ) -> tuple[Decision, NDArray]:
+    def _best(self, r: RobotState, pts: NDArray, prior_sq: NDArray | None,
+              spread: tuple[NDArray, float]) -> tuple[Decision, NDArray]:
         g, o = self.grid, self.options
         here = g.cell_of(r.xy)
         cells, dist, pred = self.candidates(here)
@@ -380,6 +405,8 @@ class Info(Policy):
         mu, sd = _moment_matched(self.model, pts, g.cell_xy[uniq], o["noise_floor_db"])
         u = (mu / sd[:, None])[inv.reshape(-1)].reshape(cells.size, L, M)
         u *= valid[:, :, None]
+        if r.tempering is not None:  # each reading as the filter will weigh it
+            u *= np.sqrt(_worth(r.tempering, g.cell_xy[flat_cells], valid, *spread))[:, :, None]
         sq = _pairwise(u)
         base = 0.0
         if prior_sq is not None:
