@@ -549,7 +549,8 @@ class Tracker:
         if getattr(self, "_planner_key", None) != key:
             self.planner = WaypointPlanner(map, policy, **options)
             self._planner_key = key
-        dec = self.planner.next(self.filter.belief, self._last_xy, self.model)
+        dec = self.planner.next(self.filter.belief, self._last_xy, self.model,
+                                self.guard.tempering)
         return np.array(dec.goal, dtype=float)
 
     def _check_scale(self, z: float) -> None:

@@ -64,9 +64,12 @@ class WaypointPlanner:
         self.policy = make_policy(policy, self.grid, None, rng, speed_mps, rate_hz, **options)
         self.last: Decision | None = None
 
-    def next(self, belief: Mixture, xy: ArrayLike, model: Any) -> Decision:
+    def next(self, belief: Mixture, xy: ArrayLike, model: Any, tempering: Any = None
+             ) -> Decision:
         """The :class:`Decision` of a robot at ``xy`` (m) whose source belief is ``belief``,
-        under the measurement ``model``."""
+        under the measurement ``model``; ``tempering``: its filter's reading weights
+        (:class:`~gmfloc.radio.search.RobotState`)."""
         self.policy.model = model
-        self.last = self.policy.decide({0: belief}, [RobotState("robot", xy, 0)])["robot"]
+        self.last = self.policy.decide({0: belief},
+                                       [RobotState("robot", xy, 0, tempering)])["robot"]
         return self.last
