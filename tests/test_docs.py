@@ -135,20 +135,32 @@ def test_committed_search_results_match_the_docs():
             assert row in doc and row in readme, row
 
 
-def test_committed_walls_search_results_match_the_docs():
-    """The map-aware search's rows in docs/results/search.md are those of
-    docs/results/search_walls/results.json (20 runs, 2 robots, N = 3000, --walls)."""
-    report = json.loads((ROOT / "docs/results/search_walls/results.json").read_text())
-    c = report["config"]
-    assert (c["particles"], c["runs"], c["robots"]) == (3000, 20, 2)
-    assert c["model_params"] == {"walls": True}
-    assert c["options"]["gmf"]["bandwidth"] == 0.05
-    doc = (ROOT / "docs/results/search.md").read_text()
+def _search_rows(report, label=""):
+    """The leading cells of a search table's rows: ``| [label |] scenario | policy |
+    success | median |`` per scenario and policy of ``report``."""
     for s in ("los", "nlos"):
         for p, m in report["scenarios"][s]["policies"].items():
             t = m["median_time_to_find_s"]
-            row = (f"| {s} | {p} | {100 * m['success_rate']:.0f} % | "
-                   f"{'–' if t is None else format(t, '.0f')} |")
+            yield (f"| {label + ' | ' if label else ''}{s} | {p} | "
+                   f"{100 * m['success_rate']:.0f} % | {'–' if t is None else format(t, '.0f')} |")
+
+
+def test_committed_walls_and_fused_search_results_match_the_docs():
+    """The map-aware (``--walls``) and shared-readings (``--fuse``) rows of
+    docs/results/search.md are those of their committed reports (20 runs, 2 robots,
+    N = 3000)."""
+    doc = (ROOT / "docs/results/search.md").read_text()
+    for path, label, fuse, params in (
+            ("search_walls", "", False, {"walls": True}),
+            ("search_fused/paper", "paper", True, {}),
+            ("search_fused/walls", "`--walls`", True, {"walls": True})):
+        report = json.loads((ROOT / "docs/results" / path / "results.json").read_text())
+        c = report["config"]
+        assert (c["particles"], c["runs"], c["robots"]) == (3000, 20, 2)
+        assert c["model_params"] == params and c.get("fuse", False) is fuse
+        if params:
+            assert c["options"]["gmf"]["bandwidth"] == 0.05
+        for row in _search_rows(report, label):
             assert row in doc, row
 
 

@@ -80,6 +80,30 @@ def test_the_stop_rule_ends_a_robots_search(los):
         closed_loop(los, "greedy", run_seed(1, 0), settings={"max_time": 3})
 
 
+def test_closed_loop_with_shared_readings(los):
+    """``fuse``: every robot reads every source into one belief per source; one robot alone
+    searches both sources in turn; the same seed gives the same run; a robot whose source
+    is found moves on to the next one."""
+    kw = dict(n_particles=100, settings={"max_time_s": 12.0, "replan_s": 4.0}, fuse=True)
+    a = closed_loop(los, "info", run_seed(3, 0), **kw)
+    b = closed_loop(los, "info", run_seed(3, 0), **kw)
+    assert a["sources"] == b["sources"] and a["robots"] == b["robots"]
+    assert set(a["sources"]) == {"s1", "s2"} and a["end_s"] == 12.0
+    solo = closed_loop(los, "greedy", run_seed(1, 0), n_particles=100, n_robots=1, fuse=True,
+                       settings={"found_area_m2": 1e6, "hold_s": 3.0})
+    assert set(solo["sources"]) == {"s1", "s2"} and list(solo["robots"]) == ["r1"]
+    assert solo["sources"]["s1"]["found_s"] == 3.0 and solo["sources"]["s2"]["found_s"] == 3.0
+    assert solo["end_s"] == 3.0
+    # without fuse the assigned pair's readings are the same stream: a robot's own source
+    # gets a different belief once the other robot's readings join it
+    ind = closed_loop(los, "explore", run_seed(3, 0), n_particles=100,
+                      settings={"max_time_s": 12.0})
+    fus = closed_loop(los, "explore", run_seed(3, 0), n_particles=100, fuse=True,
+                      settings={"max_time_s": 12.0})
+    assert ind["robots"] == fus["robots"]  # the same tours (explore ignores the belief)
+    assert ind["sources"]["s1"]["estimate"] != fus["sources"]["s1"]["estimate"]
+
+
 def test_search_model_keeps_the_users_parameters():
     assert search_model().q_var == 0.05
     assert search_model({"q_var": 0.5, "R_min": 9.0}).params["R_min"] == 9.0
@@ -147,7 +171,7 @@ def test_search_command_walls(tmp_path):
                                "--no-progress"])
     assert rc == 0, err
     rep = json.loads(stdout)
-    assert rep["config"]["model_params"] == {"walls": True}
+    assert rep["config"]["model_params"] == {"walls": True} and rep["config"]["fuse"] is False
     assert rep["config"]["model"]["walls"]["n_walls"] == 98
     assert rep["scenarios"]["nlos"]["policies"]["info"]["decision_time_ms"] > 0
 

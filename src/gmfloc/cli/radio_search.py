@@ -52,7 +52,7 @@ _SETTINGS = {"speed": "speed_mps", "max_time": "max_time_s", "found_area": "foun
              "hold": "hold_s", "replan": "replan_s", "found_radius": "found_radius_m"}
 #: the study options a resumed study keeps (given with --resume they must agree)
 _KEPT = ("scenario", "policy", "robots", "runs", "particles", "seed", "filter", "option",
-         "model", *_SETTINGS)
+         "model", "walls", "fuse", *_SETTINGS)
 
 
 def _scenarios(text: str) -> list[str]:
@@ -79,7 +79,8 @@ def _new_config(args: argparse.Namespace) -> dict[str, Any]:
     return {"scenarios": _scenarios(args.scenario), "policies": split_names(args.policy),
             "filter": args.filter, "particles": args.particles, "runs": args.runs,
             "seed": args.seed, "robots": args.robots, "settings": settings,
-            "options": options.get(args.filter, {}), "model_params": model_params}
+            "options": options.get(args.filter, {}), "model_params": model_params,
+            "fuse": args.fuse}
 
 
 def _resume_config(args: argparse.Namespace, argv: list[str], held: contextlib.ExitStack
@@ -90,6 +91,7 @@ def _resume_config(args: argparse.Namespace, argv: list[str], held: contextlib.E
         "scenarios": list, "policies": list, "filter": str, "particles": int, "runs": int,
         "seed": int, "options": dict, "model_params": dict, "settings": dict})
     cfg["robots"] = manifest["config"].get("robots")
+    cfg["fuse"] = bool(manifest["config"].get("fuse", False))
     check_study_size(cfg["particles"], cfg["runs"], where="--resume: ")
     given = explicit_options(args, argv) & set(_KEPT)
     refuse_conflicts(out, [f"--{g.replace('_', '-')}" for g in sorted(given)])
@@ -128,7 +130,8 @@ def _search_held(args: argparse.Namespace, argv: list[str], held: contextlib.Exi
             workers=args.workers if args.workers is not None else default_workers(),
             scheduler=args.scheduler, options={cfg["filter"]: cfg["options"]},
             model_params=cfg["model_params"], settings=cfg["settings"],
-            n_robots=cfg["robots"], progress=not args.no_progress, checkpoint_dir=ckpt,
+            n_robots=cfg["robots"], fuse=cfg["fuse"], progress=not args.no_progress,
+            checkpoint_dir=ckpt,
             checkpoint_meta={"command": command}), ckpt, out, me, made, resume)
     if status is not None:
         return status
@@ -175,6 +178,9 @@ def add_search_action(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--walls", action="store_true",
                    help="the filters' model knows the map's walls (gmfloc.models.walls: "
                         "their losses subtracted from the LOS line)")
+    p.add_argument("--fuse", action="store_true",
+                   help="every robot reads every source; one belief per source from all "
+                        "their readings; a robot whose source is found helps with the next")
     p.add_argument("--workers", type=int, default=None, help="processes (default: CPU count)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
     p.add_argument("--out", default=None, help="output directory (required); finished runs "

@@ -12,10 +12,15 @@ area) and re-plans from the belief through a search policy
 only re-plans at its waypoints). Per step, in robot order: move ``v/f`` m along the path,
 read, update, apply the stop rule (:class:`~gmfloc.radio.search.FoundRule`: 95 % region
 below ``found_area`` m² for ``hold_s`` s); then the robots due re-plan together (one
-coordinated :meth:`~gmfloc.radio.search.Policy.decide`). A robot whose source is found
-reports it and stops (until readings are shared between robots — the fusion of several
-robots' readings — robot ``r`` searches only for its assigned source, as in the paper's
-experiments); the run ends when every source is found or at ``max_time_s``.
+coordinated :meth:`~gmfloc.radio.search.Policy.decide`). Each source's belief is one
+:class:`~gmfloc.radio.fusion.JointFilter` (the tracker's guard: area, recovery, tempering;
+a step per time stamp). By default robot ``r`` reads only its assigned source, as in the
+paper's experiments, and stops when it is found. With ``fuse`` every robot reads every
+source (each pair its own sensor: the assigned pair's stream is the default's), each
+source's belief takes all their readings of a time stamp as one step, a robot serves its
+assigned source and, once that is found, the next unfound one (robots serving one source
+decide together, counting each other's planned readings); the run ends when every source
+is found or at ``max_time_s``.
 
 **The sensor** (one reading at a time, the equations of :mod:`gmfloc.radio.sim.propagation`):
 path loss, walls and fading from :func:`~gmfloc.radio.sim.snr_db` at the robot's true
@@ -24,8 +29,9 @@ position; the correlated shadowing as the same AR(1) process in the travelled di
 readings (a standing robot sees a constant ``X``); whole-dB readings, no reading below the
 noise floor; the reported pose is the true one plus ``N(0, pose_noise_m² I)``.
 
-**Seeds**: the sensor of robot ``r`` draws from ``filter_seed(data_seed(run), "sensor/r")``,
-its filter from ``filter_seed(run, "r/filter")``, the policy from
+**Seeds**: the sensor of robot ``r`` draws from ``filter_seed(data_seed(run), "sensor/r")``
+(with ``fuse``, its sensor of another source ``s`` from ``"sensor/r/s"``), the filter of
+the source assigned to ``r`` from ``filter_seed(run, "r/filter")``, the policy from
 ``filter_seed(run, "policy/NAME")``: every policy meets the same sensor and filter streams
 (common random numbers), and a run is reproduced by its seed alone.
 
@@ -62,8 +68,11 @@ from numpy.typing import NDArray
 
 import gmfloc
 from gmfloc.errors import GmflocError, check_positive_int
+from gmfloc.filters import make_filter
 from gmfloc.models.radio import RadioSNR
 from gmfloc.models.walls import WithWalls
+from gmfloc.radio.fusion import JointFilter, Reading
+from gmfloc.radio.guard import Guard, Recovery
 from gmfloc.radio.localize import validate_setup
 from gmfloc.radio.search import (
     FoundRule,
@@ -74,7 +83,7 @@ from gmfloc.radio.search import (
     make_policy,
 )
 from gmfloc.radio.sim import load_scenario, snr_db
-from gmfloc.radio.tracking import Tracker
+from gmfloc.radio.tempering import Tempering
 from gmfloc.studies.checkpoints import claim_manifest, locked
 from gmfloc.studies.common import data_seed, filter_seed, markdown_table
 from gmfloc.studies.montecarlo import default_workers, run_study
@@ -210,6 +219,7 @@ def closed_loop(
     capture: bool = False,
     grid: PlanningGrid | None = None,
     n_robots: int | None = None,
+    fuse: bool = False,
 ) -> dict[str, Any]:
     """One closed-loop search (module docstring) of ``policy`` on ``scenario``.
 
@@ -218,7 +228,8 @@ def closed_loop(
     "steps"}}, "decision_ms" [per robot decision]}``; with ``capture`` also ``"capture"``:
     the true tracks, the belief of every robot at its stop and the first robot's belief
     frames (every 10 s) for the figures. ``n_robots``: the scenario's first ``n_robots``
-    robots only (default: all)."""
+    robots only (default: all). ``fuse``: every robot reads every source and each source
+    has one belief from all their readings (module docstring)."""
     sc = load_scenario(scenario)
     cfg = _settings(settings)
     model = model if model is not None else search_model()
@@ -229,28 +240,31 @@ def closed_loop(
         filter_seed(seed_seq, f"policy/{policy}")), cfg["speed_mps"], sc.rate_hz,
         **dict(policy_options or {}))
     periodic = policy != "explore"
-    prior = (sc.prior_mean(), sc.prior_cov())
     dseed = data_seed(seed_seq)
+    own = {rid: sc.assignment[rid] for rid in team}
+    srcs = list(sc.sources) if fuse else list(dict.fromkeys(own.values()))
+    hears = {rid: srcs if fuse else [own[rid]] for rid in team}
+    first_of = {sid: next((r for r in team if own[r] == sid), team[0]) for sid in srcs}
+    joints = {sid: _source_filter(sc, model, filter_name, n_particles, options, np.random.
+                                  default_rng(filter_seed(seed_seq, f"{first_of[sid]}/filter")),
+                                  sc.robots[first_of[sid]]) for sid in srcs}
+    rules = {sid: FoundRule(cfg["found_area_m2"], cfg["hold_s"]) for sid in srcs}
+    finder: dict[str, str] = {}
     bots: dict[str, dict[str, Any]] = {}
     for rid in team:
-        start, sid = sc.robots[rid], sc.assignment[rid]
         bots[rid] = {
-            "source": sid,
-            "mover": Mover(start),
-            "sensor": RadioSensor(sc, sc.sources[sid],
-                                  np.random.default_rng(filter_seed(dseed, f"sensor/{rid}"))),
-            "tracker": Tracker(filter_name, n_particles, model=model,
-                               rng=np.random.default_rng(filter_seed(seed_seq, f"{rid}/filter")),
-                               prior=prior, area=sc.floorplan.area, warm_up=False,
-                               **dict(options or {})),
-            "rule": FoundRule(cfg["found_area_m2"], cfg["hold_s"]),
+            "mover": Mover(sc.robots[rid]), "serves": own[rid], "sensors": {
+                sid: RadioSensor(sc, sc.sources[sid], np.random.default_rng(filter_seed(
+                    dseed, f"sensor/{rid}" if sid == own[rid] else f"sensor/{rid}/{sid}")))
+                for sid in hears[rid]},
             "planned_at": -math.inf, "done": False, "track": [], "xy": None, "steps": 0,
         }
     step_m = cfg["speed_mps"] / sc.rate_hz
     K = round(cfg["max_time_s"] * sc.rate_hz)
     decision_ms: list[float] = []
     frames: list[dict[str, Any]] = []
-    first = next(iter(bots))
+    stop_beliefs: dict[str, Any] = {}
+    first = team[0]
     end_s = 0.0
     for k in range(K + 1):
         t = k / sc.rate_hz
@@ -258,32 +272,45 @@ def closed_loop(
         if not active:
             break
         end_s = t
-        for rid in active:
+        for rid in active:  # move, read every source it hears
             b = bots[rid]
             true = b["mover"].advance(step_m) if k else b["mover"].xy.copy()
-            b["xy"] = b["sensor"].pose(true)
-            z = b["sensor"].read(true, b["mover"].travelled_m)
-            est = b["tracker"].step(t, float(b["xy"][0]), float(b["xy"][1]),
-                                    None if math.isnan(z) else z)
+            b["xy"] = b["sensors"][own[rid]].pose(true)
+            for sid, sensor in b["sensors"].items():
+                z = sensor.read(true, b["mover"].travelled_m)
+                joints[sid].push(Reading(t, rid, b["xy"], None if math.isnan(z) else z))
             b["steps"] += 1
             if capture:
                 b["track"].append(true)
-            if b["rule"].update(t, est.cov):
-                b["done"] = True
-                if capture:
-                    b["stop_belief"] = b["tracker"].filter.belief.copy()
+        for sid in srcs:  # one fused step per source and time
+            for st in joints[sid].advance(t):
+                if sid not in finder and rules[sid].update(t, st.cov):
+                    finder[sid] = next((r for r in active if bots[r]["serves"] == sid),
+                                       first_of[sid])
+        for rid in active:  # a robot whose source is found moves on to the next unfound
+            b = bots[rid]
+            if b["serves"] in finder:
+                if capture and rid not in stop_beliefs:
+                    stop_beliefs[rid] = joints[b["serves"]].guard.filt.belief.copy()
+                todo = [sid for sid in hears[rid] if sid not in finder]
+                if todo:
+                    b["serves"], b["planned_at"] = todo[0], -math.inf
+                else:
+                    b["done"] = True
             if capture and rid == first and (t % _FRAME_EVERY_S < 1e-9 or b["done"]):
-                frames.append({"time": t, "robot_xy": true.copy(), "track": np.array(b["track"]),
-                               "source": np.asarray(sc.sources[b["source"]], float),
-                               "belief": b["tracker"].filter.belief.copy()})
+                sid = own[rid]
+                frames.append({"time": t, "robot_xy": np.asarray(b["track"][-1]).copy(),
+                               "track": np.array(b["track"]),
+                               "source": np.asarray(sc.sources[sid], float),
+                               "belief": joints[sid].guard.filt.belief.copy()})
         due = [rid for rid in active if not bots[rid]["done"] and (
             bots[rid]["mover"].done or (periodic and t - bots[rid]["planned_at"]
                                         >= cfg["replan_s"] - 1e-9))]
         if not due:
             continue
-        states = [RobotState(rid, bots[rid]["xy"], bots[rid]["source"],
-                             bots[rid]["tracker"].guard.tempering) for rid in due]
-        beliefs = {bots[rid]["source"]: bots[rid]["tracker"].filter.belief for rid in due}
+        states = [RobotState(rid, bots[rid]["xy"], bots[rid]["serves"],
+                             joints[bots[rid]["serves"]].guard.tempering) for rid in due]
+        beliefs = {b.belief: joints[b.belief].guard.filt.belief for b in states}
         t0 = time.perf_counter()
         decisions = pol.decide(beliefs, states)
         dt = (time.perf_counter() - t0) * 1e3 / len(due)
@@ -294,26 +321,41 @@ def closed_loop(
             bots[rid]["mover"].follow(path)
             bots[rid]["planned_at"] = t
     sources: dict[str, Any] = {}
-    robots: dict[str, Any] = {}
-    for rid, b in bots.items():
-        tr = b["tracker"]
-        mean = np.asarray(tr.last.mean, float)
-        truth = np.asarray(sc.sources[b["source"]], float)
-        sources[b["source"]] = {
-            "robot": rid, "found_s": b["rule"].found_at, "estimate": mean.tolist(),
-            "error_m": float(np.hypot(*(mean - truth))), "area_m2": float(b["rule"].area),
+    for sid in srcs:
+        last = joints[sid].last
+        mean = np.asarray(last.mean if last is not None else sc.prior_mean(), float)[:2]
+        truth = np.asarray(sc.sources[sid], float)
+        sources[sid] = {
+            "robot": finder.get(sid, first_of[sid]), "found_s": rules[sid].found_at,
+            "estimate": mean.tolist(), "error_m": float(np.hypot(*(mean - truth))),
+            "area_m2": float(rules[sid].area),
         }
-        robots[rid] = {"path_length_m": float(b["mover"].travelled_m), "steps": b["steps"]}
+    robots = {rid: {"path_length_m": float(b["mover"].travelled_m), "steps": b["steps"]}
+              for rid, b in bots.items()}
     out: dict[str, Any] = {"end_s": end_s, "sources": sources, "robots": robots,
                            "decision_ms": decision_ms}
     if capture:
         out["capture"] = {
             "tracks": {rid: np.array(b["track"]) for rid, b in bots.items()},
-            "stop_beliefs": {rid: b.get("stop_belief", b["tracker"].filter.belief.copy())
-                             for rid, b in bots.items()},
+            "stop_beliefs": {rid: stop_beliefs.get(
+                rid, joints[own[rid]].guard.filt.belief.copy()) for rid in bots},
             "frames": frames, "first_robot": first,
         }
     return out
+
+
+def _source_filter(sc: Any, model: RadioSNR, filter_name: str, n_particles: int,
+                   options: Mapping[str, Any] | None, rng: np.random.Generator,
+                   start: Any) -> JointFilter:
+    """One source's filter of a closed loop: the scenario's prior and area, recovery and
+    tempering (as the :class:`~gmfloc.radio.tracking.Tracker`'s), fed through a
+    :class:`~gmfloc.radio.fusion.JointFilter` (a step per time stamp, no latency)."""
+    opts = validate_setup([filter_name], n_particles, {filter_name: dict(options or {})},
+                          model)[filter_name]
+    filt = make_filter(filter_name, model, n_particles=int(n_particles), rng=rng, **opts)
+    joint = JointFilter(Guard(filt, sc.floorplan.area, Recovery(), Tempering()))
+    joint.start((sc.prior_mean(), sc.prior_cov()), np.asarray(start, float))
+    return joint
 
 
 def _team(sc: Any, n_robots: int | None) -> list[str]:
@@ -340,6 +382,7 @@ def search_run(
     settings: Mapping[str, float] | None = None,
     capture: bool | None = None,
     n_robots: int | None = None,
+    fuse: bool = False,
 ) -> dict[str, Any]:
     """One run of the study: :func:`closed_loop` of every policy on ``scenario`` with the
     run's seed; ``{"run", "policies": {p: closed_loop(...)}}`` (run 0, or ``capture``, with
@@ -350,7 +393,8 @@ def search_run(
     capture = run_index == 0 if capture is None else capture
     return {"run": int(run_index), "policies": {
         p: closed_loop(sc, p, seed_seq, n_particles, filter_name, options, model, settings,
-                       capture=capture, grid=grid, n_robots=n_robots) for p in policies}}
+                       capture=capture, grid=grid, n_robots=n_robots, fuse=fuse)
+        for p in policies}}
 
 
 def _quantile(x: NDArray, q: float) -> float | None:
@@ -412,6 +456,7 @@ def run_search_study(
     model_params: Mapping[str, Any] | None = None,
     settings: Mapping[str, float] | None = None,
     n_robots: int | None = None,
+    fuse: bool = False,
     progress: bool = True,
     checkpoint_dir: str | Path | None = None,
     checkpoint_meta: Any = None,
@@ -440,7 +485,7 @@ def run_search_study(
         "filter": filter_name, "particles": int(n_particles), "runs": int(n_runs),
         "seed": int(seed), "options": {k: dict(v) for k, v in resolved.items()},
         "model_params": dict(model_params or {}), "settings": cfg, "robots": n_robots,
-        "gmfloc_version": gmfloc.__version__,
+        "fuse": bool(fuse), "gmfloc_version": gmfloc.__version__,
     }
     if checkpoint_dir is not None:
         with locked(checkpoint_dir):
@@ -455,7 +500,8 @@ def run_search_study(
         run_fn = functools.partial(
             search_run, scenario=s, policies=tuple(policies), n_particles=int(n_particles),
             filter_name=filter_name, options=resolved[filter_name],
-            model_params=dict(model_params or {}), settings=cfg, n_robots=n_robots)
+            model_params=dict(model_params or {}), settings=cfg, n_robots=n_robots,
+            fuse=bool(fuse))
         study = run_study(
             run_fn, n_runs, seed, workers=workers if workers is not None else default_workers(),
             scheduler=scheduler, progress=progress, desc=f"search {s} runs",
