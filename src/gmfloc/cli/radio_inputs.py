@@ -109,6 +109,8 @@ def add_study_arguments(p: argparse.ArgumentParser, runs: int, out: str | None) 
     p.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
                    help="a filter option, e.g. gmf.branches=split (repeatable)")
     p.add_argument("--model", default=None, help="JSON file of RadioSNR parameters")
+    p.add_argument("--walls", action="store_true",
+                   help="the filters' model knows the scenario's walls (gmfloc.models.walls)")
     ckpt = "; finished runs are checkpointed in OUT/.runs/ until the results are written"
     if out is None:  # required unless --resume (checked when run)
         p.add_argument("--out", default=None, help=f"output directory (required){ckpt}")

@@ -62,7 +62,8 @@ def _bench_resume_config(
     """``(out, config, model, command)`` of the study ``--resume`` continues (its lock
     taken into ``held``); explicitly given study options must agree with it, and a
     manifest of the wrong shape is bad input."""
-    from gmfloc.models.radio import RadioSNR
+    from gmfloc.radio.sim import load_scenario
+    from gmfloc.studies.common import study_model
     from gmfloc.studies.radio import validate_setup
 
     out, manifest = resume_manifest(args.resume, "radio", held)
@@ -76,6 +77,14 @@ def _bench_resume_config(
         raise UsageError(f"--resume: {path} is not a usable study manifest "
                          f"(bad 'scenarios' or 'model_params')")
     check_saved_setup(cfg, path)
+    try:
+        plan = load_scenario(cfg["scenarios"][0]).floorplan
+    except GmflocError as exc:
+        raise UsageError(f"--resume: {path}: scenario: {exc}") from None
+
+    def model_of(params: dict) -> Any:
+        return study_model(params, plan)
+
     fusion = manifest["config"].get("fusion") or {"mode": "independent"}
     if not (isinstance(fusion, dict) and isinstance(fusion.get("mode"), str)):
         raise UsageError(f"--resume: {path} is not a usable study manifest (bad 'fusion')")
@@ -90,8 +99,10 @@ def _bench_resume_config(
     conflicts += run_conflicts(args, given, cfg)
     if "model" in given:
         try:
-            same = same_json(RadioSNR(**load_model(args.model)[1]).to_dict(),
-                             RadioSNR(**cfg["model_params"]).to_dict())
+            given_params = {**load_model(args.model)[1],
+                            **({"walls": True} if cfg["model_params"].get("walls") else {})}
+            same = same_json(model_of(given_params).to_dict(),
+                             model_of(cfg["model_params"]).to_dict())
         except (GmflocError, TypeError, UsageError):
             same = False
         if not same:
@@ -100,12 +111,12 @@ def _bench_resume_config(
     conflicts += option_out_conflicts(
         args, given, cfg, out,
         lambda opts: validate_setup(cfg["filters"], cfg["particles"], opts,
-                                    RadioSNR(**cfg["model_params"])),
+                                    model_of(cfg["model_params"])),
         (GmflocError, TypeError, UsageError),
     )
     refuse_conflicts(out, conflicts)
     try:
-        model = RadioSNR(**cfg["model_params"])
+        model = model_of(cfg["model_params"])
     except (GmflocError, TypeError) as exc:
         raise UsageError(f"--resume: {path}: model parameters: {exc}") from None
     return out, cfg, model, saved_command(manifest, argv)
@@ -155,6 +166,8 @@ def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         options = filter_options_from_cli(args.option)
         out = Path(args.out)
         model, model_params = load_model(getattr(args, "model", None))
+        if getattr(args, "walls", False):
+            model_params = {**model_params, "walls": True}
         command = command_line(argv)
         fusion = (getattr(args, "fusion", "independent"), getattr(args, "link_drop", 0.0),
                   getattr(args, "link_delay", 0.0))
@@ -168,6 +181,9 @@ def _bench_held(args: argparse.Namespace, argv: list[str], scenarios: list[str],
         if bound and fusion[0] != "independent":
             raise GmflocError(f"--bound: the bound is computed for the independent study only "
                               f"(not --fusion {fusion[0]})")
+        if bound and model_params.get("walls"):
+            raise GmflocError("--bound: the bound is computed for the paper's model (not "
+                              "--walls)")
     except GmflocError as exc:
         raise UsageError(str(exc)) from None
     ckpt = out / CHECKPOINT_DIR

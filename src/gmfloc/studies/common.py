@@ -11,22 +11,28 @@
 - :func:`add_bound_ratios` / :func:`bound_cell` — a filter's RMSE over the bound's, and
   the table cell showing it;
 - :func:`markdown_table` — an aligned markdown table (first column left-aligned);
-- :func:`nees_coverage` — a track's mean NEES and coverage of the 95 % ellipse.
+- :func:`nees_coverage` — a track's mean NEES and coverage of the 95 % ellipse;
+- :func:`study_model` — the filters' radio model of a simulated study from its parameters
+  (``"walls": true`` the map-aware model on the scenario's floor plan).
 """
 
 from __future__ import annotations
 
 import math
 import zlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gmfloc.errors import GmflocError
 from gmfloc.files import finite_or_none
+from gmfloc.models.radio import RadioSNR
+from gmfloc.models.walls import WithWalls
 
 __all__ = ["CHI2_2_95", "add_bound_ratios", "bound_cell", "bound_seed", "data_seed",
-           "filter_seed", "markdown_table", "nees_coverage"]
+           "filter_seed", "markdown_table", "nees_coverage", "study_model"]
 
 #: the spawn key of the bound's seed (no run or filter seed ends with it)
 _BOUND_KEY = 2**31 - 1
@@ -101,3 +107,20 @@ def nees_coverage(est: NDArray, cov: NDArray, truth: NDArray) -> tuple[float, fl
     bad = ~(np.isfinite(nees) & (det > 0) & (a > 0))
     nees = np.where(bad, np.inf, np.maximum(nees, 0.0))
     return float(nees.mean()), float(np.mean(nees <= CHI2_2_95))
+
+
+def study_model(model_params: Mapping[str, Any] | None, floorplan: Any,
+                defaults: Mapping[str, Any] | None = None) -> RadioSNR:
+    """The filters' model of a simulated study: :class:`~gmfloc.models.radio.RadioSNR` of
+    ``defaults`` under ``model_params``, or, with ``"walls": true`` among them (and
+    optionally ``"unmapped_prob"``), the map-aware
+    :class:`~gmfloc.models.walls.WithWalls` on the scenario's ``floorplan``."""
+    params = {**dict(defaults or {}), **dict(model_params or {})}
+    walls = params.pop("walls", False)
+    if not isinstance(walls, bool):
+        raise GmflocError(f"walls: expected true or false, got {walls!r}")
+    if not walls:
+        return RadioSNR(**params)
+    if floorplan is None:
+        raise GmflocError("walls: the map-aware model needs the scenario's floor plan")
+    return WithWalls(floorplan, **params)

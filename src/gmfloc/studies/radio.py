@@ -73,7 +73,6 @@ import gmfloc
 from gmfloc.errors import GmflocError, check_positive_int
 from gmfloc.files import finite_or_none, floats
 from gmfloc.filters import Mixture
-from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import cholesky, sample_gaussian
 from gmfloc.radio.localize import (
     PAPER_PGM,
@@ -90,6 +89,7 @@ from gmfloc.studies.common import (
     filter_seed,
     markdown_table,
     nees_coverage,
+    study_model,
 )
 from gmfloc.studies.montecarlo import default_workers, run_seed, run_study
 from gmfloc.studies.radio_fusion import check_fusion, fusion_run
@@ -189,7 +189,7 @@ def radio_run(
     sim = simulate(sc, np.random.default_rng(data_seed(seed_seq)))
     log = sim.log
     prior = (sc.prior_mean(), sc.prior_cov())
-    model = RadioSNR(**dict(model_params or {}))
+    model = study_model(model_params, sc.floorplan)
     capture = run_index == 0 if capture is None else capture
     options = options or {}
     robots: dict[str, Any] = {}
@@ -422,7 +422,9 @@ def run_radio_bench(
     check_positive_int("runs", n_runs)
     if workers is not None:
         check_positive_int("workers", workers)
-    model = RadioSNR(**dict(model_params or {}))
+    model = study_model(model_params, loaded[scenarios[0]].floorplan)
+    if bound and getattr(model, "walls", None) is not None:
+        raise GmflocError("bound: the bound is computed for the paper's model (not --walls)")
     given = dict(options or {})
     options = {f: {**(PAPER_PGM.get(f, {}) if f in filters else {}), **dict(given.get(f, {}))}
                for f in dict.fromkeys([*filters, *given])}

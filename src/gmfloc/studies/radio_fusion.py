@@ -38,7 +38,7 @@ from gmfloc.filters import make_filter
 from gmfloc.models.radio import RadioSNR
 from gmfloc.radio.fusion import JointFilter, Reading, fuse_arrivals, localize_joint
 from gmfloc.radio.guard import Guard
-from gmfloc.studies.common import data_seed, filter_seed, nees_coverage
+from gmfloc.studies.common import data_seed, filter_seed, nees_coverage, study_model
 
 __all__ = ["FUSION_MODES", "check_fusion", "fusion_run", "step_cost"]
 
@@ -85,7 +85,7 @@ def fusion_run(
     sim = simulate(sc, np.random.default_rng(data_seed(seed_seq)), every_source=True)
     log = sim.log
     prior = (sc.prior_mean(), sc.prior_cov())
-    model = RadioSNR(**dict(model_params or {}))
+    model = study_model(model_params, sc.floorplan)
     options = options or {}
     pairs: dict[str, Any] = {}
     for sid in log.source_ids():

@@ -70,7 +70,6 @@ import gmfloc
 from gmfloc.errors import GmflocError, check_positive_int
 from gmfloc.filters import make_filter
 from gmfloc.models.radio import RadioSNR
-from gmfloc.models.walls import WithWalls
 from gmfloc.radio.fusion import JointFilter, Reading
 from gmfloc.radio.guard import Guard, Recovery
 from gmfloc.radio.localize import validate_setup
@@ -85,7 +84,7 @@ from gmfloc.radio.search import (
 from gmfloc.radio.sim import load_scenario, snr_db
 from gmfloc.radio.tempering import Tempering
 from gmfloc.studies.checkpoints import claim_manifest, locked
-from gmfloc.studies.common import data_seed, filter_seed, markdown_table
+from gmfloc.studies.common import data_seed, filter_seed, markdown_table, study_model
 from gmfloc.studies.montecarlo import default_workers, run_study
 from gmfloc.studies.radio import scenario_checkpoint_dir
 
@@ -179,18 +178,10 @@ class RadioSensor:
 def search_model(model_params: Mapping[str, Any] | None = None, floorplan: Any = None
                  ) -> RadioSNR:
     """The filters' model of a search: :data:`SEARCH_MODEL_DEFAULTS` under
-    ``model_params``. ``"walls": true`` among them (with ``"unmapped_prob"``, optional)
-    makes it the map-aware model, :class:`~gmfloc.models.walls.WithWalls` on the scenario's
-    ``floorplan``: the robots plan on the map, and their filters read it too."""
-    params = {**SEARCH_MODEL_DEFAULTS, **dict(model_params or {})}
-    walls = params.pop("walls", False)
-    if not isinstance(walls, bool):
-        raise GmflocError(f"walls: expected true or false, got {walls!r}")
-    if not walls:
-        return RadioSNR(**params)
-    if floorplan is None:
-        raise GmflocError("walls: the map-aware model needs the scenario's floor plan")
-    return WithWalls(floorplan, **params)
+    ``model_params`` (:func:`gmfloc.studies.common.study_model`: ``"walls": true`` makes it
+    the map-aware model on the scenario's ``floorplan`` — the robots plan on the map, and
+    their filters read it too)."""
+    return study_model(model_params, floorplan, SEARCH_MODEL_DEFAULTS)
 
 
 def _settings(settings: Mapping[str, float] | None) -> dict[str, float]:
