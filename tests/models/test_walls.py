@@ -114,3 +114,13 @@ def test_a_radio_behind_walls_is_found_where_the_paper_model_misplaces_it():
                 errs[name].append(float(np.mean(r["error"][-50:])))
     assert np.mean(errs["walls"]) < 0.6 * np.mean(errs["paper"])
     assert np.mean(errs["walls"]) < 5.0
+
+
+def test_the_gmf_runs_narrow_on_the_map_aware_model():
+    from gmfloc.radio.localize import DEFAULT_OPTIONS, WALLS_GMF, validate_setup
+
+    on = validate_setup(["gmf", "pf"], 100, {}, WithWalls(WALL))
+    assert on["gmf"] == {**DEFAULT_OPTIONS["gmf"], **WALLS_GMF} and on["pf"] == {}
+    assert "bandwidth" not in validate_setup(["gmf"], 100, {}, RadioSNR())["gmf"]
+    assert validate_setup(["gmf"], 100, {"gmf": {"bandwidth": 0.2}},
+                          WithWalls(WALL))["gmf"]["bandwidth"] == 0.2

@@ -146,6 +146,11 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "pgm-du": {"eps": 1.0, "min_pts": 4, "alpha": 0.001, "beta": 2.0, "kappa": 0.0,
                "noise": "component"},
 }
+#: GMF on the map-aware model (:class:`~gmfloc.models.walls.WithWalls`): narrow components
+#: (bandwidth 0.05 instead of N^(−1/5)) — the EKF step moves a wide component along the range
+#: to explain a wall's loss, so the GMF otherwise gains little from the map (nlos, N = 1000:
+#: 10.95 → 3.90 m, docs/radio.md)
+WALLS_GMF: dict[str, Any] = {"bandwidth": 0.05}
 #: The paper's PGM rule for DBSCAN's noise points (they take no part), which the simulated
 #: los/nlos study (:func:`gmfloc.studies.radio.run_radio_bench`) keeps: the paper's
 #: experiment, in a building where eps = 1 m fits the cloud
@@ -171,8 +176,12 @@ def validate_setup(
 ) -> dict[str, dict[str, Any]]:
     """Check filters, particle count and options on the radio model (default
     ``RadioSNR()``); return the options each filter runs with: :data:`DEFAULT_OPTIONS`
-    updated by ``options`` (:func:`gmfloc.filters.check_setup`)."""
-    return check_setup(filters, n_particles, options, DEFAULT_OPTIONS, model or RadioSNR())
+    (with :data:`WALLS_GMF` on a map-aware model) updated by ``options``
+    (:func:`gmfloc.filters.check_setup`)."""
+    defaults = DEFAULT_OPTIONS
+    if getattr(model, "walls", None) is not None:
+        defaults = {**DEFAULT_OPTIONS, "gmf": {**DEFAULT_OPTIONS["gmf"], **WALLS_GMF}}
+    return check_setup(filters, n_particles, options, defaults, model or RadioSNR())
 
 
 def check_prior_std(prior_std: object) -> float:
