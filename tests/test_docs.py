@@ -164,6 +164,26 @@ def test_committed_walls_and_fused_search_results_match_the_docs():
             assert row in doc, row
 
 
+def test_committed_walls_fusion_results_match_the_docs():
+    """docs/results/fusion.md's map-aware rows are those of fusion/{independent,
+    walls_independent,walls_joint}/results.json."""
+    def load(d):
+        return json.loads((ROOT / f"docs/results/fusion/{d}/results.json").read_text())
+
+    reports = [load(d) for d in ("independent", "walls_independent", "walls_joint")]
+    assert reports[1]["config"]["model"]["walls"]["n_walls"] == 98
+    assert reports[2]["config"]["fusion"]["mode"] == "joint"
+    doc = (ROOT / "docs/results/fusion.md").read_text()
+    for s in ("los", "nlos"):
+        for f in ("gmf", "pf"):
+            for src in ("s1", "s2", "all"):
+                e = [r["scenarios"][s]["filters"][f]["mean_error_m"] if src == "all" else
+                     r["scenarios"][s]["source_mean_error_m"][f][src] for r in reports]
+                row = (f"| {s} | {f} | {src} | {e[0]:.2f} | {e[1]:.2f} | {e[2]:.2f} | "
+                       f"{100 * (e[2] / e[1] - 1):+.1f} % |")
+                assert row in doc, row
+
+
 def test_bound_doc_quotes_bound_json():
     """docs/bound.md's table is docs/results/tricyclist/bound.json, whose filters are the
     committed study's (results.json) over the bound."""
