@@ -124,3 +124,21 @@ def test_the_gmf_runs_narrow_on_the_map_aware_model():
     assert "bandwidth" not in validate_setup(["gmf"], 100, {}, RadioSNR())["gmf"]
     assert validate_setup(["gmf"], 100, {"gmf": {"bandwidth": 0.2}},
                           WithWalls(WALL))["gmf"]["bandwidth"] == 0.2
+
+
+def test_the_tracker_runs_online_on_the_map_aware_model():
+    from gmfloc.radio.tracking import Tracker
+
+    sc = load_scenario("nlos")
+    tr = simulate(sc, np.random.default_rng(3)).log.track("r1")
+    t = Tracker("gmf", 300, model=WithWalls(sc.floorplan), rng=1,
+                prior=(sc.prior_mean(), sc.prior_cov()), area=sc.floorplan.area)
+    assert t.options["bandwidth"] == 0.05  # the map-aware default
+    for k in range(len(tr)):
+        z = tr.snr[k]
+        est = t.step(float(tr.t[k]), float(tr.xy[k, 0]), float(tr.xy[k, 1]),
+                     float(z) if np.isfinite(z) else None)
+    # measured 0.85–1.0 m with seeds 1–4
+    assert np.hypot(*(np.asarray(est.mean)[:2] - tr.source_xy)) < 2.5
+    goal = t.next_waypoint(map=sc, policy="info")
+    assert goal.shape == (2,) and np.all(np.isfinite(goal))
