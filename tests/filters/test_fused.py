@@ -10,9 +10,18 @@ from gmfloc.filters.registry import make_filter
 from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioContext, RadioSNR
 from gmfloc.models.slope import WithSlope
+from gmfloc.models.walls import WithWalls
 from gmfloc.numerics import kernels
+from gmfloc.radio.sim import FloorPlan
 
 pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba not installed")
+
+_BOX = (-100.0, -100.0, 100.0, 100.0)
+#: a grid of walls over the test's sources (N(0, 30²) m): most paths cross a few
+_PLAN = FloorPlan(
+    walls=np.array([[[x, -90.0], [x, 90.0]] for x in (-40.0, -10.0, 12.0, 35.0)]
+                   + [[[-90.0, y], [90.0, y]] for y in (-25.0, 0.5, 30.0)]),
+    wall_loss_db=[6.0, 12.0, 4.0, 8.0, 6.0, 10.0, 5.0], area=_BOX, start_box=_BOX, bounds=_BOX)
 
 CASES = {
     "radio 2-D": (lambda: RadioSNR(), [4.0, -3.0]),
@@ -21,6 +30,9 @@ CASES = {
     "radio, receiver height": (lambda: RadioSNR(source_height=1.0), [4.0, -3.0, 40.0]),
     "offset": (lambda: WithOffset(RadioSNR()), [4.0, -3.0]),
     "offset 3-D": (lambda: WithOffset(RadioSNR(dim=3)), [4.0, -3.0, 0.5]),
+    "walls": (lambda: WithWalls(_PLAN), [4.0, -3.0]),
+    "walls, receiver height": (lambda: WithWalls(_PLAN, source_height=1.0), [4.0, -3.0, 3.0]),
+    "walls + offset": (lambda: WithOffset(WithWalls(_PLAN, unmapped_prob=0.2)), [4.0, -3.0]),
 }
 
 

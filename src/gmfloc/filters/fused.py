@@ -6,7 +6,10 @@ geometry, both LOS/NLOS branches' ``ẑ_b`` and ``H_b``, the dominant branch (eq
 then the EKF step (eq. 9, 10, 12, 13), each branch's predictive density, the outlier
 gating (:func:`gmfloc.numerics.kalman.outlier_gated`) and the weights (eq. 11): some 60
 whole-stack NumPy calls, each a pass over ``(N, n)`` or ``(N, n, n)``. For the radio
-model — :class:`~gmfloc.models.radio.RadioSNR` itself, or wrapped by
+model — :class:`~gmfloc.models.radio.RadioSNR` itself or the map-aware
+:class:`~gmfloc.models.walls.WithWalls` (its LOS line lowered by each component's wall
+loss, computed before the pass; the LOS branch dominant and the priors constant), either
+one alone or wrapped by
 :class:`~gmfloc.models.offset.WithOffset` (the offset ``b`` as the last state entry:
 ``ẑ_b + b``, ``∂ẑ/∂b = 1``) — this module does the same arithmetic one component at a
 time, its numbers read once. Per component ``i`` and reading ``z``:
@@ -55,6 +58,7 @@ from numpy.typing import NDArray
 from gmfloc.models.offset import WithOffset
 from gmfloc.models.protocol import outlier_terms
 from gmfloc.models.radio import RadioSNR
+from gmfloc.models.walls import WithWalls
 from gmfloc.numerics import kernels
 from gmfloc.numerics.gaussian import LOG_2PI
 
@@ -66,7 +70,7 @@ def _radio_base(model: Any) -> tuple[RadioSNR, bool] | None:
     change any formula), else ``None``."""
     offset = type(model) is WithOffset
     base = model.base if offset else model
-    return (base, offset) if type(base) is RadioSNR else None
+    return (base, offset) if type(base) in (RadioSNR, WithWalls) else None
 
 
 def radio_update(
@@ -124,19 +128,33 @@ def radio_predictive_cdf(
     c = np.ascontiguousarray
     return float(_compiled().radio_cdf(
         c(means, dtype=float), np.zeros((0, n, n)) if covs is None else c(covs, dtype=float),
-        w, geo, base.n, offset, z0, R))
+        w, geo, _los_shift(base, means, context), base.n, offset, z0, R))
 
 
 def _geometry_terms(base: RadioSNR, z: NDArray, context: object) -> tuple[NDArray, float]:
     """The kernels' model constants: the receiver, its squared height over the source
-    (−1: none), ``d_min``, ``d_th``, the lines and the branch priors; and ``z`` as a float."""
+    (−1: none), ``d_min``, ``d_th``, the lines and the branch priors; and ``z`` as a float.
+    The map-aware model (:class:`~gmfloc.models.walls.WithWalls`): ``d_th = ∞`` (the LOS
+    line, lowered by :func:`_los_shift`, is always the dominant branch) and the priors
+    ``1 − unmapped_prob`` / ``unmapped_prob`` at every distance."""
     p, _ = base._robot(context)
     dz2 = (p[2] - base.source_height) ** 2 if p.shape[0] > base.n else -1.0
-    near, far = base.pi_los_near, base.pi_los_far
-    geo = np.array([p[0], p[1], p[2] if base.n == 3 else 0.0, dz2, base.d_min, base.d_th,
+    near, far, d_th = base.pi_los_near, base.pi_los_far, base.d_th
+    if type(base) is WithWalls:
+        near = far = 1.0 - base.unmapped_prob
+        d_th = math.inf
+    geo = np.array([p[0], p[1], p[2] if base.n == 3 else 0.0, dz2, base.d_min, d_th,
                     base.p1_los, base.p2_los, base.p1_nlos, base.p2_nlos,
                     near, far, 1.0 - near, 1.0 - far])
     return geo, float(np.asarray(z, dtype=float).reshape(-1)[0])
+
+
+def _los_shift(base: RadioSNR, x: NDArray, context: object) -> NDArray:
+    """What the LOS line of each row loses (N,) dB: the map-aware model's wall losses
+    (:meth:`~gmfloc.models.walls.WithWalls.wall_loss`), none (an empty array) otherwise."""
+    if type(base) is WithWalls:
+        return np.ascontiguousarray(base.wall_loss(x[:, :base.n], context), dtype=float)
+    return np.zeros(0)
 
 
 def _call(base: RadioSNR, offset: bool, x: NDArray, P: NDArray | None, z: NDArray,
@@ -151,7 +169,8 @@ def _call(base: RadioSNR, offset: bool, x: NDArray, P: NDArray | None, z: NDArra
     R, gated, keep, out = (1.0, False, 0.0, 0.0) if update is None else update
     x_new, P_new, log_pred, log_lik, ok = _compiled().radio_update(
         c(x, dtype=float), np.zeros((0, n, n)) if P is None else c(P, dtype=float), geo,
-        base.n, offset, z0, R, gated, keep, out, lik, R0, update is not None)
+        _los_shift(base, x, context), base.n, offset, z0, R, gated, keep, out, lik, R0,
+        update is not None)
     return x_new, P_new, log_pred, base.mix_outlier(log_lik, z) if lik else log_lik, ok
 
 
@@ -165,10 +184,12 @@ def _compiled() -> SimpleNamespace:
     ln10 = math.log(10.0)
 
     @_jit
-    def _radio_update(x, P, geo, n_s, offset, z, R, gated, keep, out,
+    def _radio_update(x, P, geo, shift, n_s, offset, z, R, gated, keep, out,
                       lik, R0, do_update):  # pragma: no cover - compiled
-        # do_update False: the likelihood (lik) only, P unused (a particle filter)
+        # do_update False: the likelihood (lik) only, P unused (a particle filter);
+        # shift (N,) lowers the LOS line (the map's walls) or is empty
         N, n = x.shape
+        shifted = shift.shape[0] == N
         px, py, pz, dz2, d_min, d_th = geo[0], geo[1], geo[2], geo[3], geo[4], geo[5]
         p1l, p2l, p1n, p2n = geo[6], geo[7], geo[8], geo[9]
         pi_nl, pi_fl, pi_nn, pi_fn = geo[10], geo[11], geo[12], geo[13]  # π_b near / far
@@ -198,7 +219,7 @@ def _compiled() -> SimpleNamespace:
             near = d <= d_th
             log10d = np.log10(d)
             b = x[i, n_s] if offset else 0.0
-            zl = p1l * log10d + p2l + b
+            zl = p1l * log10d + p2l + b - (shift[i] if shifted else 0.0)
             zn = p1n * log10d + p2n + b
             pil = pi_nl if near else pi_fl
             pin = pi_nn if near else pi_fn
@@ -289,10 +310,11 @@ def _compiled() -> SimpleNamespace:
         return x_new, P_new, log_pred, log_lik, True
 
     @_jit
-    def _radio_cdf(x, P, w, geo, n_s, offset, z, R):  # pragma: no cover - compiled
+    def _radio_cdf(x, P, w, geo, shift, n_s, offset, z, R):  # pragma: no cover - compiled
         # the geometry and branches of _radio_update, written again: a cached numba kernel
         # cannot call another compiled function
         N, n = x.shape
+        shifted = shift.shape[0] == N
         px, py, pz, dz2, d_min, d_th = geo[0], geo[1], geo[2], geo[3], geo[4], geo[5]
         p1l, p2l, p1n, p2n = geo[6], geo[7], geo[8], geo[9]
         pi_nl, pi_fl, pi_nn, pi_fn = geo[10], geo[11], geo[12], geo[13]
@@ -314,7 +336,7 @@ def _compiled() -> SimpleNamespace:
             near = d <= d_th
             log10d = np.log10(d)
             b = x[i, n_s] if offset else 0.0
-            zl = p1l * log10d + p2l + b
+            zl = p1l * log10d + p2l + b - (shift[i] if shifted else 0.0)
             zn = p1n * log10d + p2n + b
             sl = R
             sn = R
