@@ -6,8 +6,10 @@ Simulates the ``nlos`` scenario (seeds 300 … 300 + ``--runs`` − 1, both robo
 localising its own source) and localises every track with the GMF and the PF (the radio
 presets; the GMF's map-aware default bandwidth) on: the paper's model (no map); the exact
 map; every wall at one loss of 6 dB (no materials); every loss × 1.5 and × 0.5; and 30 % of
-the walls missing (a fixed random subset). Prints a markdown table of the time-averaged
-error (m) and the coverage of the 95 % ellipse, mean over the tracks. Quoted in
+the walls missing (a fixed random subset) — each map as given and with its losses' common
+factor estimated (:class:`gmfloc.models.walls.WithLossScale`). Prints a markdown table of
+the time-averaged error (m) and the coverage of the 95 % ellipse, mean over the tracks.
+Quoted in
 docs/radio.md ("A model that knows the building").
 """
 
@@ -19,7 +21,7 @@ import dataclasses
 import numpy as np
 
 from gmfloc.models.radio import RadioSNR
-from gmfloc.models.walls import WithWalls
+from gmfloc.models.walls import WithLossScale, WithWalls
 from gmfloc.radio.localize import localize_track, validate_setup
 from gmfloc.radio.sim import load_scenario, simulate
 from gmfloc.studies.common import nees_coverage
@@ -49,16 +51,22 @@ def main() -> None:
         for robot in log.robots():
             tr = log.track(robot)
             for name, plan in maps.items():
-                model = RadioSNR() if plan is None else WithWalls(plan)
-                for f in ("gmf", "pf"):
-                    opts = validate_setup([f], args.particles, {}, model)[f]
-                    r = localize_track(tr, f, args.particles, np.random.default_rng(run),
-                                       prior, model, opts)
-                    _, cov = nees_coverage(r["mean"], r["cov"], tr.source_xy)
-                    res.setdefault((name, f), []).append((float(np.mean(r["error"])), cov))
+                models = [("", RadioSNR(), prior)] if plan is None else [
+                    ("", WithWalls(plan), prior)]
+                if plan is not None:
+                    scaled = WithLossScale(models[0][1])
+                    models.append((", loss scale estimated", scaled, scaled.prior(*prior)))
+                for tag, model, pr in models:
+                    for f in ("gmf", "pf"):
+                        opts = validate_setup([f], args.particles, {}, models[0][1])[f]
+                        r = localize_track(tr, f, args.particles, np.random.default_rng(run),
+                                           pr, model, opts)
+                        _, cov = nees_coverage(r["mean"], r["cov"][:, :2, :2], tr.source_xy)
+                        res.setdefault((name + tag, f), []).append(
+                            (float(np.mean(r["error"])), cov))
     print("| map | GMF error (m) | GMF coverage95 | PF error (m) | PF coverage95 |")
     print("|---|---:|---:|---:|---:|")
-    for name in maps:
+    for name in dict.fromkeys(k for k, _ in res):
         g, p = np.mean(res[(name, "gmf")], axis=0), np.mean(res[(name, "pf")], axis=0)
         print(f"| {name} | {g[0]:.2f} | {g[1]:.2f} | {p[0]:.2f} | {p[1]:.2f} |")
 

@@ -142,3 +142,69 @@ def test_the_tracker_runs_online_on_the_map_aware_model():
     assert np.hypot(*(np.asarray(est.mean)[:2] - tr.source_xy)) < 2.5
     goal = t.next_waypoint(map=sc, policy="info")
     assert goal.shape == (2,) and np.all(np.isfinite(goal))
+
+
+def test_loss_scale_state():
+    from gmfloc.models.protocol import generic_measurement_terms
+    from gmfloc.models.walls import WithLossScale
+
+    base = WithWalls(WALL, outlier_prob=0.02)
+    m = WithLossScale(base)
+    x2, p = _points(300, seed=5), np.array([3.0, 1.0])
+    c = np.random.default_rng(6).normal(0.0, 0.5, (300, 1))
+    x = np.hstack([x2, c])
+    # c = 0 is the base model; c scales the walls' loss
+    zero = np.hstack([x2, np.zeros((300, 1))])
+    np.testing.assert_allclose(m.h(zero, 0, p), base.h(x2, 0, p), rtol=0, atol=1e-12)
+    los = base.paper.branches(x2, 0, p)[0].zhat[:, 0]
+    loss = los - base.h(x2, 0, p)[:, 0]  # the LOS line minus the mapped one: 0 or 8 dB
+    assert set(np.round(loss, 9)) == {0.0, 8.0}
+    want = los - (1 + c[:, 0]) * loss
+    np.testing.assert_allclose(m.h(x, 0, p)[:, 0], want, rtol=0, atol=1e-9)
+    # the Jacobian against finite differences (rows whose paths stay clear of the wall ends)
+    clear = np.abs(x2[:, 1]) > 6.5
+    xs, eps = x[clear], 1e-6
+    fd = np.stack([(m.h(xs + eps * e, 0, p) - m.h(xs - eps * e, 0, p))[:, 0] / (2 * eps)
+                   for e in np.eye(3)], axis=1)
+    np.testing.assert_allclose(m.H(xs, 0, p)[:, 0, :], fd, rtol=1e-6, atol=1e-8)
+    # fused terms = the protocol methods; the likelihood of c = 0 is the base's
+    z = np.array([31.0])
+    t, g = m.measurement_terms(x, 0, p, z), generic_measurement_terms(m, x, 0, p, z)
+    np.testing.assert_array_equal(t.H, g.H)
+    np.testing.assert_allclose(t.log_lik, g.log_lik, rtol=1e-12)
+    np.testing.assert_allclose(m.log_likelihood(z, zero, 0, p), base.log_likelihood(z, x2, 0, p),
+                               rtol=1e-12)
+    mean, cov = m.prior(np.zeros(2), np.eye(2))
+    assert mean.shape == (3,) and cov[2, 2] == 0.25 and m.scale_index == 2
+    assert m.for_time_step(2.0).q_scale == pytest.approx(2e-5)
+    with pytest.raises(GmflocError, match="map-aware"):
+        WithLossScale(RadioSNR())
+    with pytest.raises(GmflocError, match="scale_std"):
+        WithLossScale(base, scale_std=0.0)
+
+
+def test_loss_scale_recovers_a_map_whose_losses_are_wrong():
+    # the map's losses 1.5 x the truth: the GMF on the map as given ends metres off; with
+    # the loss scale in the state it is back near the exact map's error (measured on 4 runs
+    # x 2 robots, N = 1000: 6.68 -> 3.42 m, exact map 3.34 m; scripts/walls_map_errors.py)
+    import dataclasses
+
+    from gmfloc.models.walls import WithLossScale
+    from gmfloc.radio.localize import validate_setup
+
+    sc = load_scenario("nlos")
+    wrong = dataclasses.replace(sc.floorplan, wall_loss_db=sc.floorplan.wall_loss_db * 1.5)
+    prior = (sc.prior_mean(), sc.prior_cov())
+    errs = {"as given": [], "scale": []}
+    for run in range(2):
+        log = simulate(sc, np.random.default_rng(300 + run)).log
+        for robot in log.robots():
+            tr = log.track(robot)
+            base = WithWalls(wrong)
+            opts = validate_setup(["gmf"], 500, {}, base)["gmf"]
+            scaled = WithLossScale(base)
+            for name, model, pr in (("as given", base, prior),
+                                    ("scale", scaled, scaled.prior(*prior))):
+                r = localize_track(tr, "gmf", 500, np.random.default_rng(run), pr, model, opts)
+                errs[name].append(float(np.mean(r["error"])))
+    assert np.mean(errs["scale"]) < 0.75 * np.mean(errs["as given"])

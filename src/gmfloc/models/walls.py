@@ -35,16 +35,21 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.models.protocol import Branch, MeasurementTerms
+from gmfloc.models.protocol import Branch, MeasurementTerms, Model, block_augment
 from gmfloc.models.radio import RadioSNR, branch_log_densities
 
-__all__ = ["UNMAPPED_PROB", "WithWalls"]
+__all__ = ["LOSS_SCALE_Q", "LOSS_SCALE_STD", "UNMAPPED_PROB", "WithLossScale", "WithWalls"]
 
 #: default prior of the unmapped (paper's NLOS) branch
 UNMAPPED_PROB = 0.05
+#: default prior deviation of the relative loss error ``c`` of :class:`WithLossScale` (a map
+#: whose losses are half or one and a half times the truth lies within about 2σ)
+LOSS_SCALE_STD = 0.5
+#: default random-walk variance of ``c`` per step: a constant, with a little diversity
+LOSS_SCALE_Q = 1e-5
 
 
 class WithWalls(RadioSNR):
@@ -101,15 +106,30 @@ class WithWalls(RadioSNR):
     ) -> tuple[NDArray, NDArray | None, list[Branch], NDArray | None]:
         """The paper's model's two lines, the LOS one lowered by the walls (module
         docstring); the dominant branch is the mapped one."""
-        _, _, (los, nlos), _ = super()._terms(x, context, jacobians=jacobians)
-        N = x.shape[0]
-        mapped = Branch(np.full(N, self._log_map), los.zhat - self.wall_loss(x, context)[:, None],
-                        los.H)
-        br = [mapped, Branch(np.full(N, self._log_unmap), nlos.zhat, nlos.H)]
+        br = self.lowered(x, context, None, jacobians)
+        mapped = br[0]
         ll = None
         if z0 is not None:
             ll = np.logaddexp(*branch_log_densities(br, z0, R, math.log(R)))
         return mapped.zhat, mapped.H if jacobians else None, br, ll
+
+    def lowered(self, x: NDArray, context: object, c: NDArray | None = None,
+                jacobians: bool = True) -> list[Branch]:
+        """The mapped and unmapped branches of the rows of ``x`` (N, n): the LOS line
+        lowered by ``(1 + c) L`` — ``c`` ``(N, 1)`` a relative error of the map's losses
+        (:class:`WithLossScale`; ``None``: 0) — with ``∂ẑ/∂c = −L`` (0 for the unmapped
+        line) appended to ``H`` when ``c`` is given."""
+        _, _, (los, nlos), _ = RadioSNR._terms(self, x, context, jacobians=jacobians)
+        N = x.shape[0]
+        L = self.wall_loss(x, context)[:, None]
+        Hl, Hn = los.H, nlos.H
+        if c is not None and jacobians:
+            Hl = np.concatenate([Hl, -L[:, :, None]], axis=2)
+            Hn = np.concatenate([Hn, np.zeros((N, 1, 1))], axis=2)
+        if c is not None:
+            L = L * (1.0 + c)
+        return [Branch(np.full(N, self._log_map), los.zhat - L, Hl),
+                Branch(np.full(N, self._log_unmap), nlos.zhat, Hn)]
 
     def h(self, x: NDArray, k: int, context: object = None) -> NDArray:
         return self._terms(x, context, jacobians=False)[0]
@@ -126,3 +146,113 @@ class WithWalls(RadioSNR):
         """``h``, ``H``, ``branches`` and ``log_likelihood`` from one geometry and one wall
         count (as :meth:`RadioSNR.measurement_terms`)."""
         return self.fused_terms(WithWalls, x, k, context, z, branches)
+
+
+class WithLossScale(Model):
+    """A map-aware model (:class:`WithWalls`) whose losses are known only up to a common
+    factor: the relative error ``c`` (dimensionless) appended to the state, ``x' = (x, c)``,
+    a slow random walk (``q_scale`` per step):
+
+        ẑ_map = p1_los log10 d + p2_los − (1 + c) L(p, s),   ∂ẑ_map/∂c = −L,
+
+    the unmapped line unchanged (``∂/∂c = 0``). ``c = 0.5``: every wall loses 1.5 × the
+    map's figure. :meth:`prior` extends a position prior with ``c ~ N(c0, scale_std²)``.
+    ``R``, the outlier component and the tempering context are the base model's."""
+
+    def __init__(self, base: WithWalls, q_scale: float = LOSS_SCALE_Q,
+                 scale_std: float = LOSS_SCALE_STD) -> None:
+        if not isinstance(base, WithWalls):
+            raise GmflocError(f"base: expected a map-aware model (WithWalls), got {base!r}")
+        for name, v, hi in (("q_scale", q_scale, 1.0), ("scale_std", scale_std, 10.0)):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v <= hi:
+                raise GmflocError(f"{name}: expected a number in (0, {hi:g}], got {v!r}")
+        self.base, self.q_scale, self.scale_std = base, float(q_scale), float(scale_std)
+        self.n, self.q, self.m = base.n + 1, base.q + 1, 1
+
+    def __repr__(self) -> str:
+        return f"WithLossScale({self.base!r}, q_scale={self.q_scale!r})"
+
+    @property
+    def scale_index(self) -> int:
+        """The index of ``c`` in the state (the last entry)."""
+        return self.base.n
+
+    def prior(self, mean: ArrayLike, cov: ArrayLike, scale: float = 0.0,
+              scale_std: float | None = None) -> tuple[NDArray, NDArray]:
+        """``(mean (n + 1,), cov (n + 1, n + 1))``: the base prior and ``c ~ N(scale,
+        scale_std²)`` (default :attr:`scale_std`), independent."""
+        std = self.scale_std if scale_std is None else scale_std
+        mean = np.asarray(mean, dtype=float).reshape(-1)
+        cov = np.asarray(cov, dtype=float)
+        n0 = self.base.n
+        if mean.shape != (n0,) or cov.shape != (n0, n0) or not (
+                math.isfinite(scale) and math.isfinite(std) and std > 0):
+            raise GmflocError(f"prior: expected mean ({n0},), cov ({n0}, {n0}) and a finite "
+                              f"scale with a positive std, got {mean.shape}, {cov.shape}, "
+                              f"{scale!r}, {std!r}")
+        return np.append(mean, float(scale)), block_augment(cov, None, float(std) ** 2)
+
+    # --- dynamics: the base's, c a random walk -----------------------------------
+    def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
+        n0, q0 = self.base.n, self.base.q
+        xb = self.base.f(x[:, :n0], k, None if w is None else w[:, :q0])
+        return np.concatenate([xb, x[:, n0:] if w is None else x[:, n0:] + w[:, q0:]], axis=1)
+
+    def F(self, x: NDArray, k: int) -> NDArray:
+        return block_augment(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
+
+    def Gamma(self, x: NDArray, k: int) -> NDArray:
+        return block_augment(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
+
+    def Q(self, k: int) -> NDArray:
+        return block_augment(self.base.Q(k), None, self.q_scale)
+
+    def for_time_step(self, dt: float) -> WithLossScale:
+        return WithLossScale(self.base.for_time_step(dt), self.q_scale * float(dt),
+                             self.scale_std)
+
+    # --- measurement ---------------------------------------------------------------
+    def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
+        n0 = self.base.n
+        return self.base.lowered(x[:, :n0], context, x[:, n0:])
+
+    def h(self, x: NDArray, k: int, context: object = None) -> NDArray:
+        n0 = self.base.n
+        return self.base.lowered(x[:, :n0], context, x[:, n0:], jacobians=False)[0].zhat
+
+    def H(self, x: NDArray, k: int, context: object = None) -> NDArray:
+        return self.branches(x, k, context)[0].H
+
+    def R(self, k: int, z: NDArray, context: object = None) -> NDArray:
+        return self.base.R(k, z, context)
+
+    def residual(self, z: NDArray, zhat: NDArray) -> NDArray:
+        return self.base.residual(z, zhat)
+
+    def outlier_terms(self, z: NDArray, k: int, context: object = None
+                      ) -> tuple[float, float] | None:
+        return self.base.outlier_terms(z, k, context)
+
+    def log_likelihood(self, z: NDArray, x: NDArray, k: int, context: object = None
+                       ) -> NDArray:
+        """``log((1 − ε) Σ_β π_β N(z; ẑ_β, R) + ε U)`` of the lowered branches."""
+        b = self.base
+        R = b.noise_var(z, context)
+        z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
+        n0 = b.n
+        br = b.lowered(x[:, :n0], context, x[:, n0:], jacobians=False)
+        return b.mix_outlier(np.logaddexp(*branch_log_densities(br, z0, R, math.log(R))), z)
+
+    def measurement_terms(self, x: NDArray, k: int, context: object = None,
+                          z: NDArray | None = None, branches: bool = True) -> MeasurementTerms:
+        """``h``, ``H``, ``branches`` from one geometry and one wall count."""
+        br = self.branches(x, k, context)
+        return MeasurementTerms(br[0].zhat, br[0].H, br,
+                                None if z is None else self.log_likelihood(z, x, k, context))
+
+    def sample_readings(self, x: NDArray, k: int, context: object,
+                        rng: np.random.Generator) -> NDArray:
+        return self.base.readings_of_branches(self.branches(x, k, context), context, rng)
+
+    def score(self, z: NDArray, x: NDArray, k: int, context: object = None) -> NDArray:
+        return self.base.score_of_branches(self.branches(x, k, context), z, context)
