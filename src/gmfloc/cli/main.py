@@ -20,7 +20,8 @@ one ``gmfloc: error: ...`` line and exit 2; so is an ``OSError`` that reaches it
 failure), after which stdout is pointed at ``/dev/null`` so that Python's own
 flush at exit adds no second message; Ctrl-C (``SIGINT``) anywhere, start-up
 included (``import gmfloc`` loads nothing heavy; this module's imports are guarded),
-is ``gmfloc: error: interrupted`` and exit 130, without a traceback. (When the
+is ``gmfloc: error: interrupted`` and exit 130, without a traceback (also when the
+interrupt lands inside a C extension's import and comes out as an ``ImportError``). (When the
 interrupt came while a module was being imported, Python itself then ends the
 process by SIGINT, its convention for an interrupted program: a shell reports that
 as status 130 too.)
@@ -45,6 +46,7 @@ A subcommand is a pair of functions — ``add_arguments(parser)`` and
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -69,6 +71,18 @@ def _redeliver_interrupt(unraisable, _default=sys.unraisablehook) -> None:
 
 sys.unraisablehook = _redeliver_interrupt
 
+_SIGINTS: list[int] = []  # the Ctrl-Cs seen while the command line loads
+
+
+def _note_interrupt(signum: int, frame: object) -> None:
+    """The start-up's ``SIGINT`` handler: Python's (raise :class:`KeyboardInterrupt`),
+    remembered — an interrupt inside a C extension's import (NumPy's, importing
+    ``datetime``) comes out as an ``ImportError`` instead."""
+    _SIGINTS.append(signum)
+    raise KeyboardInterrupt
+
+
+signal.signal(signal.SIGINT, _note_interrupt)
 try:  # Ctrl-C while the command line loads (NumPy …): a clean exit 130, no traceback
     from gmfloc.cli.bench import add_bench_arguments, run_bench
     from gmfloc.cli.common import PROG, Parser, Subcommand, UsageError, print_error
@@ -78,9 +92,13 @@ try:  # Ctrl-C while the command line loads (NumPy …): a clean exit 130, no tr
     from gmfloc.cli.tricyclist import add_tricyclist_arguments, run_tricyclist
     from gmfloc.errors import GmflocError
     from gmfloc.runtime import tune_allocator
-except KeyboardInterrupt:  # pragma: no cover - a matter of timing (tested by a subprocess)
+except (KeyboardInterrupt, ImportError) as exc:  # pragma: no cover - a matter of timing
+    if isinstance(exc, ImportError) and not _SIGINTS:
+        raise
     sys.stderr.write("gmfloc: error: interrupted\n")
     raise SystemExit(130) from None
+finally:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 __all__ = ["SUBCOMMANDS", "build_parser", "main"]
 
