@@ -27,7 +27,6 @@ readings themselves.
 
 from __future__ import annotations
 
-import copy
 import numbers
 from typing import Any
 
@@ -36,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
 from gmfloc.models.protocol import (
+    AppendedWalk,
     Branch,
     MeasurementTerms,
     Model,
@@ -77,7 +77,7 @@ def _append_ones(H: NDArray) -> NDArray:
     return np.concatenate([H, np.ones((*H.shape[:2], 1))], axis=2)
 
 
-class WithOffset(Model):
+class WithOffset(AppendedWalk):
     """``base`` with its measurement offset ``b`` (dB) appended to the state (module
     docstring). ``q_offset`` (dB² per step) is the offset's random-walk variance.
 
@@ -85,6 +85,8 @@ class WithOffset(Model):
     bound (:meth:`robust_R`): by default :data:`OFFSET_SLACK_DB`, widened by
     :meth:`prior` to ``|offset| + 3 · offset_std`` of the prior it builds when that is
     larger (a generic model whose offset prior is centred far from 0)."""
+
+    walk_q = "q_offset"
 
     def __init__(self, base: Model, q_offset: float = DEFAULT_OFFSET_Q,
                  offset_slack_db: float | None = None) -> None:
@@ -137,29 +139,6 @@ class WithOffset(Model):
         if not self._fixed_slack:
             self.offset_slack_db = max(self.offset_slack_db, abs(offset) + 3.0 * offset_std)
         return np.append(mean, offset), block_augment(cov, None, offset_std**2)
-
-    # --- dynamics --------------------------------------------------------------
-    def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
-        n0, q0 = self.base.n, self.base.q
-        xb = self.base.f(x[:, :n0], k, None if w is None else w[:, :q0])
-        b = x[:, n0:] if w is None else x[:, n0:] + w[:, q0:]
-        return np.concatenate([xb, b], axis=1)
-
-    def F(self, x: NDArray, k: int) -> NDArray:
-        return block_augment(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
-
-    def Gamma(self, x: NDArray, k: int) -> NDArray:
-        return block_augment(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
-
-    def Q(self, k: int) -> NDArray:
-        return block_augment(self.base.Q(k), None, self.q_offset)
-
-    def for_time_step(self, dt: float) -> WithOffset:
-        """The base over ``dt`` s and the offset's walk ``q_offset · dt`` (per 1-s step)."""
-        out = copy.copy(self)
-        out.base = self.base.for_time_step(dt)
-        out.q_offset = self.q_offset * float(dt)
-        return out
 
     # --- measurement -----------------------------------------------------------
     def channels(self, k: int, context: object = None) -> NDArray:

@@ -50,11 +50,13 @@ models that need none ignore it.
 plain subtraction as the residual, and the Gaussian log-likelihood
 ``log N(residual(z, h(x)); 0, R)``. A concrete model subclasses it and sets
 ``n``, ``q`` and ``m`` (the number of measurement channels). A model never
-imports a filter.
+imports a filter. :class:`AppendedWalk` is the dynamics of a wrapper that appends one
+random-walk state to its base model's (the offset, slope and wall-loss wrappers).
 """
 
 from __future__ import annotations
 
+import copy
 from typing import NamedTuple
 
 import numpy as np
@@ -64,6 +66,7 @@ from gmfloc.errors import ShapeError, check_array
 from gmfloc.numerics.gaussian import log_gaussian
 
 __all__ = [
+    "AppendedWalk",
     "Branch",
     "MeasurementTerms",
     "Model",
@@ -261,3 +264,39 @@ def block_augment(A: NDArray, N: int | None, corner: float) -> NDArray:
     out[:, :-1, :-1] = A
     out[:, -1, -1] = corner
     return out
+
+
+class AppendedWalk(Model):
+    """A wrapper model that appends one random-walk state to its ``base`` model's:
+    ``x' = (x, c)``, ``x_k = f(x_{k−1}, w_k)``, ``c_k = c_{k−1} + u_k``, ``u_k ~ N(0, q_c)``
+    (:class:`~gmfloc.models.offset.WithOffset`'s offset, :class:`~gmfloc.models.slope.
+    WithSlope`'s slope change, :class:`~gmfloc.models.walls.WithLossScale`'s loss error).
+    A subclass sets ``base``, ``n``/``q`` (the base's plus one) and names the attribute
+    holding ``q_c`` (per 1-s step) in :attr:`walk_q`; the dynamics are here."""
+
+    #: the name of the attribute holding the appended state's random-walk variance
+    walk_q: str = ""
+    base: Model
+
+    def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
+        n0, q0 = self.base.n, self.base.q
+        xb = self.base.f(x[:, :n0], k, None if w is None else w[:, :q0])
+        c = x[:, n0:] if w is None else x[:, n0:] + w[:, q0:]
+        return np.concatenate([xb, c], axis=1)
+
+    def F(self, x: NDArray, k: int) -> NDArray:
+        return block_augment(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
+
+    def Gamma(self, x: NDArray, k: int) -> NDArray:
+        return block_augment(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
+
+    def Q(self, k: int) -> NDArray:
+        return block_augment(self.base.Q(k), None, getattr(self, self.walk_q))
+
+    def for_time_step(self, dt: float) -> AppendedWalk:
+        """The base over ``dt`` s and the appended walk's variance times ``dt`` (a random
+        walk's variance grows linearly in time)."""
+        out = copy.copy(self)
+        out.base = self.base.for_time_step(dt)  # type: ignore[attr-defined]
+        setattr(out, self.walk_q, getattr(self, self.walk_q) * float(dt))
+        return out

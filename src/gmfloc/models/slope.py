@@ -34,7 +34,6 @@ Ranges (anything else is a :class:`~gmfloc.errors.GmflocError` naming it):
 
 from __future__ import annotations
 
-import copy
 import math
 import numbers
 
@@ -42,7 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.models.protocol import Branch, Model, block_augment, outlier_terms
+from gmfloc.models.protocol import AppendedWalk, Branch, block_augment, outlier_terms
 from gmfloc.models.radio import RadioSNR
 from gmfloc.numerics.gaussian import log_gaussian
 
@@ -63,11 +62,13 @@ def _real(v: object) -> bool:
             and math.isfinite(float(v)))
 
 
-class WithSlope(Model):
+class WithSlope(AppendedWalk):
     """``base`` (a :class:`RadioSNR`) with a slope change ``a`` appended to the state
     (module docstring). ``q_slope`` is the slope change's random-walk variance per step;
     ``slope_std`` the prior deviation :meth:`prior` uses by default (it also sets how
     far ``a`` may move the lines in the base's outlier bound: ``3 · slope_std``)."""
+
+    walk_q = "q_slope"
 
     def __init__(self, base: RadioSNR, q_slope: float = DEFAULT_SLOPE_Q,
                  slope_std: float = DEFAULT_SLOPE_STD) -> None:
@@ -114,29 +115,6 @@ class WithSlope(Model):
             raise GmflocError(
                 f"prior: expected mean ({n0},) and cov ({n0}, {n0}), got {mean.shape}, {cov.shape}")
         return np.append(mean, float(slope)), block_augment(cov, None, float(std) ** 2)
-
-    # --- dynamics --------------------------------------------------------------
-    def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
-        n0, q0 = self.base.n, self.base.q
-        xb = self.base.f(x[:, :n0], k, None if w is None else w[:, :q0])
-        a = x[:, n0:] if w is None else x[:, n0:] + w[:, q0:]
-        return np.concatenate([xb, a], axis=1)
-
-    def F(self, x: NDArray, k: int) -> NDArray:
-        return block_augment(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
-
-    def Gamma(self, x: NDArray, k: int) -> NDArray:
-        return block_augment(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
-
-    def Q(self, k: int) -> NDArray:
-        return block_augment(self.base.Q(k), None, self.q_slope)
-
-    def for_time_step(self, dt: float) -> WithSlope:
-        """The base over ``dt`` s and the slope's walk ``q_slope · dt`` (per 1-s step)."""
-        out = copy.copy(self)
-        out.base = self.base.for_time_step(dt)
-        out.q_slope = self.q_slope * float(dt)
-        return out
 
     # --- measurement -----------------------------------------------------------
     def channels(self, k: int, context: object = None) -> NDArray:

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gmfloc.errors import GmflocError
-from gmfloc.models.protocol import Branch, MeasurementTerms, Model, block_augment
+from gmfloc.models.protocol import AppendedWalk, Branch, MeasurementTerms, block_augment
 from gmfloc.models.radio import RadioSNR, branch_log_densities
 
 __all__ = ["LOSS_SCALE_Q", "LOSS_SCALE_STD", "UNMAPPED_PROB", "WithLossScale", "WithWalls"]
@@ -148,7 +148,7 @@ class WithWalls(RadioSNR):
         return self.fused_terms(WithWalls, x, k, context, z, branches)
 
 
-class WithLossScale(Model):
+class WithLossScale(AppendedWalk):
     """A map-aware model (:class:`WithWalls`) whose losses are known only up to a common
     factor: the relative error ``c`` (dimensionless) appended to the state, ``x' = (x, c)``,
     a slow random walk (``q_scale`` per step):
@@ -158,6 +158,8 @@ class WithLossScale(Model):
     the unmapped line unchanged (``∂/∂c = 0``). ``c = 0.5``: every wall loses 1.5 × the
     map's figure. :meth:`prior` extends a position prior with ``c ~ N(c0, scale_std²)``.
     ``R``, the outlier component and the tempering context are the base model's."""
+
+    walk_q = "q_scale"
 
     def __init__(self, base: WithWalls, q_scale: float = LOSS_SCALE_Q,
                  scale_std: float = LOSS_SCALE_STD) -> None:
@@ -191,25 +193,6 @@ class WithLossScale(Model):
                               f"scale with a positive std, got {mean.shape}, {cov.shape}, "
                               f"{scale!r}, {std!r}")
         return np.append(mean, float(scale)), block_augment(cov, None, float(std) ** 2)
-
-    # --- dynamics: the base's, c a random walk -----------------------------------
-    def f(self, x: NDArray, k: int, w: NDArray | None = None) -> NDArray:
-        n0, q0 = self.base.n, self.base.q
-        xb = self.base.f(x[:, :n0], k, None if w is None else w[:, :q0])
-        return np.concatenate([xb, x[:, n0:] if w is None else x[:, n0:] + w[:, q0:]], axis=1)
-
-    def F(self, x: NDArray, k: int) -> NDArray:
-        return block_augment(self.base.F(x[:, : self.base.n], k), x.shape[0], 1.0)
-
-    def Gamma(self, x: NDArray, k: int) -> NDArray:
-        return block_augment(self.base.Gamma(x[:, : self.base.n], k), x.shape[0], 1.0)
-
-    def Q(self, k: int) -> NDArray:
-        return block_augment(self.base.Q(k), None, self.q_scale)
-
-    def for_time_step(self, dt: float) -> WithLossScale:
-        return WithLossScale(self.base.for_time_step(dt), self.q_scale * float(dt),
-                             self.scale_std)
 
     # --- measurement ---------------------------------------------------------------
     def branches(self, x: NDArray, k: int, context: object = None) -> list[Branch]:
