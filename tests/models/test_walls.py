@@ -124,6 +124,12 @@ def test_the_gmf_runs_narrow_on_the_map_aware_model():
     assert "bandwidth" not in validate_setup(["gmf"], 100, {}, RadioSNR())["gmf"]
     assert validate_setup(["gmf"], 100, {"gmf": {"bandwidth": 0.2}},
                           WithWalls(WALL))["gmf"]["bandwidth"] == 0.2
+    from gmfloc.models import WithOffset
+    from gmfloc.models.walls import WithLossScale
+
+    for wrapped in (WithOffset(WithWalls(WALL)), WithLossScale(WithWalls(WALL))):
+        assert validate_setup(["gmf"], 100, {}, wrapped)["gmf"]["bandwidth"] == 0.05
+    assert "bandwidth" not in validate_setup(["gmf"], 100, {}, WithOffset(RadioSNR()))["gmf"]
 
 
 def test_the_tracker_runs_online_on_the_map_aware_model():

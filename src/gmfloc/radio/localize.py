@@ -176,10 +176,13 @@ def validate_setup(
 ) -> dict[str, dict[str, Any]]:
     """Check filters, particle count and options on the radio model (default
     ``RadioSNR()``); return the options each filter runs with: :data:`DEFAULT_OPTIONS`
-    (with :data:`WALLS_GMF` on a map-aware model) updated by ``options``
+    (with :data:`WALLS_GMF` on a map-aware model, wrapped or not) updated by ``options``
     (:func:`gmfloc.filters.check_setup`)."""
     defaults = DEFAULT_OPTIONS
-    if getattr(model, "walls", None) is not None:
+    inner = model
+    while getattr(inner, "base", None) is not None:  # under the offset / loss wrappers
+        inner = inner.base
+    if getattr(inner, "walls", None) is not None:
         defaults = {**DEFAULT_OPTIONS, "gmf": {**DEFAULT_OPTIONS["gmf"], **WALLS_GMF}}
     return check_setup(filters, n_particles, options, defaults, model or RadioSNR())
 
