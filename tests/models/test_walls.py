@@ -24,6 +24,22 @@ def _points(n=200, seed=0):
     return np.random.default_rng(seed).uniform(-10, 10, (n, 2))
 
 
+def _nlos_errors(filt, cases, seeds, last=None):
+    """The mean error (m) of ``filt`` (N = 500) per case ``name: (model, prior, options)``
+    over both robots of the ``nlos`` runs simulated with ``seeds`` (its last ``last`` steps
+    only, or the whole track); run ``j``'s filter is seeded ``j``."""
+    sc = load_scenario("nlos")
+    errs = {name: [] for name in cases}
+    for j, seed in enumerate(seeds):
+        log = simulate(sc, np.random.default_rng(seed)).log
+        for robot in log.robots():
+            tr = log.track(robot)
+            for name, (model, prior, opts) in cases.items():
+                r = localize_track(tr, filt, 500, np.random.default_rng(j), prior, model, opts)
+                errs[name].append(float(np.mean(r["error"][-(last or len(tr)):])))
+    return {name: float(np.mean(v)) for name, v in errs.items()}
+
+
 def test_lines_are_the_paper_los_line_minus_the_walls_and_its_nlos_line():
     m, paper = WithWalls(WALL), RadioSNR()
     x, p = _points(), np.array([3.0, 1.0])
@@ -104,16 +120,11 @@ def test_a_radio_behind_walls_is_found_where_the_paper_model_misplaces_it():
     # 3.6 vs 7.5 m final at N = 1000)
     sc = load_scenario("nlos")
     prior = (sc.prior_mean(), sc.prior_cov())
-    errs = {"paper": [], "walls": []}
-    for run in range(2):
-        log = simulate(sc, np.random.default_rng(100 + run)).log
-        for robot in log.robots():
-            tr = log.track(robot)
-            for name, model in (("paper", RadioSNR()), ("walls", WithWalls(sc.floorplan))):
-                r = localize_track(tr, "pf", 500, np.random.default_rng(run), prior, model, {})
-                errs[name].append(float(np.mean(r["error"][-50:])))
-    assert np.mean(errs["walls"]) < 0.6 * np.mean(errs["paper"])
-    assert np.mean(errs["walls"]) < 5.0
+    errs = _nlos_errors("pf", {"paper": (RadioSNR(), prior, {}),
+                               "walls": (WithWalls(sc.floorplan), prior, {})},
+                        seeds=(100, 101), last=50)
+    assert errs["walls"] < 0.6 * errs["paper"]
+    assert errs["walls"] < 5.0
 
 
 def test_the_gmf_runs_narrow_on_the_map_aware_model():
@@ -201,16 +212,10 @@ def test_loss_scale_recovers_a_map_whose_losses_are_wrong():
     sc = load_scenario("nlos")
     wrong = dataclasses.replace(sc.floorplan, wall_loss_db=sc.floorplan.wall_loss_db * 1.5)
     prior = (sc.prior_mean(), sc.prior_cov())
-    errs = {"as given": [], "scale": []}
-    for run in range(2):
-        log = simulate(sc, np.random.default_rng(300 + run)).log
-        for robot in log.robots():
-            tr = log.track(robot)
-            base = WithWalls(wrong)
-            opts = validate_setup(["gmf"], 500, {}, base)["gmf"]
-            scaled = WithLossScale(base)
-            for name, model, pr in (("as given", base, prior),
-                                    ("scale", scaled, scaled.prior(*prior))):
-                r = localize_track(tr, "gmf", 500, np.random.default_rng(run), pr, model, opts)
-                errs[name].append(float(np.mean(r["error"])))
-    assert np.mean(errs["scale"]) < 0.75 * np.mean(errs["as given"])
+    base = WithWalls(wrong)
+    opts = validate_setup(["gmf"], 500, {}, base)["gmf"]
+    scaled = WithLossScale(base)
+    errs = _nlos_errors("gmf", {"as given": (base, prior, opts),
+                                "scale": (scaled, scaled.prior(*prior), opts)},
+                        seeds=(300, 301))
+    assert errs["scale"] < 0.75 * errs["as given"]

@@ -219,19 +219,24 @@ class WithLossScale(AppendedWalk):
     def log_likelihood(self, z: NDArray, x: NDArray, k: int, context: object = None
                        ) -> NDArray:
         """``log((1 − ε) Σ_β π_β N(z; ẑ_β, R) + ε U)`` of the lowered branches."""
-        b = self.base
-        R = b.noise_var(z, context)
-        z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
-        n0 = b.n
-        br = b.lowered(x[:, :n0], context, x[:, n0:], jacobians=False)
-        return b.mix_outlier(np.logaddexp(*branch_log_densities(br, z0, R, math.log(R))), z)
+        n0 = self.base.n
+        return self._log_lik(self.base.lowered(x[:, :n0], context, x[:, n0:], jacobians=False),
+                             z, context)
 
     def measurement_terms(self, x: NDArray, k: int, context: object = None,
                           z: NDArray | None = None, branches: bool = True) -> MeasurementTerms:
-        """``h``, ``H``, ``branches`` from one geometry and one wall count."""
+        """``h``, ``H``, ``branches`` and (given ``z``) ``log_likelihood`` from one geometry
+        and one wall count."""
         br = self.branches(x, k, context)
         return MeasurementTerms(br[0].zhat, br[0].H, br,
-                                None if z is None else self.log_likelihood(z, x, k, context))
+                                None if z is None else self._log_lik(br, z, context))
+
+    def _log_lik(self, br: list[Branch], z: NDArray, context: object) -> NDArray:
+        """The base's mixture likelihood (its ``R``, its outlier component) of ``br``."""
+        b = self.base
+        R = b.noise_var(z, context)
+        z0 = float(np.asarray(z, dtype=float).reshape(-1)[0])
+        return b.mix_outlier(np.logaddexp(*branch_log_densities(br, z0, R, math.log(R))), z)
 
     def sample_readings(self, x: NDArray, k: int, context: object,
                         rng: np.random.Generator) -> NDArray:

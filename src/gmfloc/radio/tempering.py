@@ -199,8 +199,7 @@ class Tempering:
         top = MAX_LEVEL if self.cell_angle else 0
         n0 = dn = 0.0
         for lv in range(top + 1):  # the reading counts at every level (nested cells)
-            side = self.cell_m * 2.0**lv
-            key = (lv, math.floor(p[0] / side), math.floor(p[1] / side))
+            key = self._cell(lv, p[0], p[1])
             cell = self._cells.get(key)
             if cell is None:
                 c0, cdn = 0.0, 1.0
@@ -216,6 +215,11 @@ class Tempering:
         alpha = float(information(n0 + dn, self.rho) - information(n0, self.rho))
         return 1.0 / alpha if alpha > 1.0 / MAX_R_SCALE else MAX_R_SCALE
 
+    def _cell(self, level: int, x: float, y: float) -> tuple[int, int, int]:
+        """The key of the level-``level`` cell (side ``cell_m · 2^level``) holding ``(x, y)``."""
+        side = self.cell_m * 2.0**level
+        return (level, math.floor(x / side), math.floor(y / side))
+
     def worth(self, positions: ArrayLike, range_m: ArrayLike) -> NDArray:
         """``α`` (L,): what readings taken next at ``positions`` (L, 2) m, one after the
         other a ``tau_s`` or more apart, would each be worth (``1 / r_scale`` of
@@ -230,8 +234,7 @@ class Tempering:
         n0 = np.empty(pos.shape[0])
         for j, ((x, y), own) in enumerate(zip(pos, levels, strict=True)):
             for lv in used:
-                side = self.cell_m * 2.0**lv
-                key = (lv, math.floor(x / side), math.floor(y / side))
+                key = self._cell(lv, x, y)
                 if lv == own:
                     cell = self._cells.get(key)
                     n0[j] = (cell[0] if cell is not None else 0.0) + extra.get(key, 0.0)
