@@ -148,8 +148,8 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
 }
 #: GMF on the map-aware model (:class:`~gmfloc.models.walls.WithWalls`): narrow components
 #: (bandwidth 0.05 instead of N^(−1/5)) — the EKF step moves a wide component along the range
-#: to explain a wall's loss, so the GMF otherwise gains little from the map (nlos, N = 1000:
-#: 10.95 → 3.90 m, docs/radio.md)
+#: to explain a wall's loss (nlos, N = 1000: 3.41 → 2.83 m; los 2.11 → 2.24 m;
+#: scripts/walls_bandwidth.py, docs/radio.md)
 WALLS_GMF: dict[str, Any] = {"bandwidth": 0.05}
 #: The paper's PGM rule for DBSCAN's noise points (they take no part), which the simulated
 #: los/nlos study (:func:`gmfloc.studies.radio.run_radio_bench`) keeps: the paper's
