@@ -5,9 +5,10 @@
 
 For every ``K`` (and the full GMF, ``K = N``):
 
-* **speed, one process**: the median time of one GMF predict + update (no estimate, no
-  localisation bookkeeping) on the sequences of ``gmfloc bench speed`` (radio N = 3000, 200
-  steps after 20 untimed; tricyclist N = 7000, its 84 measured steps after 10), the full
+* **speed, one process**: the median and the mean time of one GMF predict + update (no
+  estimate, no localisation bookkeeping; the mean carries the resamplings) on the
+  sequences of ``gmfloc bench speed`` (radio N = 3000, 200 steps after 20 untimed;
+  tricyclist N = 7000, its 84 measured steps after 10), the full
   GMF timed between the reduced ones (interleaved rounds: the machine's drift hits all
   alike);
 * **accuracy**: the radio study (`los`, `nlos`, 20 runs × 2 robots, N = 3000, the radio
@@ -26,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gmfloc.radio.localize import DEFAULT_OPTIONS as RADIO_OPTIONS
 from gmfloc.studies.radio import run_radio_bench
@@ -40,18 +42,22 @@ def _opts(base: dict[str, Any], K: int | None) -> dict[str, Any]:
     return {**base, "reduce": K} if K else dict(base)
 
 
-def speed(ks: list[int | None], rounds: int = 3) -> dict[str, dict[str, float]]:
-    """Median step time (s) per model and K, interleaved over ``rounds``."""
-    out: dict[str, dict[str, list[float]]] = {}
+def speed(ks: list[int | None], rounds: int = 3) -> dict[str, dict[str, dict[str, float]]]:
+    """Per model and K, the median and the mean step time (s) over ``rounds`` interleaved
+    rounds (each round's median / mean, then their median): the median is a step without
+    resampling, the mean carries the resamplings (N draws and their reduction)."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
     for model, (N, warm, steps) in SPEED.items():
         seq = _sequence(model, warm + steps, 1)
         base = dict((RADIO_OPTIONS if model == "radio" else TRI_OPTIONS).get("gmf", {}))
-        times: dict[str, list[float]] = {str(K or N): [] for K in ks}
+        times: dict[str, list[NDArray]] = {str(K or N): [] for K in ks}
         for _ in range(rounds):
             for K in ks:
                 filt = _make("gmf", seq, N, 1, _opts(base, K))
-                times[str(K or N)].append(float(np.median(_time_filter(filt, seq, warm, steps))))
-        out[model] = {k: float(np.median(v)) for k, v in times.items()}
+                times[str(K or N)].append(_time_filter(filt, seq, warm, steps))
+        out[model] = {k: {"median": float(np.median([np.median(t) for t in v])),
+                          "mean": float(np.median([np.mean(t) for t in v]))}
+                      for k, v in times.items()}
     return out
 
 
@@ -79,22 +85,28 @@ def accuracy(ks: list[int | None], radio_runs: int, tri_runs: int, workers: int
 
 def table(report: dict[str, Any]) -> str:
     sp, ac = report["speed"], report["accuracy"]
-    lines = ["| K | radio step (ms) | × faster | los error (m) | nlos error (m) | "
-             "study iteration los / nlos (ms) | tricyclist step (ms) | × faster | "
-             "terminal RMSE / ARMSE (m) |",
+    lines = ["| K | radio step, median / mean (ms) | × faster | los error (m) | "
+             "nlos error (m) | study iteration los / nlos (ms) | tricyclist step, median / "
+             "mean (ms) | × faster | terminal RMSE / ARMSE (m) |",
              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     r_full, t_full = sp["radio"]["3000"], sp["tricyclist"]["7000"]
+
+    def times(s: dict[str, float], full: dict[str, float], digits: int) -> tuple[str, str]:
+        return (f"{s['median'] * 1e3:.{digits}f} / {s['mean'] * 1e3:.{digits}f}",
+                f"{full['median'] / s['median']:.1f} / {full['mean'] / s['mean']:.1f}")
+
     for K in report["ks"]:
         rk, tk = str(K or 3000), str(K or 7000)
         r, t = ac["radio"][rk], ac["tricyclist"][tk]
+        r_time, r_x = times(sp["radio"][rk], r_full, 3)
+        t_time, t_x = times(sp["tricyclist"][tk], t_full, 2)
         lines.append(
-            f"| {K or 'N (full)'} | {sp['radio'][rk] * 1e3:.3f} | {r_full / sp['radio'][rk]:.1f} "
+            f"| {K or 'N (full)'} | {r_time} | {r_x} "
             f"| {r['los']['mean_error_m']:.2f} ± {r['los']['std_error_m']:.2f} "
             f"| {r['nlos']['mean_error_m']:.2f} ± {r['nlos']['std_error_m']:.2f} "
             f"| {r['los']['iteration_time_s'] * 1e3:.2f} / "
             f"{r['nlos']['iteration_time_s'] * 1e3:.2f} "
-            f"| {sp['tricyclist'][tk] * 1e3:.2f} | {t_full / sp['tricyclist'][tk]:.1f} "
-            f"| {t['terminal_rmse_m']:.2f} / {t['armse_m']:.2f} |")
+            f"| {t_time} | {t_x} | {t['terminal_rmse_m']:.2f} / {t['armse_m']:.2f} |")
     return "\n".join(lines)
 
 
@@ -112,14 +124,14 @@ def figure(report: dict[str, Any], path: Path) -> None:
         xs, ys, names = [], [], []
         for K in report["ks"]:
             k = str(K or full)
-            xs.append(sp[model][k] * 1e3)
+            xs.append(sp[model][k]["mean"] * 1e3)
             ys.append(ac[model][k][key]["mean_error_m"] if key else ac[model][k]["armse_m"])
             names.append(str(K or "N"))
         ax.plot(xs, ys, "o")
         for x, y, n in zip(xs, ys, names, strict=True):
             ax.annotate(n, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
         ax.set_xscale("log")
-        ax.set_xlabel("GMF step (ms, predict + update)")
+        ax.set_xlabel("GMF step (ms, predict + update, mean)")
         ax.set_ylabel("time-averaged error (m)" if key else "ARMSE (m)")
         ax.set_title(f"{label}: reduce = K")
     fig.tight_layout()

@@ -26,7 +26,7 @@ def test_reduction_keeps_the_mixture_moments(seed, n, K, N, scale):
     A = rng.normal(size=(N, n, n)) * 0.1 * scale
     P = A @ np.swapaxes(A, 1, 2) + 1e-3 * scale**2 * np.eye(n)
     log_w = rng.normal(size=N)
-    lw, xc, Pc = reduce_mixture(log_w, x, P, K, np.random.default_rng(seed))
+    lw, xc, Pc = reduce_mixture(log_w, x, P, K)
     assert xc.shape[0] == lw.shape[0] == Pc.shape[0] <= min(K, N)
     assert float(np.logaddexp.reduce(lw)) == pytest.approx(0.0, abs=1e-12)
     m0, C0 = mixture_moments(log_w, x, P)
@@ -93,10 +93,44 @@ def test_reduction_of_a_collapsed_or_flat_cloud():
     """All means equal (Ĉ = 0) merge into one component; a cloud flat in one axis (Ĉ
     singular) still gives K SPD components."""
     P = np.broadcast_to(np.eye(3), (100, 3, 3)).copy()
-    lw, xc, Pc = reduce_mixture(np.zeros(100), np.ones((100, 3)), P, 10,
-                                np.random.default_rng(0))
+    lw, xc, Pc = reduce_mixture(np.zeros(100), np.ones((100, 3)), P, 10)
     assert xc.shape == (1, 3) and np.allclose(Pc[0], np.eye(3)) and abs(lw[0]) < 1e-12
     x = np.random.default_rng(1).normal(size=(100, 3))
     x[:, 2] = 0.0
-    _, xc, Pc = reduce_mixture(np.zeros(100), x, P, 10, np.random.default_rng(0))
+    _, xc, Pc = reduce_mixture(np.zeros(100), x, P, 10)
     assert xc.shape[0] == 10 and np.all(np.linalg.eigvalsh(Pc) > 0)
+
+
+def _resamplings(reduce, steps=150):
+    """Resamplings of the radio preset's GMF (N = 3000) on a robot circling a source."""
+    from gmfloc.radio.localize import DEFAULT_OPTIONS
+
+    model = RadioSNR()
+    ang = 2 * np.pi * np.arange(1, steps + 1) / 60.0
+    robot = 20.0 * np.column_stack([np.cos(ang), np.sin(ang)])
+    zs = model.simulate_readings(np.array([6.0, -4.0]), robot, np.random.default_rng(1))
+    filt = gmfloc.make_filter("gmf", model, n_particles=3000, rng=np.random.default_rng(2),
+                              **{**DEFAULT_OPTIONS["gmf"], "reduce": reduce})
+    count = [0]
+    resample = filt._resample
+
+    def counted(W=None):
+        count[0] += 1
+        resample(W)
+
+    filt._resample = counted
+    filt.initialize(robot[0], 900.0 * np.eye(2))
+    for k in range(steps):
+        filt.predict(k + 1)
+        filt.update(k + 1, np.array([zs[k]]), robot[k])
+    return count[0]
+
+
+def test_a_reduced_mixture_resamples_when_its_draws_degenerate():
+    """The merged weights are the cells' shares of the draws, unequal by construction: the
+    reduced GMF resamples when the draws it stands for degenerate (``1 / Σ W²/W0 < τ``),
+    about as often as the full GMF (measured: 10 of 150 steps full, 12 with K = 50 and
+    200), not when ``N_eff < τ M`` of its unequal merged weights (that rule: 36 and 29)."""
+    full = _resamplings(None)
+    for K in (50, 200):
+        assert _resamplings(K) <= 2 * full + 2, K

@@ -170,3 +170,16 @@ def test_cluster_moments_match_the_numpy_reference(d, C):
             np.testing.assert_allclose(covs[c], np.cov(rows.T).reshape(d, d), rtol=1e-9,
                                        atol=1e-9)
     assert np.array_equal(covs, np.swapaxes(covs, 1, 2))
+
+
+@pytest.mark.parametrize("N,d,K", [(3000, 2, 50), (3000, 3, 200), (700, 7, 64), (11, 2, 20),
+                                   (100, 1, 7)])
+def test_kd_labels_match_the_numpy_reference(N, d, K):
+    """The compiled k-d partition (Hoare's selection) gives the reference's cells, numbered
+    alike, on continuous data (no ties at a median)."""
+    from gmfloc.numerics.reduction import _kd_labels_numpy, kd_labels
+
+    y = np.random.default_rng(N + d).normal(size=(N, d)) * np.geomspace(0.1, 10.0, d)
+    got = kd_labels(y, K)
+    np.testing.assert_array_equal(got, _kd_labels_numpy(y, K))
+    assert got.dtype == np.int64 and got.max() + 1 == min(K, N)

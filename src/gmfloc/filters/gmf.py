@@ -48,13 +48,18 @@ the steps below say which option switches what.
 
 6. **Mixture reduction** (beyond the paper, which names "hypothesis reduction and
    component merging" as future work; option ``reduce = K``): after every resampling
-   (and at initialisation) the ``N`` fresh draws are pre-clustered into at most ``K``
-   groups (k-means on the means whitened by ``Ĉ``, :func:`reduce_mixture`) and each
-   group is merged into one component that keeps its moments (West's merge:
-   ``w_c = Σ w_i``, ``x_c = Σ w_i x_i / w_c``, ``P_c = Σ w_i (P_i + (x_i − x_c)(x_i −
-   x_c)ᵀ) / w_c``). The filter then runs on ``M ≤ K`` components: their bandwidth is
-   ``h_M = M^(−1/5)`` (the MI bound, rejuvenation) and resampling fires when ``N_eff <
-   τ · M``, expanding the mixture back to ``N`` draws before reducing it again.
+   (and at initialisation) the ``N`` fresh draws are partitioned into at most ``K``
+   cells (a k-d partition of the means whitened by ``Ĉ``, each cell split where its
+   merge would lose most: :mod:`gmfloc.numerics.reduction`) and each cell is merged into
+   one component that keeps its moments (West's merge: ``w_c = Σ w_i``, ``x_c = Σ w_i
+   x_i / w_c``, ``P_c = Σ w_i (P_i + (x_i − x_c)(x_i − x_c)ᵀ) / w_c``). The filter then
+   runs on ``M ≤ K`` components: their bandwidth is ``h_M = M^(−1/5)`` (the MI bound,
+   rejuvenation), and resampling fires when ``N_eff < τ N`` for the ``N`` draws the
+   merged components stand for, ``N_eff / N = 1 / Σ_c W_c² / W0_c`` with ``W0_c`` the
+   weights right after the merge (a cell's merged weight is its share of the draws,
+   unequal by construction and no sign of degeneracy; with equal ``W0_c`` this is the
+   usual ``1 / (M Σ W²)``), expanding the mixture back to ``N`` draws before reducing it
+   again.
 
 Estimate: ``x̂ = Σ w_i x_i``, ``P̂ = Σ w_i (P_i + (x_i − x̂)(x_i − x̂)ᵀ)``.
 Number of mixtures: ``N`` (``M`` with ``reduce``).
@@ -69,7 +74,6 @@ components get means drawn from the given Gaussian, covariance ``h² cov`` and w
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -89,10 +93,10 @@ from gmfloc.numerics.gaussian import (
     propagate_cov,
     psd_part_root,
     sample_gaussian,
-    weighted_mean_cov,
 )
 from gmfloc.numerics.kalman import ekf_update, innovation_covariance, outlier_gated
 from gmfloc.numerics.mi_bound import mi_project, mi_replace, scaled_sample_covariance
+from gmfloc.numerics.reduction import reduce_mixture
 from gmfloc.numerics.resampling import (
     normalize_log_weights,
     normalize_with_ess,
@@ -139,8 +143,8 @@ class GMFOptions(FilterOptions):
         "drop", "what the MI bound takes from a component: dropped (the paper) or spread "
         "into its mean as a draw from N(0, P_i − P_i') (the mixture keeps its covariance)")
     reduce: int | None = option(
-        None, "merge the mixture to at most K components after each resampling (k-means "
-        "pre-clustering of the N draws, moment-preserving merges); None: keep N",
+        None, "merge the mixture to at most K components after each resampling (a k-d "
+        "partition of the N draws, moment-preserving merges); None: keep N",
         within=Range(1, 10**7))
 
 
@@ -167,6 +171,7 @@ class GMF(Filter):
         bw = self.options.bandwidth
         self.h = self.N ** (-0.2) if bw is None else bw
         self.last_mi_violations = 0
+        self._log_w0: NDArray | None = None  # the weights right after a reduction
 
     @property
     def belief(self) -> Mixture:
@@ -186,9 +191,8 @@ class GMF(Filter):
         n, N, h = self.model.n, self.N, self.h
         self._x = sample_gaussian(self.rng, mean, L, size=N)  # eq. (4)
         base = np.eye(n) if self.options.init_cov == "identity" else cov
-        self._P = np.broadcast_to(h**2 * base, (N, n, n)).copy()  # eq. (5)
         self._log_w = uniform_log_w(N)
-        self._reduce()
+        self._set_draws(h**2 * base)  # eq. (5)
 
     def _predict(self, k: int) -> None:
         model, x, P = self.model, self._x, self._P
@@ -199,8 +203,8 @@ class GMF(Filter):
         # propagated with sampled noise, else through every component's covariance —
         # and the MI bound acts on F P Fᵀ only
         physical = self.options.mi_bound_order == "physical" and self.options.mi_bound != "off"
-        if physical:
-            P = propagate_cov(F, P, G, np.zeros_like(np.asarray(Q, dtype=float)))  # F P Fᵀ
+        if physical:  # F P Fᵀ (a zero Γ Q Γᵀ: the same values, without forming it)
+            P = propagate_cov(F, P, G, None)
         else:
             P = propagate_cov(F, P, G, Q)  # eq. (7)
         w = self._noise(k, x.shape[0]) if self.options.mean_noise else None
@@ -258,11 +262,21 @@ class GMF(Filter):
         self._log_w, W, n_eff = normalize_with_ess(self._log_w + log_lik)
         self._x, self._P = x_new, P_new
         mode = self.options.resample
-        if mode == "always" or (
-            mode == "ess" and n_eff < self.options.ess_threshold * self._x.shape[0]
-        ):
+        if mode == "always" or (mode == "ess" and self._degenerate(W, n_eff)):
             self._resample(W)
         return float(evidence)
+
+    def _degenerate(self, W: NDArray, n_eff: float) -> bool:
+        """``N_eff < τ M`` for ``M`` components (``N_eff = 1 / Σ W_i²``); for a reduced
+        mixture, whose merged weights ``W0_c`` (the share of the ``N`` draws each cell
+        holds) are unequal by construction, ``1 / Σ_c W_c² / W0_c < τ``: the effective
+        share of the ``N`` draws when every draw of cell ``c`` carries the likelihood
+        ratio ``W_c / W0_c`` since the merge (1 right after it; ``N_eff / M`` when the
+        ``W0_c`` are equal)."""
+        tau = self.options.ess_threshold
+        if self._log_w0 is None:
+            return n_eff < tau * self._x.shape[0]
+        return float(1.0 / np.dot(W * W, np.exp(-self._log_w0))) < tau
 
     def _update_split(self, k: int, z: NDArray, context: object) -> float:
         """``branches="split"``: one EKF child per branch, ``w ∝ π_b N(ν_b; 0, S_b)``."""
@@ -286,6 +300,10 @@ class GMF(Filter):
                     weight: float | None = None) -> None:
         count = self._n_replaced(fraction, self._x.shape[0])  # N, or fewer when reduced
         idx, self._log_w = replace_lowest(self._log_w, count, weight)
+        if self._log_w0 is not None:  # the new components count as fresh draws
+            log_w0 = self._log_w0.copy()
+            log_w0[idx] = self._log_w[idx]
+            self._log_w0 = log_w0 - logsumexp(log_w0)
         x, P = self._x.copy(), self._P.copy()
         x[idx] = sample_gaussian(self.rng, mean, L, size=idx.size)
         P[idx] = self._h_now**2 * cov
@@ -306,56 +324,22 @@ class GMF(Filter):
         # np.take: fancy indexing of rows with 2–49 entries costs ~8× a take
         L = cholesky(np.take(self._P, parents, axis=0))
         x = sample_gaussian(self.rng, np.take(self._x, a, axis=0), L, index=inverse)
-        P_scaled = scaled_sample_covariance(x, self.h)
         self._x = x
-        self._P = _stack_of(P_scaled, self.N)
         self._log_w = uniform_log_w(self.N)
-        self._reduce()
+        self._set_draws(scaled_sample_covariance(x, self.h))
 
-    def _reduce(self) -> None:
-        """``reduce = K``: the equal-weight mixture of ``N`` draws merged to at most ``K``
-        components (step 6 of the module docstring)."""
+    def _set_draws(self, P: NDArray) -> None:
+        """The ``N`` equal-weight draws in ``self._x`` get the one covariance ``P`` ``(n,
+        n)``; with ``reduce = K`` they are merged to at most ``K`` components (step 6 of
+        the module docstring)."""
         K = self.options.reduce
+        self._log_w0 = None
         if K is not None and K < self._x.shape[0]:
             self._log_w, self._x, self._P = reduce_mixture(
-                self._log_w, self._x, self._P, K, self.rng)
-
-
-def reduce_mixture(log_w: NDArray, x: NDArray, P: NDArray, K: int,
-                   rng: np.random.Generator, iterations: int = 3
-                   ) -> tuple[NDArray, NDArray, NDArray]:
-    """A mixture ``(log_w (N,), x (N, n), P (N, n, n))`` merged to at most ``K`` components.
-
-    Pre-clustering: k-means (``iterations`` Lloyd steps from ``K`` of the means drawn
-    with ``rng``, :func:`scipy.cluster.vq.kmeans2`) of the means whitened by their weighted
-    covariance ``Ĉ``, so the grouping does not depend on units. Each non-empty group ``c`` is
-    merged keeping its weight, mean and covariance (West's moment-preserving merge):
-    ``w_c = Σ w_i``, ``x_c = Σ w_i x_i / w_c``, ``P_c = Σ w_i (P_i + (x_i − x_c)(x_i −
-    x_c)ᵀ) / w_c``, so the mixture's mean and covariance are unchanged. Returns the
-    ``M ≤ K`` merged components (log-weights normalised)."""
-    from scipy.cluster.vq import kmeans2  # SciPy's C vector quantiser; loads on first use
-
-    w = np.exp(log_w - logsumexp(log_w))
-    if K >= x.shape[0]:  # nothing to merge
-        return np.log(w), x.copy(), P.copy()
-    mu, C = weighted_mean_cov(x, w)
-    L = cholesky(C + 1e-12 * np.trace(C) * np.eye(C.shape[0]))  # cholesky() jitters a 0
-    white = np.linalg.solve(L, (x - mu).T).T  # Ĉ^(−1/2) (x − μ)
-    with warnings.catch_warnings():  # a group left empty is dropped below
-        warnings.simplefilter("ignore", UserWarning)
-        _, labels = kmeans2(white, int(K), iter=int(iterations), minit="points",
-                            missing="warn", seed=rng)
-    used, labels = np.unique(labels, return_inverse=True)  # empty groups dropped
-    M = used.size
-    wc = np.bincount(labels, weights=w, minlength=M)
-    xc = np.stack([np.bincount(labels, weights=w * x[:, j], minlength=M)
-                   for j in range(x.shape[1])], axis=1) / wc[:, None]
-    d = x - xc[labels]
-    second = (w[:, None, None] * (P + d[:, :, None] * d[:, None, :])).reshape(x.shape[0], -1)
-    Pc = np.stack([np.bincount(labels, weights=second[:, j], minlength=M)
-                   for j in range(second.shape[1])], axis=1)
-    Pc = Pc.reshape(M, *P.shape[1:]) / wc[:, None, None]
-    return np.log(wc), xc, 0.5 * (Pc + np.swapaxes(Pc, 1, 2))
+                self._log_w, self._x, P, K)
+            self._log_w0 = self._log_w.copy()
+        else:
+            self._P = _stack_of(P, self._x.shape[0])
 
 
 def _spread_excess(x: NDArray, P_in: NDArray, P_out: NDArray, violated: NDArray,

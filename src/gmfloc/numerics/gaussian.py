@@ -111,17 +111,20 @@ def congruence(A: NDArray, P: NDArray, symmetric: bool = True) -> NDArray:
     return symmetrize(out) if symmetric else out
 
 
-def propagate_cov(F: NDArray, P: NDArray, G: NDArray, Q: NDArray) -> NDArray:
+def propagate_cov(F: NDArray, P: NDArray, G: NDArray, Q: NDArray | None) -> NDArray:
     """The covariance time update (paper eq. 7) of a stack: ``F_i P_i F_iᵀ + Γ_i Q Γ_iᵀ``.
 
     ``P`` ``(N, n, n)``; ``F`` ``(N, n, n)`` or shared ``(n, n)``; ``G`` ``(N, n, q)`` or
-    shared ``(n, q)``; ``Q`` ``(q, q)``. Symmetric result.
+    shared ``(n, q)``; ``Q`` ``(q, q)``, or ``None`` for ``F_i P_i F_iᵀ`` alone (the same
+    values as a zero ``Q``). Symmetric result.
     """
     if kernels.ENABLED and F.ndim == 3 and G.ndim == 3 and P.ndim == 3:
-        return kernels.propagate_cov(F, P, G, Q)
+        return kernels.propagate_cov(F, P, G, np.zeros((G.shape[-1],) * 2) if Q is None else Q)
     if F.ndim == 2 and P.ndim == 3 and G.ndim == 2 and _is_identity(F):
         # F = I (a random walk): F P Fᵀ is P itself, no product to form
-        return symmetrize_small(P, congruence(G, Q))
+        return symmetrize_small(P, None if Q is None else congruence(G, Q))
+    if Q is None:
+        return congruence(F, P)
     return congruence(F, P) + congruence(G, Q)
 
 

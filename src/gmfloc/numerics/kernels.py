@@ -25,7 +25,8 @@ arithmetic one component at a time in compiled loops (`numba
   simulator's multi-wall term and the map-aware radio model's), without the ``(K, W)``
   crossing table.
 
-The DBSCAN kernels are in :mod:`gmfloc.numerics.dbscan_kernels` (same switch).
+The DBSCAN kernels are in :mod:`gmfloc.numerics.dbscan_kernels`, the mixture
+reduction's k-d partition in :mod:`gmfloc.numerics.reduction` (same switch).
 
 Each has a NumPy reference in :mod:`gmfloc.numerics.gaussian` / :mod:`gmfloc.numerics.kalman`
 with the same semantics, and those modules call the kernel only when
