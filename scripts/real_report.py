@@ -147,7 +147,9 @@ def write(results: Path) -> None:
              "## Time\n",
              "Median wall time of one predict + update + estimate on the steps with a reading, "
              "and the whole evaluation (this 2-core machine, `--workers 2`). The machine's "
-             "speed varies by day and by hour: these rows were taken on 2026-12-22 with the "
+             "speed varies by day and by hour: the Daniş and POWDER rows were taken on "
+             "2026-12-22 (Kolakowski's on 2026-12-25, re-run for the change test's sign gap, "
+             "on a slower hour) with the "
              "range-grown tempering cells (13 nested cell levels a reading, ~18 µs), a fast "
              "day (the default test run took 4.0 min, against 8.7–14.7 min on "
              "2026-12-19/20); earlier that day the code before them took 16 / 17 / 59 s, "
@@ -217,7 +219,16 @@ dense spots of a wide cloud took the whole belief. Headline PGM-DS / PGM-DU, pap
 now: coverage95 Kolakowski 0.92 / 0.88 → 1.00 / 0.97, Daniş 0.41 / 0.42 → 0.94 / 0.61,
 POWDER 0.20 / 0.12 → 0.23 / 0.17 (mean NEES 1.2·10⁶ / 5.9·10¹¹ → 80 / 312); time-averaged
 error Kolakowski 2.58 / 2.99 → 2.73 / 2.73 m, Daniş 6.95 / 6.81 → 5.99 / 6.55 m, POWDER
-677 / 758 → 628 / 732 m.
+677 / 758 → 628 / 732 m (the Kolakowski figures before the change test's sign gap, next).
+
+**The change test's sign gap.** The Kolakowski rows were re-run on 2026-12-25 after the
+tempering's change test began to count successive signs at one place only 5 s apart
+([../radio.md](../radio.md), "The change test"): the BLE robot's readings, correlated
+over seconds while it stands, had fired the test 8 times on the 6 sources (each firing
+re-draws components); now never. Headline protocol before → after: GMF 3.11 → 2.93 m,
+PF 2.95 → 2.86 m, PGM-DS 2.73 → 2.80 m, PGM-DU 2.73 → 3.02 m (the PGM filters had
+gained from the re-draws); `loo` GMF / PF 3.09 / 3.09 → 2.82 / 2.92 m, `generic-offset`
+3.78 / 3.81 → 3.48 / 3.55 m. Daniş and POWDER never fired it: their rows are unchanged.
 """
 
 PROTOCOL_NOTES = """- `loo`: calibrated on the other sources, no offset state — each radio's
@@ -229,8 +240,9 @@ PROTOCOL_NOTES = """- `loo`: calibrated on the other sources, no offset state �
   `gmfloc.radio.calibrate.unknown_radio`; what `gmfloc radio localize --model generic`
   runs), the offset's prior centred on the first five readings' median. With the slope in
   the state (before: the offset only, centred on the first reading alone) GMF / PF went
-  3.91 / 3.92 → 3.78 / 3.81 m (Kolakowski), 6.20 / 6.31 → 6.24 / 6.25 m (Daniş),
-  581.73 / 586.98 → 568.67 / 552.00 m (POWDER).
+  3.91 / 3.92 → 3.78 / 3.81 m (Kolakowski, before the change test's sign gap: now 3.48 /
+  3.55 m), 6.20 / 6.31 → 6.24 / 6.25 m (Daniş), 581.73 / 586.98 → 568.67 / 552.00 m
+  (POWDER).
 """
 
 TIME_NOTES = """Loading `walking.json` (the largest file) and localising all its 25

@@ -272,8 +272,8 @@ def test_tempering_keeps_a_repeated_loop_honest(los_track, radio_context):
 def test_long_static_run_is_consistent(los_track, radio_context, rate):
     """20 000 steps, static source, recovery and tempering on: mean NEES ≤ 4 and the truth
     outside the 99 % ellipse in at most 5 % of the steps of the second half (measured:
-    0.88 / 1.4 % at 1 Hz with 153 recoveries; 0.70 / 0 % at 10 Hz with 16), final error
-    < 1.5 m (0.79 / 1.02 m)."""
+    0.69 / 1.1 % at 1 Hz with 150 recoveries; 0.70 / 0 % at 10 Hz with 16), final error
+    < 1.5 m (0.78 / 1.02 m)."""
     opts = validate_setup(["gmf"], N)["gmf"]
     tr = _repeat(los_track, 20_000, rate, np.random.default_rng(5))
     out = localize_track(tr, "gmf", N, np.random.default_rng(3), (tr.xy[0], 900 * np.eye(2)),
@@ -310,7 +310,7 @@ def _moved(seed: int, recovery, shift=(5.0, 0.0), K: int = 900, move: int = 600)
 def test_a_moved_source_is_found_again(seed, within):
     """The source moves 5 m at step 600: the change test (the readings at revisited places
     changed) fires within 40 steps of the move and the GMF is back within 2 m (to stay)
-    28 steps after the move with seed 1 (seeds 2–4: 91, 65, 69). Without recovery only
+    28 steps after the move with seed 1 (seeds 2–4: 91, 68, 69). Without recovery only
     the tempering's forgetting helps: 152 steps (seed 4: 94)."""
     err, fired = _moved(seed, True)
     assert any(600 <= f <= 640 for f in fired)
@@ -403,6 +403,31 @@ def test_the_change_test_sees_a_changed_field_only():
     fired = _revisits(temp, rng, 2, shift=6.0, t0=4000.0)
     assert fired and fired[0] < 60 and temp.state()["changes"] == false + len(fired)
     assert temp.state()["cells"] < 40  # forgotten when it fired
+
+
+def test_the_change_test_ignores_a_receiver_standing_in_correlated_fading():
+    """A receiver standing still for 10 minutes at one place (a reading a second) whose
+    fading is an AR(1) with coefficient 0.6 a second (about a 2 s time constant, as the
+    Kolakowski BLE log's): successive signs at one place count only CHANGE_GAP_S apart,
+    so the correlated stretches fire nothing (seeds 0–4: none; counting every sign: 10–13
+    firings); a moved field on a loop is still found (the test above)."""
+    import gmfloc.radio.tempering as tempering_module
+
+    def stand(seed):
+        temp, rng, fired, e = Tempering(), np.random.default_rng(seed), 0, 0.0
+        for j in range(600):
+            e = 0.6 * e + rng.normal(0.0, 4.0 * 0.8)  # sd 4 dB: 0.8 = √(1 − 0.6²)
+            temp.scale(float(j), (0.1 * math.sin(j), 0.0), 40.0 + e)
+            fired += temp.changed()
+        return fired
+
+    assert [stand(s) for s in range(5)] == [0] * 5
+    gap = tempering_module.CHANGE_GAP_S
+    try:
+        tempering_module.CHANGE_GAP_S = 0.0
+        assert min(stand(s) for s in range(5)) >= 5
+    finally:
+        tempering_module.CHANGE_GAP_S = gap
 
 
 # --- the model's features through the application -------------------------------------

@@ -42,11 +42,10 @@ def kd_labels(y: NDArray, K: int) -> NDArray:
     ``n_c · r_c²`` (``n_c`` rows, ``r_c`` its widest coordinate range, the axis it is split
     along; the first such cell on ties) — the cell whose merge would cost most — is split
     at the median of that axis (its ``⌊n_c/2⌋`` smallest values on one side), until ``K``
-    cells or none has a spread.
-    Cells are numbered by the order of their first row. ``O(N log K)``: each split is a
-    selection, not a sort. Deterministic (no random draw); the compiled kernel
-    (:func:`gmfloc.numerics.kernels.kd_labels`) gives the same cells whenever no two
-    rows of a split cell tie at its median."""
+    cells or none has a spread. Cells are numbered by the order of their first row.
+    ``O(N log K)``: each split is a selection, not a sort. Deterministic (no random draw);
+    the compiled kernel (module docstring) gives the same cells whenever no two rows of a
+    split cell tie at its median."""
     y = np.ascontiguousarray(y, dtype=float)
     if kernels.ENABLED:
         return _compiled().kd_labels(y, int(K))

@@ -66,7 +66,9 @@ in its cell gives ``d = z − z̄``, in which the shadowing (the same at the sam
 cancels: while the field is unchanged the signs of successive ``d`` are fair coins,
 after a change (the source moved or its power changed) they agree along a stretch of
 path. A CUSUM on the signs fires; the cells are then forgotten, and the recovery of
-:mod:`gmfloc.radio.guard` takes it as a confirmed change.
+:mod:`gmfloc.radio.guard` takes it as a confirmed change. Successive signs at one place
+count only ``CHANGE_GAP_S`` (5 s) apart: a receiver standing still sees its fading
+correlated over seconds, and correlated signs agree without any change.
 
 The scale reaches the model in the reading's context,
 ``RadioContext(position, r_scale)`` (:func:`radio_context`).
@@ -119,6 +121,9 @@ MAX_R_SCALE = 1e6
 CHANGE_AGREE, CHANGE_THRESHOLD = 0.75, 5.0
 #: readings this close (m) are at the same place; a cell keeps its last CHANGE_KEEP
 CHANGE_MATCH_M, CHANGE_KEEP = 0.5, 8
+#: successive signs at one place (within CHANGE_MATCH_M) count only this far apart (s): a
+#: receiver standing still sees its readings' fading correlated over seconds
+CHANGE_GAP_S = 5.0
 
 
 def information(n: ArrayLike, rho: float) -> NDArray:
@@ -153,6 +158,7 @@ class Tempering:
     changes: int = 0
     _cusum: float = field(default=0.0, repr=False)
     _sign: bool | None = field(default=None, repr=False)
+    _sign_at: tuple[float, float, float] | None = field(default=None, repr=False)
     _changed: bool = field(default=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -209,7 +215,7 @@ class Tempering:
                 cdn = 1.0 if self.tau_s == 0 else min(1.0, max(t - cell[1], 0.0) / self.tau_s)
             cell[0], cell[1] = c0 + cdn, t
             if lv == 0 and z is not None and math.isfinite(z):
-                self._see_reading(cell[2], p[:2], float(z))
+                self._see_reading(cell[2], p[:2], float(z), t)
             if lv == level:
                 n0, dn = c0, cdn
         alpha = float(information(n0 + dn, self.rho) - information(n0, self.rho))
@@ -241,7 +247,7 @@ class Tempering:
                 extra[key] = extra.get(key, 0.0) + 1.0
         return information(n0 + 1.0, self.rho) - information(n0, self.rho)
 
-    def _see_reading(self, seen: list, xy: NDArray, z: float) -> None:
+    def _see_reading(self, seen: list, xy: NDArray, z: float, t: float) -> None:
         """The change test's bookkeeping: a reading within :data:`CHANGE_MATCH_M` of
         readings already taken in its cell (the last :data:`CHANGE_KEEP` there) gives the
         difference ``d = z − z̄`` (``z̄`` their mean); the shadowing, the same at the same
@@ -251,12 +257,20 @@ class Tempering:
         successive signs agreeing with probability :data:`CHANGE_AGREE` rather than ½,
         ``S ← max(0, S + log(2 q))`` when they agree, ``S + log(2 (1 − q))`` when not,
         fires at ``S > CHANGE_THRESHOLD``. The test is blind to the noise level, which
-        differs from place to place. Then the reading joins the cell's list."""
+        differs from place to place. Successive signs must be independent: a sign taken
+        within :data:`CHANGE_MATCH_M` of the last one (``t`` s) counts only
+        :data:`CHANGE_GAP_S` after it — a receiver standing still sees fading correlated
+        over seconds, whose signs agree without any change (the Kolakowski BLE robot: 8
+        false firings on its 6 sources with every sign, 2 with a 2 s gap, none from 3 s).
+        Then the reading joins the cell's list."""
         near = [q[2] for q in seen if (q[0] - xy[0]) ** 2 + (q[1] - xy[1]) ** 2
                 <= CHANGE_MATCH_M**2]
         if near:
             d = z - sum(near) / len(near)
-            if d != 0.0:
+            last = self._sign_at
+            held = last is not None and t - last[0] < CHANGE_GAP_S and (
+                (last[1] - xy[0]) ** 2 + (last[2] - xy[1]) ** 2 <= CHANGE_MATCH_M**2)
+            if d != 0.0 and not held:
                 sign = d > 0
                 if self._sign is not None:
                     q = CHANGE_AGREE
@@ -265,6 +279,7 @@ class Tempering:
                     if self._cusum > CHANGE_THRESHOLD:
                         self._changed = True
                 self._sign = sign
+                self._sign_at = (t, float(xy[0]), float(xy[1]))
         seen.append((float(xy[0]), float(xy[1]), z))
         if len(seen) > CHANGE_KEEP:
             del seen[0]
@@ -286,7 +301,7 @@ class Tempering:
         there were evidence for a field that is gone, so places count afresh); the change
         test starts again."""
         self._cells.clear()
-        self._cusum, self._sign = 0.0, None
+        self._cusum, self._sign, self._sign_at = 0.0, None, None
 
     def state(self) -> dict[str, Any]:
         """JSON-able: the settings and the number of cells visited."""
