@@ -39,7 +39,8 @@ test: lint
 	GMFLOC_KERNELS=numpy $(PY) -m pytest -q tests/numerics/test_gaussian.py \
 		tests/numerics/test_mi_bound.py tests/filters/test_kalman_exact.py \
 		tests/filters/test_linear_exact.py tests/filters/test_robustness.py \
-		tests/filters/test_behaviour.py
+		tests/filters/test_behaviour.py tests/numerics/test_reduction.py \
+		tests/filters/test_reduce.py
 
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -m slow
