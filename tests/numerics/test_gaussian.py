@@ -130,3 +130,19 @@ def test_psd_part_root_factors_the_psd_part(seed, n, scale, zero):
     lam, V = np.linalg.eigh(D)
     ref = (V * np.maximum(lam, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
     np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), ref, atol=1e-12 * scale * (1 + n))
+
+
+@pytest.mark.parametrize("shape", ["identity", "shared", "stacked"])
+def test_propagate_cov_without_q_is_the_zero_q_update(shape):
+    """``Q = None`` (the GMF's physical MI-bound order: ``F P Fᵀ`` alone) gives exactly the
+    values of a zero ``Q`` on every path: ``F = I`` shared, a shared ``F``, stacked Jacobians
+    (the compiled kernel when numba is there)."""
+    rng = np.random.default_rng(11)
+    N, n, q = 40, 3, 2
+    P = random_spd(rng, N, n)
+    F = {"identity": np.eye(n), "shared": np.eye(n) + 0.3 * rng.normal(size=(n, n)),
+         "stacked": np.eye(n) + 0.3 * rng.normal(size=(N, n, n))}[shape]
+    G = rng.normal(size=(N, n, q)) if shape == "stacked" else rng.normal(size=(n, q))
+    got = g.propagate_cov(F, P, G, None)
+    np.testing.assert_array_equal(got, g.propagate_cov(F, P, G, np.zeros((q, q))))
+    np.testing.assert_allclose(got, F @ P @ np.swapaxes(F, -1, -2), rtol=1e-12, atol=1e-12)

@@ -405,7 +405,7 @@ def test_the_change_test_sees_a_changed_field_only():
     assert temp.state()["cells"] < 40  # forgotten when it fired
 
 
-def test_the_change_test_ignores_a_receiver_standing_in_correlated_fading():
+def test_the_change_test_ignores_a_receiver_standing_in_correlated_fading(monkeypatch):
     """A receiver standing still for 10 minutes at one place (a reading a second) whose
     fading is an AR(1) with coefficient 0.6 a second (about a 2 s time constant, as the
     Kolakowski BLE log's): successive signs at one place count only CHANGE_GAP_S apart,
@@ -422,12 +422,8 @@ def test_the_change_test_ignores_a_receiver_standing_in_correlated_fading():
         return fired
 
     assert [stand(s) for s in range(5)] == [0] * 5
-    gap = tempering_module.CHANGE_GAP_S
-    try:
-        tempering_module.CHANGE_GAP_S = 0.0
-        assert min(stand(s) for s in range(5)) >= 5
-    finally:
-        tempering_module.CHANGE_GAP_S = gap
+    monkeypatch.setattr(tempering_module, "CHANGE_GAP_S", 0.0)
+    assert min(stand(s) for s in range(5)) >= 5
 
 
 # --- the model's features through the application -------------------------------------
