@@ -112,12 +112,13 @@ def test_quick_cli_run_reports_every_variant_and_method(tmp_path, capsys):
     for vid, v in rep["variants"].items():
         d = v["data"]["los"]
         assert set(d["methods"]) == {"gmf", "pf", "pgm-ds", "pgm-du", "ekf", "gmf+offset",
-                                     "gmf+slope", "gmf+generic", "baseline-strongest"}
+                                     "gmf+slope", "gmf+generic", "gmf+walls",
+                                     "baseline-strongest"}
         for name, m in d["methods"].items():
             if "status" in m:
                 assert m["status"].startswith("not available")
                 continue
-            extra = {"recovery_s"} if vid == "5" else set()
+            extra = {"recovery_s", "recovered_seeds"} if vid == "5" else set()
             assert set(m) == METHOD_KEYS | extra
             assert m["final_error_m"] >= 0 and m["mean_error_m"] >= 0
             assert (m["coverage95"] is None) == (name == "baseline-strongest")
@@ -131,6 +132,9 @@ def test_quick_cli_run_reports_every_variant_and_method(tmp_path, capsys):
     assert checks["5"]["moved_m"] == pytest.approx(5.0)
     assert checks["6"]["mean_change_db"] == 15.0 and checks["6"]["changed_fraction"] == 1.0
     assert checks["7"]["height_m"] == 40.0
+    assert rep["variants"]["5"]["data"]["los"]["methods"]["gmf"]["recovered_seeds"] in (0, 1)
+    for vid, c in checks.items():  # every simulated variant says how much it sees its source
+        assert 0.0 <= c["los_fraction"] <= 1.0, vid
 
 
 def test_methods_name_a_filter_and_a_model_wrapper():
@@ -138,6 +142,30 @@ def test_methods_name_a_filter_and_a_model_wrapper():
     assert split_method("pf+slope") == ("pf", "slope") and split_method("ekf") == ("ekf", None)
     with pytest.raises(GmflocError, match="NAME\\+offset"):
         split_method("gmf+height")
+
+
+def test_the_walls_method_runs_the_map_aware_model_on_the_simulator_only(monkeypatch):
+    """``gmf+walls``: the map-aware model on the scenario's floor plan with the map-aware
+    GMF preset (the real data sets have no map: there it is "not available")."""
+    import gmfloc.studies.stress as stress
+    from gmfloc.models.walls import WithWalls
+    from gmfloc.radio.localize import WALLS_GMF
+
+    seen = []
+    real = stress.localize_track
+
+    def spy(track, name, n, rng, prior, model=None, options=None, **kw):
+        seen.append((type(model), dict(options or {})))
+        return real(track, name, n, rng, prior, model=model, options=options, **kw)
+
+    monkeypatch.setattr(stress, "localize_track", spy)
+    rep = run_stress(variants=[0], datasets=["los"], filters=["gmf", "gmf+walls"],
+                     n_particles=50, quick=True)
+    m = rep["variants"]["0"]["data"]["los"]["methods"]
+    assert "status" not in m["gmf+walls"] and m["gmf+walls"]["final_error_m"] >= 0
+    assert [t for t, _ in seen] == [stress.RadioSNR, WithWalls]
+    assert seen[1][1]["bandwidth"] == WALLS_GMF["bandwidth"] != seen[0][1].get("bandwidth")
+    assert split_method("pf+walls") == ("pf", "walls")
 
 
 def test_bad_input():
@@ -154,7 +182,7 @@ def test_committed_robustness_page_quotes_its_results():
     docs/results/robustness/stress.json, every variant on every data set it applies to."""
     from pathlib import Path
 
-    from gmfloc.studies.stress_report import summary_table
+    from gmfloc.studies.stress_report import clean_table, summary_table
 
     root = Path(__file__).resolve().parents[2] / "docs" / "results"
     report = json.loads((root / "robustness" / "stress.json").read_text())
@@ -166,6 +194,12 @@ def test_committed_robustness_page_quotes_its_results():
         assert set(v["data"]) >= {"los", "nlos"}
     for ds in ("los", "nlos", "kolakowski-ble-flat", "danis-ble-tracks", "powder-frs-walking"):
         assert summary_table(report, ds) in doc, ds
+    # the ten-seed run of the simulated variants: its tables against the unchanged data
+    ten = json.loads((root / "robustness" / "targets" / "stress.json").read_text())
+    assert ten["seeds"] == 10 and ten["failures"] == [] and not ten["quick"]
+    assert " ".join(ten["command"].split()) in " ".join(doc.replace("\\\n", " ").split())
+    for ds in ("los", "nlos"):
+        assert clean_table(ten, ds) in doc, ds
 
 
 def test_seed_table_applies_3_m_or_20_percent():
@@ -192,6 +226,44 @@ def test_seed_table_applies_3_m_or_20_percent():
     sim = {**rep, "variants": {"0": {**rep["variants"]["0"], "data": {"los": {
         **rep["variants"]["0"]["data"]["los"], "seed_changes_data": True}}}}}
     assert seed_table(sim) == ""
+
+
+def test_clean_table_sets_each_variant_against_the_unchanged_data():
+    """Final error over the unchanged data's (bold beyond 1.25×); the source beyond the
+    path (4) as a difference in metres (bold beyond +5 m); no table without variant 0."""
+    from gmfloc.studies.stress_report import clean_table, format_report
+
+    def v(name, finals):
+        return {"name": name, "description": "d", "data": {"los": {
+            "status": "ok", "checks": {}, "seeds": [1], "methods": {
+                k: {"final_error_m": f, "mean_error_m": 1.0, "coverage95": 0.9,
+                    "mean_nees": 2.0} for k, f in finals.items()}}}}
+
+    rep = {"filters": ["gmf", "pf"], "variants": {
+        "0": v("none", {"gmf": 2.0, "pf": 4.0}),
+        "3": v("junk", {"gmf": 2.5, "pf": 5.2}),
+        "4": v("beyond", {"gmf": 7.0, "pf": 9.5})}}
+    rows = [[c.strip() for c in r.strip("| ").split("|")]
+            for r in clean_table(rep, "los").splitlines()]
+    assert rows[0] == ["method", "3 junk", "4 beyond"]
+    assert rows[2:] == [["GMF", "1.25×", "+5.0 m"], ["PF", "**1.30×**", "**+5.5 m**"]]
+    assert "## Against the unchanged data on los" in format_report(rep)
+    assert clean_table(rep, "nlos") == ""
+    assert clean_table({**rep, "variants": {"3": rep["variants"]["3"]}}, "los") == ""
+
+
+def test_the_recovery_column_says_how_many_seeds_recovered():
+    from gmfloc.studies.stress_report import variant_table
+
+    def m(r, n):
+        return {"final_error_m": 1.0, "mean_error_m": 1.0, "coverage95": 0.9,
+                "mean_nees": 2.0, "recovery_s": r, "recovered_seeds": n}
+
+    v = {"data": {"los": {"seeds": [1, 2, 3], "methods": {
+        "gmf": m(40.0, 2), "pf": m(None, 0)}}}}
+    rows = [[c.strip() for c in r.strip("| ").split("|")]
+            for r in variant_table(v).splitlines()[2:]]
+    assert [r[-1] for r in rows] == ["40 (2 of 3 seeds)", "never"]
 
 
 def test_several_seeds_keep_each_seeds_final_error(tmp_path, capsys):

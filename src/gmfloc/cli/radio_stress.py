@@ -76,8 +76,10 @@ def add_stress_action(sub: argparse._SubParsersAction) -> None:
     st.add_argument("--filters", default=None,
                     help="comma-separated methods: registered filters, or NAME+offset / "
                          "NAME+slope for a filter estimating the transmit power's offset / "
-                         "the path-loss slope (default: the suite's DEFAULT_FILTERS, "
-                         "gmf,pf,pgm-ds,pgm-du,ekf,gmf+offset,gmf+slope)")
+                         "the path-loss slope, NAME+generic on the generic model of an "
+                         "uncalibrated radio, NAME+walls on the map-aware model (simulator "
+                         "only) (default: the suite's DEFAULT_FILTERS, gmf,pf,pgm-ds,pgm-du,"
+                         "ekf,gmf+offset,gmf+slope,gmf+generic,gmf+walls)")
     st.add_argument("--particles", type=int, default=None,
                     help="N (default: 1000; --quick: 50)")
     st.add_argument("--seeds", type=int, default=1, help="seeds per job (default: 1)")
@@ -85,7 +87,8 @@ def add_stress_action(sub: argparse._SubParsersAction) -> None:
     st.add_argument("--quick", action="store_true",
                     help="a smoke size: 30 s simulated runs, 6 s pauses, N = 50, los only")
     st.add_argument("--option", action="append", default=[], metavar="FILTER.KEY=VALUE",
-                    help="a filter option over the radio preset (repeatable; NAME+offset "
-                         "and NAME+slope take NAME's)")
+                    help="a filter option over the radio preset (repeatable; NAME+offset, "
+                         "NAME+slope and NAME+generic take NAME's; NAME+walls NAME's over "
+                         "the map-aware preset)")
     st.add_argument("--json", action="store_true", help="print the JSON report")
     st.set_defaults(_radio=_stress)

@@ -43,15 +43,22 @@ transmit power's offset — ``gmf+offset``, :class:`gmfloc.models.offset.WithOff
 offset prior ``N(0, DEFAULT_OFFSET_STD²)`` — and the path-loss slope — ``gmf+slope``,
 :class:`gmfloc.models.slope.WithSlope` (simulator only) —, the generic model of a radio
 nothing was calibrated on — ``gmf+generic``, :func:`gmfloc.radio.calibrate.unknown_radio`,
-its offset's prior centred on the first readings — and the strongest-reading baseline;
-any ``NAME+offset`` / ``NAME+slope`` / ``NAME+generic`` of a registered filter may be
-asked for): ``final_error_m``, ``mean_error_m``, ``coverage95`` and ``mean_nees``
-(:func:`gmfloc.studies.real.nees_coverage`; ``None`` for the baseline), ``recovery_s``
-for variant 5, averaged over the seeds; a method that raises is reported as
+its offset's prior centred on the first readings —, the map-aware model
+(``gmf+walls``, :class:`gmfloc.models.walls.WithWalls` on the scenario's floor plan with
+the map-aware GMF preset; simulator only: the real data sets have no map) and the
+strongest-reading baseline; any ``NAME+offset`` / ``NAME+slope`` / ``NAME+generic`` /
+``NAME+walls`` of a registered filter may be asked for): ``final_error_m``,
+``mean_error_m``, ``coverage95`` and ``mean_nees`` (:func:`gmfloc.studies.real.
+nees_coverage`; ``None`` for the baseline), ``recovery_s`` for variant 5, averaged over
+the seeds (``recovery_s`` over those that recovered, ``recovered_seeds`` of them); a
+method that raises is reported as
 ``{"status": "not available: …"}``. Each (variant, data, seed) is one job of the Monte
 Carlo harness (:func:`gmfloc.studies.montecarlo.run_study`). ``checks`` records, per
-job, what the variant's data is (row ratio, fraction of changed readings, distance moved
-…), so that it can be verified.
+data set, what the variant's data is (row ratio, fraction of changed readings, distance moved
+…; on the simulator ``los_fraction``, the share of the readings taken in line of sight of
+the source: a source beyond the path's end is often behind a wall), numbers averaged over
+the seeds, so that it can be verified. The log transformations live in
+:mod:`gmfloc.studies.stress_variants`.
 """
 
 from __future__ import annotations
@@ -65,17 +72,28 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-import gmfloc.models.radio as radio_model
 from gmfloc.errors import GmflocError
 from gmfloc.files import finite_or_none
 from gmfloc.models.offset import WithOffset
 from gmfloc.models.radio import RadioSNR
 from gmfloc.models.slope import WithSlope
+from gmfloc.models.walls import WithWalls
 from gmfloc.radio import calibrate
 from gmfloc.radio.baselines import baseline_strongest
 from gmfloc.radio.localize import localize_track, validate_setup
 from gmfloc.radio.logs import RadioLog, Track, write_log
 from gmfloc.studies.real import evaluate_dataset, nees_coverage
+from gmfloc.studies.stress_variants import (
+    JUNK_RANGE,
+    PAUSE_S,
+    apply_variant,
+    early_fade,
+    junk_readings,
+    power_offset,
+    resample_with_pauses,
+    steeper_slope,
+    variant_checks,
+)
 
 __all__ = [
     "DEFAULT_DATASETS",
@@ -113,134 +131,20 @@ SIM_DATASETS = ("los", "nlos")
 REAL_DATASETS = ("kolakowski-ble-flat", "danis-ble-tracks", "powder-frs-walking")
 DEFAULT_DATASETS = SIM_DATASETS + REAL_DATASETS
 DEFAULT_FILTERS = ("gmf", "pf", "pgm-ds", "pgm-du", "ekf", "gmf+offset", "gmf+slope",
-                   "gmf+generic")
-#: the model wrappers a method name may ask for (``NAME+offset``, ``NAME+slope``)
-WRAPPERS = ("offset", "slope", "generic")
+                   "gmf+generic", "gmf+walls")
+#: the model wrappers a method name may ask for (``NAME+offset``, ``NAME+slope`` …)
+WRAPPERS = ("offset", "slope", "generic", "walls")
 BASELINE = "baseline-strongest"
-#: the valid reading range (dB) the junk is drawn from
-JUNK_RANGE: tuple[float, float] = tuple(getattr(radio_model, "SNR_RANGE", (-200.0, 200.0)))
-RATE_HZ = 10.0
 #: the real runs' rows used (the first ones)
 REAL_MAX_ROWS = 300
-PAUSE_S = 60.0
-FADE_DB = 30.0
-FADE_READING = 5
-JUNK_FRACTION = 0.05
 BEYOND_M = 10.0
 MOVE_M = 5.0
 HEIGHT_M = 40.0
-POWER_DB = 15.0
-SLOPE_FACTOR = 1.3
 #: steps before the move whose mean error is the recovery's tolerance (variant 5)
 RECOVERY_WINDOW = 30
 #: ``quick``: the simulated runs' duration and the pauses of variant 1 (s)
 QUICK_S = 30.0
 QUICK_PAUSE_S = 6.0
-
-
-# --- transformations of any track -------------------------------------------------
-def _with(track: Track, **kw: Any) -> Track:
-    return replace(track, **kw)
-
-
-def resample_with_pauses(track: Track, rate_hz: float = RATE_HZ, pause_s: float = PAUSE_S,
-                         n_pauses: int = 2) -> Track:
-    """Variant 1 (module docstring): ``m = max(1, round(rate_hz · Δt))`` rows per row
-    (``Δt`` the median time step, s), interpolated positions, readings held;
-    ``n_pauses`` standing pauses of ``pause_s`` s at the new rate, inserted after rows
-    ``i K / (n_pauses + 1)``; the times after each pause shifted by it."""
-    K = len(track)
-    dt = np.diff(track.t)
-    step = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 1.0
-    factor = max(1, round(rate_hz * step))
-    dt = np.append(dt, step)
-    nxt = np.vstack([track.xy[1:], track.xy[-1:]])
-    j = np.arange(factor) / factor
-    t = (track.t[:, None] + dt[:, None] * j[None]).reshape(-1)
-    xy = (track.xy[:, None, :] + (nxt - track.xy)[:, None, :] * j[None, :, None]).reshape(-1, 2)
-    snr = np.repeat(track.snr, factor)
-    n_pause = round(pause_s / (step / factor))
-    cuts = [factor * (K * (i + 1) // (n_pauses + 1)) for i in range(n_pauses)]
-    parts_t, parts_xy, parts_z, last, shift = [], [], [], 0, 0.0
-    for c in cuts:
-        parts_t.append(t[last:c] + shift)
-        parts_xy.append(xy[last:c])
-        parts_z.append(snr[last:c])
-        held = snr[:c][np.isfinite(snr[:c])]
-        t0 = t[c - 1] + shift
-        parts_t.append(t0 + (np.arange(n_pause) + 1) * step / factor)
-        parts_xy.append(np.repeat(xy[c - 1:c], n_pause, axis=0))
-        parts_z.append(np.full(n_pause, held[-1] if held.size else np.nan))
-        shift += n_pause * step / factor
-        last = c
-    parts_t.append(t[last:] + shift)
-    parts_xy.append(xy[last:])
-    parts_z.append(snr[last:])
-    return _with(track, t=np.concatenate(parts_t), xy=np.concatenate(parts_xy),
-                 snr=np.concatenate(parts_z))
-
-
-def early_fade(track: Track, drop_db: float = FADE_DB, nth: int = FADE_READING) -> Track:
-    """Variant 2: the ``nth`` reading (1-based, among the rows with one) ``drop_db`` lower."""
-    idx = np.flatnonzero(np.isfinite(track.snr))
-    if idx.size < nth:
-        raise GmflocError(f"robot {track.robot!r}: fewer than {nth} readings to fade")
-    snr = track.snr.copy()
-    snr[idx[nth - 1]] -= drop_db
-    return _with(track, snr=snr)
-
-
-def junk_readings(track: Track, rng: np.random.Generator, fraction: float = JUNK_FRACTION,
-                  valid: tuple[float, float] = JUNK_RANGE) -> Track:
-    """Variant 3: ``round(fraction · n)`` readings, drawn without replacement with
-    ``rng``, replaced by ``U(valid)`` draws."""
-    idx = np.flatnonzero(np.isfinite(track.snr))
-    k = round(fraction * idx.size)
-    pick = rng.choice(idx, size=k, replace=False)
-    snr = track.snr.copy()
-    snr[pick] = rng.uniform(valid[0], valid[1], size=k)
-    return _with(track, snr=snr)
-
-
-def power_offset(track: Track, offset_db: float = POWER_DB) -> Track:
-    """Variant 6: every reading ``offset_db`` higher."""
-    return _with(track, snr=track.snr + offset_db)
-
-
-def steeper_slope(track: Track, source_xy: NDArray, p1: float, factor: float = SLOPE_FACTOR,
-                  d_min: float = 0.5) -> Track:
-    """Variant 8: ``z' = z + (factor − 1) p1 log10 max(‖p − s‖, d_min)`` (dB)."""
-    d = np.maximum(np.linalg.norm(track.xy - np.asarray(source_xy)[None, :2], axis=1), d_min)
-    return _with(track, snr=track.snr + (factor - 1.0) * p1 * np.log10(d))
-
-
-def _transform(variant: int, track: Track, source_xy: NDArray, rng: np.random.Generator,
-               p1: float, pause_s: float = PAUSE_S) -> Track:
-    if variant == 0:
-        return track
-    if variant == 1:
-        return resample_with_pauses(track, pause_s=pause_s)
-    if variant == 2:
-        return early_fade(track)
-    if variant == 3:
-        return junk_readings(track, rng)
-    if variant == 6:
-        return power_offset(track)
-    if variant == 8:
-        return steeper_slope(track, source_xy, p1)
-    raise GmflocError(f"variant {variant}: not a transformation of a log")
-
-
-def _checks(variant: int, before: Track, after: Track) -> dict[str, Any]:
-    """What the variant changed (JSON-able), for the report and the tests."""
-    out: dict[str, Any] = {"rows_before": len(before), "rows_after": len(after)}
-    if len(before) == len(after):
-        a, b = before.snr, after.snr
-        changed = np.isfinite(a) & ~np.isclose(a, b, equal_nan=True)
-        out["changed_fraction"] = float(changed.sum() / max(np.isfinite(a).sum(), 1))
-        if changed.any():
-            out["mean_change_db"] = float(np.mean(b[changed] - a[changed]))
-    return out
 
 
 # --- simulated data ----------------------------------------------------------------
@@ -253,7 +157,7 @@ def sim_variant(variant: int, scenario: str, rng: np.random.Generator,
                 duration_s: float | None = None, pause_s: float = PAUSE_S) -> dict[str, Any]:
     """The data of ``variant`` (0: none) on the simulator, robot ``r1`` of ``scenario``
     (``duration_s``: a shorter run): ``{"track", "truth" (K, 2) per step, "checks", "z"
-    (K,) or None, "prior", "move_step" (variant 5 only)}``."""
+    (K,) or None, "prior", "floorplan", "move_step" (variant 5 only)}``."""
     from gmfloc.radio.sim import load_scenario, simulate
     from gmfloc.radio.sim.propagation import snr_db
     from gmfloc.radio.sim.scenario import Scenario
@@ -270,33 +174,37 @@ def sim_variant(variant: int, scenario: str, rng: np.random.Generator,
     trav = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(true, axis=0).T))])
     fp, prop = sc.floorplan, sc.propagation
     out: dict[str, Any] = {"truth": np.repeat(src[None], len(base), axis=0), "z": None,
-                           "prior": (sc.prior_mean(), sc.prior_cov())}
+                           "prior": (sc.prior_mean(), sc.prior_cov()), "floorplan": fp}
+    # how much of the walk sees its source: a scenario's walls decide it, not its name
+    los_fraction = float(np.mean(sim.los[sel]))
     if variant in LOG_VARIANTS:
-        trk = _transform(variant, base, src, rng, RadioSNR().p1_los, pause_s)
+        trk = apply_variant(variant, base, src, rng, RadioSNR().p1_los, pause_s)
         out.update(track=trk, truth=np.repeat(src[None], len(trk), axis=0),
-                   checks=_checks(variant, base, trk))
+                   checks={**variant_checks(variant, base, trk), "los_fraction": los_fraction})
         return out
     if variant == 4:
         k = max(0, len(true) - 6)
         head = true[-1] - true[k]
         head = head / max(float(np.linalg.norm(head)), 1e-9)
         src4 = true[-1] + BEYOND_M * head
-        snr, _, _ = snr_db(fp, src4, true, trav, rng, prop)
+        snr, _, los4 = snr_db(fp, src4, true, trav, rng, prop)
         trk = _sim_track(sim.log, robot, snr, src4)
         out.update(track=trk, truth=np.repeat(src4[None], len(trk), axis=0),
-                   checks={"beyond_end_m": float(np.linalg.norm(src4 - true[-1]))})
+                   checks={"beyond_end_m": float(np.linalg.norm(src4 - true[-1])),
+                           "los_fraction": float(np.mean(los4))})
         return out
     if variant == 5:
         src5 = src + np.array([MOVE_M, 0.0])
         mid = len(true) // 2
-        snr2, _, _ = snr_db(fp, src5, true, trav, rng, prop)
+        snr2, _, los5 = snr_db(fp, src5, true, trav, rng, prop)
         snr = np.concatenate([base.snr[:mid], snr2[mid:]])
         truth = np.repeat(src[None], len(true), axis=0)
         truth[mid:] = src5
         trk = _sim_track(sim.log, robot, snr, src)
         out.update(track=trk, truth=truth, move_step=mid,
                    checks={"moved_m": float(np.linalg.norm(truth[-1] - truth[0])),
-                           "move_step": mid})
+                           "move_step": mid, "los_fraction": float(np.mean(
+                               np.concatenate([sim.los[sel][:mid], los5[mid:]])))})
         return out
     if variant == 7:
         _, clean, _ = snr_db(fp, src, true, trav, rng, prop)
@@ -307,7 +215,7 @@ def sim_variant(variant: int, scenario: str, rng: np.random.Generator,
         trk = _sim_track(sim.log, robot, snr, src)
         out.update(track=trk, z=np.full(len(trk), HEIGHT_M),
                    checks={"height_m": HEIGHT_M, "mean_change_db":
-                           float(np.nanmean(snr - base.snr))})
+                           float(np.nanmean(snr - base.snr)), "los_fraction": los_fraction})
         return out
     raise GmflocError(f"variant: expected one of {sorted(VARIANTS)}, got {variant!r}")
 
@@ -348,11 +256,14 @@ def split_method(method: str) -> tuple[str, str | None]:
 
 
 def _wrapped(model: RadioSNR, wrap: str | None, prior: tuple[NDArray, NDArray],
-             track: Track) -> tuple[Any, tuple[NDArray, NDArray]]:
+             track: Track, floorplan: Any = None) -> tuple[Any, tuple[NDArray, NDArray]]:
     """The model and prior of one method: the base ones, or augmented by ``wrap``
-    (``"generic"``: the generic line with the base's random walk and geometry)."""
+    (``"generic"``: the generic line with the base's random walk and geometry;
+    ``"walls"``: the map-aware model on the scenario's ``floorplan``)."""
     if wrap is None:
         return model, prior
+    if wrap == "walls":
+        return WithWalls(floorplan, **model.params), prior
     if wrap == "generic":
         keep = {k: model.params[k] for k in ("q_var", "source_height", "d_min")}
         aug = calibrate.unknown_radio(RadioSNR(**{**calibrate.GENERIC_MODEL, **keep}))
@@ -412,10 +323,13 @@ def _run_sim(job: Mapping[str, Any], rng_data: np.random.Generator, seed: int,
     for method in job["filters"]:
         name, wrap = split_method(method)
         try:
-            model, prior = _wrapped(RadioSNR(**params), wrap, data["prior"], trk)
+            model, prior = _wrapped(RadioSNR(**params), wrap, data["prior"], trk,
+                                    data["floorplan"])
+            o = opts[name] if wrap != "walls" else validate_setup(  # the map-aware preset
+                [name], job["particles"], job.get("options"), model)[name]
             out = localize_track(trk, name, job["particles"],
                                  np.random.default_rng([seed, zlib_key(method)]),
-                                 prior, model=model, options=opts[name])
+                                 prior, model=model, options=o)
             methods[method] = _figures(out["mean"], out["cov"], truth, trk.t,
                                        data.get("move_step"))
         except Exception as exc:  # reported as "not available"
@@ -447,10 +361,10 @@ def _run_real(job: Mapping[str, Any], seed: int) -> dict[str, Any]:
     def transform(track: Track, truth: NDArray, rng: np.random.Generator,
                   params: Mapping[str, float]) -> Track:
         n = min(len(track), REAL_MAX_ROWS)
-        track = _with(track, t=track.t[:n], xy=track.xy[:n], snr=track.snr[:n])
-        out = _transform(variant, track, truth, rng, float(params["p1_los"]),
+        track = replace(track, t=track.t[:n], xy=track.xy[:n], snr=track.snr[:n])
+        out = apply_variant(variant, track, truth, rng, float(params["p1_los"]),
                          job["pause_s"])
-        checks.update(_checks(variant, track, out))
+        checks.update(variant_checks(variant, track, out))
         return out
 
     sid, run = _real_pick(ds)
@@ -459,9 +373,10 @@ def _run_real(job: Mapping[str, Any], seed: int) -> dict[str, Any]:
     groups: dict[str | None, list[str]] = {}
     for method in job["filters"]:
         name, wrap = split_method(method)
-        if wrap == "slope":
-            methods[method] = {"status": "not available: the slope state is simulator-only "
-                                         "in this suite"}
+        if wrap in ("slope", "walls"):
+            methods[method] = {"status": "not available: " + (
+                "the slope state is simulator-only in this suite" if wrap == "slope" else
+                "this data set has no floor plan")}
         else:
             groups.setdefault(wrap, []).append(name)
 
@@ -534,8 +449,22 @@ def _average(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         if len(per) > 1 and "final_error_m" in per[0]:  # the seed-stability figures
             methods[name]["final_error_m_by_seed"] = [finite_or_none(p.get("final_error_m"))
                                                       for p in per]
-    return {"status": results[0]["status"], "checks": results[0]["checks"],
+        if "recovery_s" in per[0]:  # the mean is over the seeds that recovered: say how many
+            methods[name]["recovered_seeds"] = sum(p.get("recovery_s") is not None
+                                                   for p in per)
+    return {"status": results[0]["status"], "checks": _mean_checks(results),
             "seeds": [r["seed"] for r in results], "methods": methods}
+
+
+def _mean_checks(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The jobs' checks, numbers averaged over the seeds (a simulated data set is drawn
+    afresh from each; on a log they agree), the rest the first seed's."""
+    out = dict(results[0]["checks"])
+    for k, v in out.items():
+        vals = [r["checks"].get(k) for r in results]
+        if isinstance(v, float) and all(isinstance(x, int | float) for x in vals):
+            out[k] = float(np.mean(vals))
+    return out
 
 
 def run_stress(
@@ -557,8 +486,9 @@ def run_stress(
     change before making it.
     Returns ``{"particles", "seeds", "filters", "options", "quick", "variants": {id: {"name",
     "description", "data": {dataset: {"status", "checks", "seeds", "methods": {method:
-    {"final_error_m", "mean_error_m", "coverage95", "mean_nees"[, "recovery_s"][,
-    "final_error_m_by_seed"]} or {"status"}}, "seed_changes_data"}}}}, "failures"}``
+    {"final_error_m", "mean_error_m", "coverage95", "mean_nees"[, "recovery_s",
+    "recovered_seeds"][, "final_error_m_by_seed"]} or {"status"}}, "seed_changes_data"}}}},
+    "failures"}``
     (``final_error_m_by_seed``: each seed's, with more than one seed;
     ``seed_changes_data``: the data set is simulated afresh from each seed); a variant
     that does not apply to a data set (4, 5, 7 on real data) is left out of its

@@ -9,8 +9,12 @@ from typing import Any
 from gmfloc.studies.common import markdown_table
 
 __all__ = [
+    "CLEAN_RATIO",
+    "CLEAN_VARIANT",
+    "EXTRA_M_VARIANTS",
     "SEED_SPREAD_FRACTION",
     "SEED_SPREAD_M",
+    "clean_table",
     "format_report",
     "seed_table",
     "summary_table",
@@ -20,6 +24,15 @@ __all__ = [
 #: the larger of :data:`SEED_SPREAD_M` and :data:`SEED_SPREAD_FRACTION` of their median
 SEED_SPREAD_M = 3.0
 SEED_SPREAD_FRACTION = 0.2
+
+#: Against the unchanged data (variant :data:`CLEAN_VARIANT`): a perturbation is absorbed
+#: when the final error is at most :data:`CLEAN_RATIO` × the unchanged data's (same data
+#: set, method and seeds); for the variants of :data:`EXTRA_M_VARIANTS` (the source beyond
+#: the walked path, whose unchanged figure says nothing of the farther source) at most
+#: the unchanged final error plus that many metres
+CLEAN_VARIANT = "0"
+CLEAN_RATIO = 1.25
+EXTRA_M_VARIANTS = {"4": 5.0}
 
 LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU", "ekf": "EKF",
          "ukf": "UKF", "baseline-strongest": "strongest reading"}
@@ -41,7 +54,8 @@ def _checks(checks: Mapping[str, Any]) -> str:
 
 
 def variant_table(variant: Mapping[str, Any]) -> str:
-    """Rows ``data set, method, final, mean, coverage95, mean NEES[, recovery]``."""
+    """Rows ``data set, method, final, mean, coverage95, mean NEES[, recovery]`` (the
+    recovery time's mean over the seeds that recovered, and how many did)."""
     recovery = any("recovery_s" in m for d in variant["data"].values()
                    for m in d["methods"].values())
     head = ["data", "method", "final (m)", "mean (m)", "coverage95", "mean NEES"]
@@ -56,8 +70,12 @@ def variant_table(variant: Mapping[str, Any]) -> str:
             row = [ds, label, _f(m["final_error_m"]), _f(m["mean_error_m"]),
                    _f(m["coverage95"]), _f(m["mean_nees"], 1)]
             if recovery:
-                r = m.get("recovery_s")
-                row.append("never" if r is None and name != "baseline-strongest" else _f(r, 0))
+                r, n = m.get("recovery_s"), m.get("recovered_seeds")
+                cell = "never" if r is None and name != "baseline-strongest" else _f(r, 0)
+                seeds = len(d.get("seeds") or [])
+                if r is not None and n is not None and seeds > 1:
+                    cell += f" ({n} of {seeds} seeds)"
+                row.append(cell)
             rows.append(row)
     return markdown_table(rows)
 
@@ -78,6 +96,39 @@ def summary_table(report: Mapping[str, Any], dataset: str) -> str:
                          f"{_f(r.get('mean_error_m'))} / {_f(r.get('coverage95'))}")
         rows.append([f"{vid} {v['name']}", *cells])
     return markdown_table(rows)
+
+
+def clean_table(report: Mapping[str, Any], dataset: str) -> str:
+    """One row per method, one column per perturbed variant run on ``dataset``: the final
+    error against that of the unchanged data (variant :data:`CLEAN_VARIANT`, same seeds)
+    — ``1.07×``, or ``+2.9 m`` for the variants of :data:`EXTRA_M_VARIANTS` — in bold when
+    beyond :data:`CLEAN_RATIO` (or the margin); ``""`` without the unchanged data."""
+    clean = report["variants"].get(CLEAN_VARIANT, {}).get("data", {}).get(dataset)
+    if clean is None:
+        return ""
+    vids = [v for v, r in report["variants"].items()
+            if v != CLEAN_VARIANT and dataset in r["data"]]
+    if not vids:
+        return ""
+    rows = [["method", *(f"{v} {report['variants'][v]['name']}" for v in vids)]]
+    for name, c in clean["methods"].items():
+        f0 = c.get("final_error_m")
+        if f0 is None:
+            continue
+        cells = []
+        for v in vids:
+            f = report["variants"][v]["data"][dataset]["methods"].get(name, {}).get(
+                "final_error_m")
+            if f is None:
+                cells.append("–")
+            elif v in EXTRA_M_VARIANTS:
+                cell = f"{f - f0:+.1f} m"
+                cells.append(cell if f <= f0 + EXTRA_M_VARIANTS[v] else f"**{cell}**")
+            else:
+                cell = f"{f / f0:.2f}×" if f0 > 0 else "–"
+                cells.append(cell if f0 > 0 and f <= CLEAN_RATIO * f0 else f"**{cell}**")
+        rows.append([_label(name), *cells])
+    return markdown_table(rows) if len(rows) > 1 else ""
 
 
 def seed_table(report: Mapping[str, Any]) -> str:
@@ -121,6 +172,13 @@ def format_report(report: Mapping[str, Any], header: str = "") -> str:
     for ds in datasets:
         parts += [f"## Summary on {ds}: mean error (m) / coverage95\n",
                   summary_table(report, ds), ""]
+    for ds in datasets:
+        table = clean_table(report, ds)
+        if table:
+            extra = "; ".join(f"variant {v}: the unchanged final error + {m:g} m"
+                              for v, m in EXTRA_M_VARIANTS.items())
+            parts += [f"## Against the unchanged data on {ds}: final error / the unchanged "
+                      f"data's (bold: beyond {CLEAN_RATIO:g}×; {extra})\n", table, ""]
     seeds = _seed_rows(report)
     if seeds:
         stable = sum(r[-1] == "yes" for r in seeds)
