@@ -146,3 +146,36 @@ def test_propagate_cov_without_q_is_the_zero_q_update(shape):
     got = g.propagate_cov(F, P, G, None)
     np.testing.assert_array_equal(got, g.propagate_cov(F, P, G, np.zeros((q, q))))
     np.testing.assert_allclose(got, F @ P @ np.swapaxes(F, -1, -2), rtol=1e-12, atol=1e-12)
+
+
+# --- the eigenvalue floor in closed form (2×2) -------------------------------------------
+@settings(max_examples=300, deadline=None)
+@given(arrays(np.float64, (2, 2), elements=st.floats(-1e3, 1e3)),
+       st.integers(-6, 6), st.sampled_from(["spd", "rank1", "symmetric"]),
+       st.sampled_from([(1e-10, 1e-12), (1e-12, 1e-300), (0.0, 1e-3)]))
+def test_the_2x2_floor_equals_the_eigendecomposition(A, scale, kind, floors):
+    """One matrix (Python floats) and a stack (NumPy) agree with eigh's V max(Λ, f) Vᵀ to
+    round-off, whether the floor binds (singular, indefinite) or not (then the symmetrised
+    matrix is returned unchanged)."""
+    A = A * 10.0**scale
+    P = {"spd": A @ A.T + 10.0**scale * np.eye(2), "rank1": np.outer(A[0], A[0]),
+         "symmetric": A + A.T}[kind]
+    ref = g._floor_by_eigh(P, *floors)
+    tol = 1e-12 * max(float(np.abs(ref).max()), float(np.abs(P).max()), 1e-300)
+    one = g.floor_eigenvalues(P, *floors)
+    stack = g.floor_eigenvalues(np.stack([P, 2.0 * P, np.eye(2)]), *floors)
+    assert np.abs(one - ref).max() <= tol
+    assert np.abs(stack[0] - ref).max() <= tol
+    assert np.abs(stack[1] - g._floor_by_eigh(2.0 * P, *floors)).max() <= 2 * tol
+    assert np.array_equal(stack[2], np.eye(2))
+    lam = np.linalg.eigvalsh(one)
+    assert lam[0] >= (1 - 1e-9) * max(floors[1], floors[0] * abs(lam[-1])) - tol
+
+
+def test_the_2x2_floor_keeps_a_well_conditioned_matrix_exactly():
+    P = np.array([[2.0, 0.3], [0.3000000000000001, 1.0]])
+    assert np.array_equal(g.floor_eigenvalues(P), g.symmetrize(P))
+    assert np.array_equal(g.floor_eigenvalues(P[None])[0], g.symmetrize(P))
+    assert np.array_equal(g.floor_eigenvalues(np.zeros((2, 2)), 1e-10, 1e-12), 1e-12 * np.eye(2))
+    # non-finite input takes the LAPACK path, as before (NaN stays NaN: callers check)
+    assert np.isnan(g.floor_eigenvalues(np.array([[np.nan, 0.0], [0.0, 1.0]]))).any()

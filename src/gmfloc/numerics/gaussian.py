@@ -28,6 +28,8 @@ Typical use::
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -163,11 +165,67 @@ def floor_eigenvalues(
     ``P = V Λ Vᵀ`` → ``V max(Λ, floor) Vᵀ``. Leaves well-conditioned SPD
     matrices unchanged up to round-off; turns semi-definite or slightly
     indefinite ones into the nearest (Frobenius) SPD matrix with that floor.
+    2×2 matrices (the radio state's position) in closed form (:func:`_floor_2x2`): one
+    whose eigenvalues are all at or above the floor is returned symmetrised and
+    otherwise unchanged, which costs a few element-wise operations instead of a LAPACK
+    call per step.
     """
+    P = np.asarray(P, dtype=float)
+    if P.shape[-2:] == (2, 2) and np.all(np.isfinite(P)):
+        return _floor_2x2(P, rel, abs_floor)
+    return _floor_by_eigh(P, rel, abs_floor)
+
+
+def _floor_by_eigh(P: NDArray, rel: float, abs_floor: float) -> NDArray:
+    """:func:`floor_eigenvalues` by LAPACK's symmetric eigen-decomposition (any size)."""
     lam, V = np.linalg.eigh(symmetrize(P))
     floor = np.maximum(abs_floor, rel * np.abs(lam[..., -1:]))
     lam = np.maximum(lam, floor)
     return symmetrize((V * lam[..., None, :]) @ np.swapaxes(V, -1, -2))
+
+
+def _floor_2x2(P: NDArray, rel: float, abs_floor: float) -> NDArray:
+    """:func:`floor_eigenvalues` of 2×2 matrices ``(..., 2, 2)``: with ``a, d`` the diagonal
+    and ``b`` the symmetrised off-diagonal, ``λ± = (a + d)/2 ± √(((a − d)/2)² + b²)``, the
+    larger one's eigenvector ``(cos θ, sin θ)``, ``θ = ½ atan2(2b, a − d)``; where
+    ``λ₋`` is below ``max(abs_floor, rel |λ₊|)`` the matrix is rebuilt from the floored
+    eigenvalues, elsewhere it is the symmetrised ``P`` itself."""
+    if P.ndim == 2:  # one matrix (the MI bound's, every step): Python floats
+        return _floor_2x2_one(P, rel, abs_floor)
+    a, d = P[..., 0, 0], P[..., 1, 1]
+    b = 0.5 * (P[..., 0, 1] + P[..., 1, 0])
+    r = np.hypot(0.5 * (a - d), b)
+    mid = 0.5 * (a + d)
+    lo, hi = mid - r, mid + r
+    floor = np.maximum(abs_floor, rel * np.abs(hi))
+    out = symmetrize(P)
+    bad = lo < floor
+    if not np.any(bad):
+        return out
+    theta = 0.5 * np.arctan2(2.0 * b[bad], (a - d)[bad])
+    c, s = np.cos(theta), np.sin(theta)
+    l1, l2 = np.maximum(lo[bad], floor[bad]), np.maximum(hi[bad], floor[bad])
+    off = (l2 - l1) * c * s
+    out[bad] = np.stack([np.stack([l1 * s * s + l2 * c * c, off], -1),
+                         np.stack([off, l1 * c * c + l2 * s * s], -1)], -2)
+    return out
+
+
+def _floor_2x2_one(P: NDArray, rel: float, abs_floor: float) -> NDArray:
+    """:func:`_floor_2x2` of one matrix, the same arithmetic on Python floats."""
+    a, d = float(P[0, 0]), float(P[1, 1])
+    b = 0.5 * (float(P[0, 1]) + float(P[1, 0]))
+    r = math.hypot(0.5 * (a - d), b)
+    mid = 0.5 * (a + d)
+    lo, hi = mid - r, mid + r
+    floor = max(abs_floor, rel * abs(hi))
+    if lo >= floor:
+        return np.array([[a, b], [b, d]])
+    theta = 0.5 * math.atan2(2.0 * b, a - d)
+    c, s = math.cos(theta), math.sin(theta)
+    l1, l2 = max(lo, floor), max(hi, floor)
+    off = (l2 - l1) * c * s
+    return np.array([[l1 * s * s + l2 * c * c, off], [off, l1 * c * c + l2 * s * s]])
 
 
 def make_spd(P: NDArray) -> NDArray:
