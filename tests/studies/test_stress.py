@@ -118,7 +118,8 @@ def test_quick_cli_run_reports_every_variant_and_method(tmp_path, capsys):
             if "status" in m:
                 assert m["status"].startswith("not available")
                 continue
-            extra = {"recovery_s", "recovered_seeds"} if vid == "5" else set()
+            extra = ({"recovery_s", "recovered_seeds", "back_s", "back_seeds"}
+                     if vid == "5" else set())
             assert set(m) == METHOD_KEYS | extra
             assert m["final_error_m"] >= 0 and m["mean_error_m"] >= 0
             assert (m["coverage95"] is None) == (name == "baseline-strongest")
@@ -255,15 +256,35 @@ def test_clean_table_sets_each_variant_against_the_unchanged_data():
 def test_the_recovery_column_says_how_many_seeds_recovered():
     from gmfloc.studies.stress_report import variant_table
 
-    def m(r, n):
+    def m(r, n, b, nb):
         return {"final_error_m": 1.0, "mean_error_m": 1.0, "coverage95": 0.9,
-                "mean_nees": 2.0, "recovery_s": r, "recovered_seeds": n}
+                "mean_nees": 2.0, "recovery_s": r, "recovered_seeds": n, "back_s": b,
+                "back_seeds": nb}
 
     v = {"data": {"los": {"seeds": [1, 2, 3], "methods": {
-        "gmf": m(40.0, 2), "pf": m(None, 0)}}}}
+        "gmf": m(40.0, 2, 20.0, 3), "pf": m(None, 0, 30.0, 1)}}}}
     rows = [[c.strip() for c in r.strip("| ").split("|")]
             for r in variant_table(v).splitlines()[2:]]
-    assert [r[-1] for r in rows] == ["40 (2 of 3 seeds)", "never"]
+    assert [r[-2:] for r in rows] == [["40 (2 of 3 seeds)", "20 (3 of 3 seeds)"],
+                                      ["never", "30 (1 of 3 seeds)"]]
+
+
+def test_the_moved_source_s_two_return_times():
+    """``recovery_s``: back within the tolerance to the end; ``back_s``: the first return
+    that lasts ``hold`` steps, also when the error leaves the tolerance again later."""
+    from gmfloc.studies.stress import _recovery_s
+
+    t = np.arange(100.0)
+    err = np.full(100, 1.0)
+    err[50:60] = 5.0  # the move at 50: 10 s off, then back ...
+    err[90:95] = 3.0  # ... and a wobble beyond the 2.5 m tolerance near the end
+    assert _recovery_s(t, err, 50) == 45.0
+    assert _recovery_s(t, err, 50, hold=20) == 10.0
+    err[95:] = 3.0  # off at the end: never back to stay, but back for 20 s at 60
+    assert _recovery_s(t, err, 50) is None and _recovery_s(t, err, 50, hold=20) == 10.0
+    err[60:90] = 3.0  # never back for 20 steps in a row
+    assert _recovery_s(t, err, 50, hold=20) is None
+    assert _recovery_s(t, np.ones(100), 50) == 0.0 == _recovery_s(t, np.ones(100), 50, 20)
 
 
 def test_several_seeds_keep_each_seeds_final_error(tmp_path, capsys):

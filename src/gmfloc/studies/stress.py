@@ -25,7 +25,10 @@ the source is the one with the most readings in that run, the run cut to its fir
 5. ``source-moves-5m`` — the source moves 5 m in ``+x`` at the middle step (simulator
    only); ``recovery_s`` is the time from the move until the error to the new position
    is back within the error before it (the mean over the 30 steps before the move, at
-   least 2.5 m, half the move) and stays there (``None``: never).
+   least 2.5 m, half the move) and stays there to the end of the run (``None``: never);
+   ``back_s`` the time until it first gets back there for 20 steps (a belief that finds
+   the new place and then wobbles beyond the tolerance has a ``back_s`` but no
+   ``recovery_s``).
 6. ``power+15db`` — every reading 15 dB higher: transmit power the model does not know.
 7. ``receiver-40m-above`` — a drone flies the path 40 m above a ground source (simulator
    only): the simulator's path loss with the 3-D distance
@@ -50,7 +53,8 @@ strongest-reading baseline; any ``NAME+offset`` / ``NAME+slope`` / ``NAME+generi
 ``NAME+walls`` of a registered filter may be asked for): ``final_error_m``,
 ``mean_error_m``, ``coverage95`` and ``mean_nees`` (:func:`gmfloc.studies.real.
 nees_coverage`; ``None`` for the baseline), ``recovery_s`` for variant 5, averaged over
-the seeds (``recovery_s`` over those that recovered, ``recovered_seeds`` of them); a
+the seeds (``recovery_s`` / ``back_s`` over those that got back, ``recovered_seeds`` /
+``back_seeds`` of them); a
 method that raises is reported as
 ``{"status": "not available: …"}``. Each (variant, data, seed) is one job of the Monte
 Carlo harness (:func:`gmfloc.studies.montecarlo.run_study`). ``checks`` records, per
@@ -142,6 +146,8 @@ MOVE_M = 5.0
 HEIGHT_M = 40.0
 #: steps before the move whose mean error is the recovery's tolerance (variant 5)
 RECOVERY_WINDOW = 30
+#: ``back_s`` (variant 5): the first return within the tolerance that lasts this many steps
+BACK_HOLD = 20
 #: ``quick``: the simulated runs' duration and the pauses of variant 1 (s)
 QUICK_S = 30.0
 QUICK_PAUSE_S = 6.0
@@ -273,16 +279,22 @@ def _wrapped(model: RadioSNR, wrap: str | None, prior: tuple[NDArray, NDArray],
     return aug, aug.prior(*prior)
 
 
-def _recovery_s(t: NDArray, err: NDArray, move_step: int) -> float | None:
+def _recovery_s(t: NDArray, err: NDArray, move_step: int, hold: int | None = None
+                ) -> float | None:
     """Seconds from the move until the error to the new position is back within
     ``max(MOVE_M / 2, mean error over the RECOVERY_WINDOW steps before the move)`` and
-    stays there; 0 if it never left, ``None`` if it never gets back."""
+    stays there — to the end of the run (``hold=None``), or for ``hold`` steps (the first
+    such return); 0 if it never left, ``None`` if it never gets back."""
     tol = max(0.5 * MOVE_M, float(np.mean(err[max(0, move_step - RECOVERY_WINDOW):move_step])))
-    bad = np.flatnonzero(err[move_step:] > tol)
-    if bad.size == 0:
+    bad = err[move_step:] > tol
+    if not bad.any():
         return 0.0
-    k = move_step + int(bad[-1]) + 1
-    return None if k >= len(err) else float(t[k] - t[move_step])
+    if hold is None:
+        k = move_step + int(np.flatnonzero(bad)[-1]) + 1
+        return None if k >= len(err) else float(t[k] - t[move_step])
+    run = np.convolve(~bad, np.ones(hold, dtype=int), mode="valid")  # good steps per window
+    ok = np.flatnonzero(run == hold)
+    return None if ok.size == 0 else float(t[move_step + int(ok[0])] - t[move_step])
 
 
 def _figures(est: NDArray, cov: NDArray | None, truth: NDArray, t: NDArray,
@@ -296,6 +308,7 @@ def _figures(est: NDArray, cov: NDArray | None, truth: NDArray, t: NDArray,
         out["coverage95"], out["mean_nees"] = finite_or_none(cover), finite_or_none(nees)
     if move_step is not None:
         out["recovery_s"] = _recovery_s(t, err, move_step)
+        out["back_s"] = _recovery_s(t, err, move_step, BACK_HOLD)
     return out
 
 
@@ -449,9 +462,9 @@ def _average(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         if len(per) > 1 and "final_error_m" in per[0]:  # the seed-stability figures
             methods[name]["final_error_m_by_seed"] = [finite_or_none(p.get("final_error_m"))
                                                       for p in per]
-        if "recovery_s" in per[0]:  # the mean is over the seeds that recovered: say how many
-            methods[name]["recovered_seeds"] = sum(p.get("recovery_s") is not None
-                                                   for p in per)
+        for k, n in (("recovery_s", "recovered_seeds"), ("back_s", "back_seeds")):
+            if k in per[0]:  # the mean is over the seeds that got back: say how many
+                methods[name][n] = sum(p.get(k) is not None for p in per)
     return {"status": results[0]["status"], "checks": _mean_checks(results),
             "seeds": [r["seed"] for r in results], "methods": methods}
 
@@ -487,8 +500,8 @@ def run_stress(
     Returns ``{"particles", "seeds", "filters", "options", "quick", "variants": {id: {"name",
     "description", "data": {dataset: {"status", "checks", "seeds", "methods": {method:
     {"final_error_m", "mean_error_m", "coverage95", "mean_nees"[, "recovery_s",
-    "recovered_seeds"][, "final_error_m_by_seed"]} or {"status"}}, "seed_changes_data"}}}},
-    "failures"}``
+    "recovered_seeds", "back_s", "back_seeds"][, "final_error_m_by_seed"]} or {"status"}},
+    "seed_changes_data"}}}}, "failures"}``
     (``final_error_m_by_seed``: each seed's, with more than one seed;
     ``seed_changes_data``: the data set is simulated afresh from each seed); a variant
     that does not apply to a data set (4, 5, 7 on real data) is left out of its

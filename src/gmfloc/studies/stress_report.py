@@ -54,25 +54,28 @@ def _checks(checks: Mapping[str, Any]) -> str:
 
 
 def variant_table(variant: Mapping[str, Any]) -> str:
-    """Rows ``data set, method, final, mean, coverage95, mean NEES[, recovery]`` (the
-    recovery time's mean over the seeds that recovered, and how many did)."""
+    """Rows ``data set, method, final, mean, coverage95, mean NEES[, recovery, back]``
+    (variant 5: the time until the error is back within tolerance to stay to the end, and
+    until it first is for 20 steps; each the mean over the seeds that got back, and how
+    many did)."""
     recovery = any("recovery_s" in m for d in variant["data"].values()
                    for m in d["methods"].values())
     head = ["data", "method", "final (m)", "mean (m)", "coverage95", "mean NEES"]
-    rows = [head + (["recovery (s)"] if recovery else [])]
+    extra = ["recovery, to stay (s)", "back, 20 s (s)"] if recovery else []
+    rows = [head + extra]
     for ds, d in variant["data"].items():
+        seeds = len(d.get("seeds") or [])
         for name, m in d["methods"].items():
             label = _label(name)
             if "status" in m:
-                rows.append([ds, label, m["status"][:60], "", "", ""]
-                            + ([""] if recovery else []))
+                rows.append([ds, label, m["status"][:60], "", "", ""] + [""] * len(extra))
                 continue
             row = [ds, label, _f(m["final_error_m"]), _f(m["mean_error_m"]),
                    _f(m["coverage95"]), _f(m["mean_nees"], 1)]
-            if recovery:
-                r, n = m.get("recovery_s"), m.get("recovered_seeds")
+            for key, count in (("recovery_s", "recovered_seeds"), ("back_s", "back_seeds"))[
+                    :len(extra)]:
+                r, n = m.get(key), m.get(count)
                 cell = "never" if r is None and name != "baseline-strongest" else _f(r, 0)
-                seeds = len(d.get("seeds") or [])
                 if r is not None and n is not None and seeds > 1:
                     cell += f" ({n} of {seeds} seeds)"
                 row.append(cell)
