@@ -129,14 +129,15 @@ def _compiled() -> SimpleNamespace:
     _jit = numba.njit(cache=True, nogil=True, fastmath=False)
 
     @_jit
-    def _kd_spread(y, order, s, e):  # pragma: no cover - compiled
-        # (n · r², axis) of the rows order[s:e]: r the widest coordinate range
-        d = y.shape[1]
+    def _kd_spread(yy, s, e):  # pragma: no cover - compiled
+        # (n · r², axis) of the rows yy[s:e] (yy: the points in the cells' order): r the
+        # widest coordinate range
+        d = yy.shape[1]
         best, axis = -1.0, 0
         for a in range(d):
             lo, hi = np.inf, -np.inf
             for t in range(s, e):
-                v = y[order[t], a]
+                v = yy[t, a]
                 lo = min(lo, v)
                 hi = max(hi, v)
             r = hi - lo
@@ -145,20 +146,24 @@ def _compiled() -> SimpleNamespace:
         return float(e - s) * best * best, axis
 
     @_jit
-    def _kd_select(order, s, e, kth, y, a):  # pragma: no cover - compiled
-        # Hoare's quickselect of order[s:e] by y[:, a]: order[s:kth+1] the smallest
+    def _kd_select(order, yy, s, e, kth, a):  # pragma: no cover - compiled
+        # Hoare's quickselect of rows s:e by column a, order and yy swapped together
+        # (yy[t] = y[order[t]], read contiguously): rows s … kth the smallest
+        d = yy.shape[1]
         lo, hi = s, e - 1
         while lo < hi:
-            u, v, w = y[order[lo], a], y[order[(lo + hi) // 2], a], y[order[hi], a]
+            u, v, w = yy[lo, a], yy[(lo + hi) // 2, a], yy[hi, a]
             pivot = max(min(u, v), min(max(u, v), w))  # the median of three
             i, j = lo, hi
             while i <= j:
-                while y[order[i], a] < pivot:
+                while yy[i, a] < pivot:
                     i += 1
-                while y[order[j], a] > pivot:
+                while yy[j, a] > pivot:
                     j -= 1
                 if i <= j:
                     order[i], order[j] = order[j], order[i]
+                    for c in range(d):
+                        yy[i, c], yy[j, c] = yy[j, c], yy[i, c]
                     i += 1
                     j -= 1
             if kth <= j:
@@ -174,12 +179,13 @@ def _compiled() -> SimpleNamespace:
         # two halves in place), selections instead of NumPy's argpartition
         N = y.shape[0]
         order = np.arange(N)
+        yy = y.copy()  # the points in the cells' order
         start = np.zeros(K, dtype=np.int64)
         end = np.zeros(K, dtype=np.int64)
         pr = np.zeros(K)
         ax = np.zeros(K, dtype=np.int64)
         end[0] = N
-        pr[0], ax[0] = _kd_spread(y, order, 0, N)
+        pr[0], ax[0] = _kd_spread(yy, 0, N)
         M = 1
         while M < K:
             c = 0
@@ -190,13 +196,13 @@ def _compiled() -> SimpleNamespace:
                 break
             s, e = start[c], end[c]
             half = (e - s) // 2
-            _kd_select(order, s, e, s + half - 1, y, ax[c])
+            _kd_select(order, yy, s, e, s + half - 1, ax[c])
             for t in range(M, c + 1, -1):  # make room after c
                 start[t], end[t], pr[t], ax[t] = start[t - 1], end[t - 1], pr[t - 1], ax[t - 1]
             end[c] = s + half
             start[c + 1], end[c + 1] = s + half, e
-            pr[c], ax[c] = _kd_spread(y, order, s, s + half)
-            pr[c + 1], ax[c + 1] = _kd_spread(y, order, s + half, e)
+            pr[c], ax[c] = _kd_spread(yy, s, s + half)
+            pr[c + 1], ax[c + 1] = _kd_spread(yy, s + half, e)
             M += 1
         first = np.empty(M, dtype=np.int64)
         for c in range(M):
