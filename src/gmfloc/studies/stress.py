@@ -52,10 +52,9 @@ the map-aware GMF preset; simulator only: the real data sets have no map) and th
 strongest-reading baseline; any ``NAME+offset`` / ``NAME+slope`` / ``NAME+generic`` /
 ``NAME+walls`` of a registered filter may be asked for): ``final_error_m``,
 ``mean_error_m``, ``coverage95`` and ``mean_nees`` (:func:`gmfloc.studies.real.
-nees_coverage`; ``None`` for the baseline), ``recovery_s`` for variant 5, averaged over
-the seeds (``recovery_s`` / ``back_s`` over those that got back, ``recovered_seeds`` /
-``back_seeds`` of them); a
-method that raises is reported as
+nees_coverage`; ``None`` for the baseline), ``recovery_s`` and ``back_s`` for variant 5,
+averaged over the seeds (``recovery_s`` / ``back_s`` over those that got back,
+``recovered_seeds`` / ``back_seeds`` of them); a method that raises is reported as
 ``{"status": "not available: …"}``. Each (variant, data, seed) is one job of the Monte
 Carlo harness (:func:`gmfloc.studies.montecarlo.run_study`). ``checks`` records, per
 data set, what the variant's data is (row ratio, fraction of changed readings, distance moved
