@@ -179,7 +179,8 @@ def _compiled() -> SimpleNamespace:
     """Import numba and define the kernel (once per process)."""
     import numba
 
-    _jit = numba.njit(cache=True, nogil=True, fastmath=False)
+    # error_model="numpy": no zero-division checks (every divisor is guarded > 0)
+    _jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
     half_log_2pi = 0.5 * LOG_2PI
     ln10 = math.log(10.0)
 
@@ -274,8 +275,9 @@ def _compiled() -> SimpleNamespace:
                 el = -0.5 * (z - zl) * (z - zl) / sl
                 en = -0.5 * (z - zn) * (z - zn) / sn
                 m = max(el, en)
-                lg = m + np.log(pil / np.sqrt(sl) * np.exp(el - m)
-                                + pin / np.sqrt(sn) * np.exp(en - m)) - half_log_2pi
+                # e^(el − m), e^(en − m): the larger is e^0 = 1 exactly, one exponential
+                tl, tn = (1.0, np.exp(en - el)) if el >= en else (np.exp(el - en), 1.0)
+                lg = m + np.log(pil / np.sqrt(sl) * tl + pin / np.sqrt(sn) * tn) - half_log_2pi
                 if gated:  # the outlier gating's log-add-exp and ρ from one exponential
                     a = keep + lg
                     if a >= out:
@@ -290,8 +292,9 @@ def _compiled() -> SimpleNamespace:
                 el = -0.5 * (z - zl) * (z - zl) / R0
                 en = -0.5 * (z - zn) * (z - zn) / R0
                 m = max(el, en)
-                log_lik[i] = m + np.log(pil * np.exp(el - m) + pin * np.exp(en - m)) - 0.5 * (
-                    np.log(R0)) - half_log_2pi
+                # e^(el − m), e^(en − m): the larger is e^0 = 1 exactly, one exponential
+                tl, tn = (1.0, np.exp(en - el)) if el >= en else (np.exp(el - en), 1.0)
+                log_lik[i] = m + np.log(pil * tl + pin * tn) - 0.5 * np.log(R0) - half_log_2pi
         if do_update and any_rho:  # x' = x⁺ − ρ d, P' = (1 − ρ) P⁺ + ρ P + ρ(1 − ρ) d dᵀ
             dd = np.empty(n)
             for i in range(N):
