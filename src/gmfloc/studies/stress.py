@@ -86,6 +86,7 @@ from gmfloc.radio.baselines import baseline_strongest
 from gmfloc.radio.localize import localize_track, validate_setup
 from gmfloc.radio.logs import RadioLog, Track, write_log
 from gmfloc.studies.real import evaluate_dataset, nees_coverage
+from gmfloc.studies.stress_report import RETURN_TIMES
 from gmfloc.studies.stress_variants import (
     JUNK_RANGE,
     PAUSE_S,
@@ -461,7 +462,7 @@ def _average(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         if len(per) > 1 and "final_error_m" in per[0]:  # the seed-stability figures
             methods[name]["final_error_m_by_seed"] = [finite_or_none(p.get("final_error_m"))
                                                       for p in per]
-        for k, n in (("recovery_s", "recovered_seeds"), ("back_s", "back_seeds")):
+        for k, n in RETURN_TIMES:
             if k in per[0]:  # the mean is over the seeds that got back: say how many
                 methods[name][n] = sum(p.get(k) is not None for p in per)
     return {"status": results[0]["status"], "checks": _mean_checks(results),

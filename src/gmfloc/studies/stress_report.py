@@ -12,6 +12,7 @@ __all__ = [
     "CLEAN_RATIO",
     "CLEAN_VARIANT",
     "EXTRA_M_VARIANTS",
+    "RETURN_TIMES",
     "SEED_SPREAD_FRACTION",
     "SEED_SPREAD_M",
     "clean_table",
@@ -33,6 +34,10 @@ SEED_SPREAD_FRACTION = 0.2
 CLEAN_VARIANT = "0"
 CLEAN_RATIO = 1.25
 EXTRA_M_VARIANTS = {"4": 5.0}
+
+#: the moved source's two return times (variant 5) and the count of seeds each is a mean
+#: over: back within tolerance to stay to the end, and first back for 20 steps
+RETURN_TIMES = (("recovery_s", "recovered_seeds"), ("back_s", "back_seeds"))
 
 LABEL = {"gmf": "GMF", "pf": "PF", "pgm-ds": "PGM-DS", "pgm-du": "PGM-DU", "ekf": "EKF",
          "ukf": "UKF", "baseline-strongest": "strongest reading"}
@@ -72,8 +77,7 @@ def variant_table(variant: Mapping[str, Any]) -> str:
                 continue
             row = [ds, label, _f(m["final_error_m"]), _f(m["mean_error_m"]),
                    _f(m["coverage95"]), _f(m["mean_nees"], 1)]
-            for key, count in (("recovery_s", "recovered_seeds"), ("back_s", "back_seeds"))[
-                    :len(extra)]:
+            for key, count in RETURN_TIMES if recovery else ():
                 r, n = m.get(key), m.get(count)
                 cell = "never" if r is None and name != "baseline-strongest" else _f(r, 0)
                 if r is not None and n is not None and seeds > 1:
