@@ -306,14 +306,16 @@ def _moved(seed: int, recovery, shift=(5.0, 0.0), K: int = 900, move: int = 600)
     return err, fired
 
 
-@pytest.mark.parametrize(("seed", "within"), [(1, 35), (4, 75)])
+@pytest.mark.parametrize(("seed", "within"), [(1, 30), (2, 65), (3, 60), (4, 75)])
 def test_a_moved_source_is_found_again(seed, within):
     """The source moves 5 m at step 600: the change test (the readings at revisited places
-    changed) fires within 40 steps of the move and the GMF is back within 2 m (to stay)
-    28 steps after the move with seed 1 (seeds 2–4: 91, 68, 69). Without recovery only
+    changed) fires within 41 steps of the move and the GMF is back within 2 m (to stay)
+    24, 57, 51, 69 steps after the move with seeds 1–4 (28, 91, 68, 69 when the window's
+    alternative got the escalated 5 % whatever its readings said; seed 4's robot first
+    passes within 3 m of the new place 68 steps after the move). Without recovery only
     the tempering's forgetting helps: 152 steps (seed 4: 94)."""
     err, fired = _moved(seed, True)
-    assert any(600 <= f <= 640 for f in fired)
+    assert any(600 <= f <= 641 for f in fired)
     back = next(i for i in range(300) if np.all(err[600 + i:620 + i] < 2.0))
     assert back <= within and err[-1] < 1.0
     if seed == 1:
@@ -344,9 +346,52 @@ def test_recovery_detector_fires_on_badly_predicted_readings_only():
     assert weights[:5] == pytest.approx([0.05, 0.1, 0.2, 0.4, 0.5])
     assert rec.fired == len(weights) >= 8
     for bad in ({"weight": 0.0}, {"max_fraction": 1.5}, {"window": 0}, {"cells": 2.5},
-                {"ratio": 1.0}, {"threshold": math.inf}):
+                {"ratio": 1.0}, {"threshold": math.inf}, {"max_weight": 1.0},
+                {"max_weight": True}):
         with pytest.raises(GmflocError, match="Recovery"):
             Recovery(**bad)
+
+
+def test_a_change_weighs_the_window_by_its_bayes_factor():
+    """Recovery.change_weight: the posterior probability ``π B / (π B + 1 − π)`` of the
+    alternative, within ``[π, max_weight]``."""
+    rec = Recovery()
+    assert rec.change_weight(0.05, 0.0) == pytest.approx(0.05)
+    assert rec.change_weight(0.05, math.log(19.0)) == pytest.approx(0.5)
+    assert rec.change_weight(0.1, math.log(3.0)) == pytest.approx(0.25)
+    assert rec.change_weight(0.05, -40.0) == 0.05  # the belief explains them better
+    assert rec.change_weight(0.05, 1e6) == 0.9  # capped: the belief keeps a share
+
+
+def test_window_evidence_is_the_integral_over_the_area():
+    """window_posterior's log evidence, ``log (1/|A|) ∫_A Π_j p(z_j | s) ds``, against a
+    fine brute-force grid (to 0.02 nats); belief_log_evidence of a one-point belief is the
+    readings' log-likelihood there; and readings from the truth favour a belief at the
+    truth over the area (B < 1) and an area over a belief 6 m off (B ≫ 1)."""
+    from gmfloc.filters import make_filter
+    from gmfloc.radio.guard import _grid, belief_log_evidence, window_posterior
+    from gmfloc.radio.tempering import radio_context
+
+    model, rng = RadioSNR(), np.random.default_rng(4)
+    truth, area = np.array([3.0, -2.0]), np.array([-20.0, -15.0, 25.0, 20.0])
+    at = np.column_stack([np.linspace(-10, 10, 12), np.linspace(-8, 6, 12)])
+    z = model.simulate_readings(truth, at, rng)
+    readings = [(k, np.array([z[k]]), radio_context(at[k])) for k in range(12)]
+    win = window_posterior(model, readings, area, np.zeros(0))
+    pts = _grid(area[:2], area[2:], 600)
+    ll = sum(model.log_likelihood(zk, pts, k, c) for k, zk, c in readings)
+    brute = float(np.logaddexp.reduce(ll) - np.log(pts.shape[0]))
+    assert win.log_evidence == pytest.approx(brute, abs=0.02)
+    assert np.hypot(*(win.mean - truth)) < 3.0 and np.all(np.linalg.eigvalsh(win.cov) > 0)
+
+    filt = make_filter("ekf", model)
+    for at_mean, sign in ((truth, -1.0), (truth + np.array([6.0, 0.0]), 1.0)):
+        filt.initialize(at_mean, 0.01 * np.eye(2))
+        ev = belief_log_evidence(filt, readings)
+        direct = sum(float(model.log_likelihood(zk, at_mean[None], k, c)[0])
+                     for k, zk, c in readings)
+        assert ev == pytest.approx(direct, rel=1e-12)
+        assert sign * (win.log_evidence - ev) > 2.0
 
 
 def test_predictive_score_is_the_probability_integral_transform():

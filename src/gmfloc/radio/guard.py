@@ -10,6 +10,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,8 +22,9 @@ from gmfloc.numerics.gaussian import logsumexp, mixture_moments
 from gmfloc.numerics.kalman import innovation_covariance
 from gmfloc.radio.tempering import Tempering, radio_context
 
-__all__ = ["AREA_MARGIN_FRACTION", "AREA_MARGIN_M", "Guard", "Recovery", "area_prior",
-           "default_area", "predictive_score", "window_posterior"]
+__all__ = ["AREA_MARGIN_FRACTION", "AREA_MARGIN_M", "Guard", "Recovery", "WindowPosterior",
+           "area_prior", "belief_log_evidence", "default_area", "predictive_score",
+           "window_posterior"]
 
 #: the detector's evidence is tempered at most this much (module docstring of
 #: :mod:`gmfloc.radio.localize`): a reading at a place visited many times still counts
@@ -69,20 +71,36 @@ def _grid(lo: NDArray, hi: NDArray, m: int) -> NDArray:
     return np.column_stack([gx.ravel(), gy.ravel()])
 
 
+def _window_loglik(model: object, readings: Sequence[tuple[int, NDArray, object]],
+                   x: NDArray) -> NDArray:
+    """``Σ_j log p(z_j | x)`` (M,) of the ``readings`` ``(k, z, context)`` at the states
+    ``x`` (M, n)."""
+    return sum((model.log_likelihood(z, x, k, ctx) for k, z, ctx in readings),
+               np.zeros(x.shape[0]))
+
+
+class WindowPosterior(NamedTuple):
+    """What a window of readings alone says of the source (:func:`window_posterior`)."""
+
+    mean: NDArray  #: (2,) m
+    cov: NDArray  #: (2, 2) m²
+    log_evidence: float  #: ``log p(readings | s uniform over the area)``
+
+
 def window_posterior(model: object, readings: Sequence[tuple[int, NDArray, object]],
-                     area: NDArray, rest: NDArray, cells: int = 48
-                     ) -> tuple[NDArray, NDArray]:
+                     area: NDArray, rest: NDArray, cells: int = 48) -> WindowPosterior:
     """The mean and covariance of ``p(s | readings) ∝ Π_j p(z_j | s)`` over the box
     ``area`` (a uniform prior there): what the recent readings alone say of the source
-    position, the proposal a recovery re-draws from. ``readings`` ``(k, z, context)``;
+    position, the proposal a recovery re-draws from; and the readings' evidence under
+    that prior, ``log (1/|A|) ∫_A Π_j p(z_j | s) ds``. ``readings`` ``(k, z, context)``;
     the other states (offset, slope) at ``rest``. Computed on a ``cells × cells`` grid
     over the area, then on a second one over the box holding the first grid's
-    likelihood within 30 nats of its maximum (the finer cell's spread added)."""
+    likelihood within 30 nats of its maximum (the finer cell's spread added; outside that
+    box the integrand is below ``e⁻³⁰`` of its peak)."""
     def loglik(pts: NDArray) -> NDArray:
         x = np.empty((pts.shape[0], 2 + rest.size))
         x[:, :2], x[:, 2:] = pts, rest
-        return sum((model.log_likelihood(z, x, k, ctx) for k, z, ctx in readings),
-                   np.zeros(pts.shape[0]))
+        return _window_loglik(model, readings, x)
 
     lo, hi = area[:2], area[2:]
     pts = _grid(lo, hi, cells)
@@ -91,8 +109,22 @@ def window_posterior(model: object, readings: Sequence[tuple[int, NDArray, objec
     step = (hi - lo) / cells
     lo, hi = np.maximum(near.min(axis=0) - step, lo), np.minimum(near.max(axis=0) + step, hi)
     pts = _grid(lo, hi, cells)
-    mean, cov = mixture_moments(loglik(pts), pts)  # the grid's weighted moments
-    return mean, cov + np.diag((hi - lo) ** 2 / (12.0 * cells**2))
+    ll = loglik(pts)
+    mean, cov = mixture_moments(ll, pts)  # the grid's weighted moments
+    cell = (hi - lo) / cells
+    log_ev = float(logsumexp(ll) + np.sum(np.log(cell)) - np.sum(np.log(area[2:] - area[:2])))
+    return WindowPosterior(mean, cov + np.diag(cell**2 / 12.0), log_ev)
+
+
+def belief_log_evidence(filt: Filter, readings: Sequence[tuple[int, NDArray, object]]
+                        ) -> float:
+    """``log Σ_i w_i Π_j p(z_j | x_i)``: the readings' evidence under the filter's belief
+    (components' or particles' states ``x_i``, weights ``w_i``). Taken after the readings'
+    updates, so it leans toward the belief (which has already moved to them): the
+    conservative side for :meth:`Recovery.change_weight`."""
+    b = filt.belief
+    return float(logsumexp(b.log_w + _window_loglik(filt.model, readings, b.means))
+                 - logsumexp(b.log_w))
 
 
 def predictive_score(filt: Filter, k: int, z: NDArray, ctx: object) -> float:
@@ -133,15 +165,17 @@ class Recovery:
     each firing that follows the previous one within ``2 · cooldown`` readings (up to
     ``max_fraction``: a belief that stays wrong is given up step by step). A change (the
     tempering's change test) re-draws them from the last ``window`` readings' posterior
-    (:func:`window_posterior` on a ``cells × cells`` grid) with the same escalating
-    weight (:meth:`escalate`). :meth:`observe` takes one score and returns the weight to
-    give, or 0."""
+    (:func:`window_posterior` on a ``cells × cells`` grid), weighted by their posterior
+    probability against the belief with the escalating weight (:meth:`escalate`) as its
+    prior (:meth:`change_weight`, at most ``max_weight``). :meth:`observe` takes one score
+    and returns the weight to give, or 0."""
 
     ratio: float = 3.0
     threshold: float = 6.0
     cap: float = 9.0
     max_fraction: float = 0.5
     weight: float = 0.05
+    max_weight: float = 0.9
     warmup: int = 10
     cooldown: int = 30
     window: int = 20
@@ -157,6 +191,9 @@ class Recovery:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v <= 1:
                 raise GmflocError(f"Recovery {name}: expected a number in (0, 1], got {v!r}")
+        v = self.max_weight
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < 1:
+            raise GmflocError(f"Recovery max_weight: expected a number in (0, 1), got {v!r}")
         for name, lo in (("ratio", 1.0), ("threshold", 0.0), ("cap", 0.0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
@@ -186,6 +223,17 @@ class Recovery:
         self.fired += 1
         self.cusum = 0.0
         return min(self.max_fraction, self.weight * 2.0**self.streak)
+
+    def change_weight(self, prior: float, log_bayes: float) -> float:
+        """The weight of the alternative after a change: its posterior probability
+        ``π B / (π B + 1 − π)`` with the escalated weight ``π = prior`` as its prior
+        probability and ``B = exp(log_bayes)`` the Bayes factor of the window's readings
+        (what they alone say of the source, :func:`window_posterior`, against the
+        belief, :func:`belief_log_evidence`); at least ``π``, at most ``max_weight``
+        (the belief keeps a share should the window mislead)."""
+        lb = min(max(log_bayes, -700.0), 700.0)
+        share = 1.0 / (1.0 + (1.0 - prior) / prior * math.exp(-lb))
+        return min(max(share, prior), self.max_weight)
 
 
 class Guard:
@@ -290,11 +338,16 @@ class Guard:
                 # differ at a revisited place, also come from shadowing or fading the
                 # model gets wrong; the next readings confirm the alternative or drop it.
                 # After a change the tempering has forgotten its cells (the readings count
-                # afresh) and the alternative is what the recent readings alone say.
+                # afresh) and the alternative is what the recent readings alone say: a
+                # belief of its own, so it gets the weight those readings give it against
+                # the belief (the escalated share as its prior probability).
                 if changed:
                     rest = filt.estimate()[0][2:]
-                    prop = window_posterior(filt.model, self._recent, self.area, rest,
-                                            rec.cells)
+                    win = window_posterior(filt.model, self._recent, self.area, rest,
+                                           rec.cells)
+                    prop = (win.mean, win.cov)
+                    suspected = rec.change_weight(suspected, win.log_evidence
+                                                  - belief_log_evidence(filt, self._recent))
                 else:
                     prop = area_prior(self.area)
                 filt.rejuvenate(rec.max_fraction, *_full_prior(filt, *prop), weight=suspected)

@@ -55,10 +55,14 @@ as 1σ) by ``filt.rejuvenate`` with ``weight`` (5 %) of the weight between them,
 for each firing that follows the last within ``2 · cooldown`` readings. A *change* — the
 tempering's change test (:meth:`gmfloc.radio.tempering.Tempering.changed`: the readings
 at revisited places differ from those taken there before) — re-draws them from the last
-``window`` readings' own posterior (:func:`gmfloc.radio.guard.window_posterior`) with
-the same escalating weight (the tempering has forgotten its cells, so the readings
-count afresh). Each is reported (``recovered`` per step, ``recoveries`` in
-the summary).
+``window`` readings' own posterior (:func:`gmfloc.radio.guard.window_posterior`; the
+tempering has forgotten its cells, so the readings count afresh) with their posterior
+probability as weight: the Bayes factor ``B`` of the window's readings under that
+alternative (the source anywhere in the area) against the belief
+(:func:`gmfloc.radio.guard.belief_log_evidence`) turns the escalating weight ``π`` into
+``π B / (π B + 1 − π)``, kept within ``[π, max_weight]`` (``max_weight`` = 0.9:
+:meth:`gmfloc.radio.guard.Recovery.change_weight`). Each is reported (``recovered``
+per step, ``recoveries`` in the summary).
 
 **Tempering** (on by default): each reading's ``R`` is multiplied by its
 :func:`gmfloc.radio.tempering.reading_scales` ``r_scale``, so that the result does not
