@@ -341,3 +341,19 @@ def test_the_generic_method_is_blind_to_the_readings_scale(tmp_path):
     assert m6["gmf+generic"]["final_error_m"] == pytest.approx(
         m0["gmf+generic"]["final_error_m"], abs=1e-6)
     assert m6["gmf"]["final_error_m"] != pytest.approx(m0["gmf"]["final_error_m"], abs=0.1)
+
+
+@pytest.mark.real_data
+def test_a_logs_junk_is_the_same_for_every_seed(tmp_path):
+    """On a real log the seeds differ in the filters' draws only: variant 3's junk is drawn
+    from one fixed seed, so the deterministic strongest-reading baseline ends where it ends
+    whatever the seed (with the junk drawn per seed it moved by metres: 12.1 / 9.4 / 13.1 m
+    on Daniş)."""
+    from gmfloc.studies.stress import run_stress
+
+    rep = run_stress(variants=[3], datasets=["danis-ble-tracks"], filters=["ekf"],
+                     n_particles=10, n_seeds=2, tmp_dir=tmp_path)
+    d = rep["variants"]["3"]["data"]["danis-ble-tracks"]
+    finals = d["methods"]["baseline-strongest"]["final_error_m_by_seed"]
+    assert len(finals) == 2 and finals[0] == finals[1]
+    assert d["checks"]["changed_fraction"] == pytest.approx(0.05, abs=0.02)

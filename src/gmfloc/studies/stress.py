@@ -56,7 +56,10 @@ nees_coverage`; ``None`` for the baseline), ``recovery_s`` and ``back_s`` for va
 averaged over the seeds (``recovery_s`` / ``back_s`` over those that got back,
 ``recovered_seeds`` / ``back_seeds`` of them); a method that raises is reported as
 ``{"status": "not available: …"}``. Each (variant, data, seed) is one job of the Monte
-Carlo harness (:func:`gmfloc.studies.montecarlo.run_study`). ``checks`` records, per
+Carlo harness (:func:`gmfloc.studies.montecarlo.run_study`); a simulated data set is
+drawn afresh from each seed, a real log's transformation (variant 3's junk) from one fixed
+seed (:data:`REAL_DATA_SEED`), so that on a log the seeds differ in the filters' draws
+only (the seed-stability table). ``checks`` records, per
 data set, what the variant's data is (row ratio, fraction of changed readings, distance moved
 …; on the simulator ``los_fraction``, the share of the readings taken in line of sight of
 the source: a source beyond the path's end is often behind a wall), numbers averaged over
@@ -141,6 +144,9 @@ WRAPPERS = ("offset", "slope", "generic", "walls")
 BASELINE = "baseline-strongest"
 #: the real runs' rows used (the first ones)
 REAL_MAX_ROWS = 300
+#: the seed of a log's transformation (variant 3's junk): one log for every filter seed,
+#: so that the seed-stability table compares the filters' seeds on the same data
+REAL_DATA_SEED = 20261225
 BEYOND_M = 10.0
 MOVE_M = 5.0
 HEIGHT_M = 40.0
@@ -371,8 +377,10 @@ def _run_real(job: Mapping[str, Any], seed: int) -> dict[str, Any]:
     variant = job["variant"]
     checks: dict[str, Any] = {}
 
-    def transform(track: Track, truth: NDArray, rng: np.random.Generator,
+    def transform(track: Track, truth: NDArray, _rng: np.random.Generator,
                   params: Mapping[str, float]) -> Track:
+        # the localisation's generator is the filter seed's: the log's own is fixed
+        rng = np.random.default_rng([REAL_DATA_SEED, variant, zlib_key(track.robot)])
         n = min(len(track), REAL_MAX_ROWS)
         track = replace(track, t=track.t[:n], xy=track.xy[:n], snr=track.snr[:n])
         out = apply_variant(variant, track, truth, rng, float(params["p1_los"]),
