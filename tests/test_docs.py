@@ -209,3 +209,30 @@ def test_bound_doc_quotes_the_radio_bound_json():
         for name, m in sc["filters"].items():
             assert (f"| {s} | {name} | {m['terminal_rmse_m']:.2f} | {m['armse_m']:.2f} | "
                     f"{m['terminal_x_bound']:.2f} | {m['armse_x_bound']:.2f} |") in doc
+
+
+def test_committed_80_run_search_blocks_match_the_docs():
+    """docs/results/search.md's 80-run `los` table (info and explore per block of 20 runs)
+    is that of docs/results/search_80/results.json, whose first 20 runs are the study's."""
+    import numpy as np
+
+    report = json.loads((ROOT / "docs/results/search_80/results.json").read_text())
+    study = json.loads((ROOT / "docs/results/search/results.json").read_text())
+    c = report["config"]
+    assert (c["runs"], c["seed"], c["robots"], c["particles"]) == (80, 1, 2, 3000)
+    doc = (ROOT / "docs/results/search.md").read_text()
+    assert c["command"] in " ".join(doc.replace("\\\n", " ").split())
+    pol = report["scenarios"]["los"]["policies"]
+
+    def median(times):  # the study's: the lower median, a source not found counts as inf
+        t = np.sort([np.inf if v is None else v for v in times])
+        return t[(t.size - 1) // 2]
+
+    for p in ("info", "explore"):  # runs 0-19 are the 20-run study's
+        assert pol[p]["times_to_find_s"][:40] == \
+            study["scenarios"]["los"]["policies"][p]["times_to_find_s"]
+    for label, sl in (("0–19 (the study above)", slice(0, 40)), ("20–39", slice(40, 80)),
+                      ("40–59", slice(80, 120)), ("60–79", slice(120, 160)),
+                      ("all 80 (160 sources)", slice(0, 160))):
+        mi, me = (median(pol[p]["times_to_find_s"][sl]) for p in ("info", "explore"))
+        assert f"| {label} | {mi:.0f} | {me:.0f} | {mi / me:.2f} × |" in doc, label
