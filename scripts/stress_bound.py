@@ -25,8 +25,8 @@ With ``--offset`` the bounds are those of the model the offset-estimating GMF ru
 (``gmf+offset``: :class:`gmfloc.models.offset.WithOffset`, the transmit power's offset a
 state with the suite's prior ``N(0, 14²)`` dB and random walk, its true value 0): what any
 estimator can do when it does not know the power. Prints, per scenario and variant, each
-bound at the last step and its time average, RMS over the seeds. Quoted in docs/results/robustness.md ("Receiver 40 m above", "Source
-beyond the path").
+bound at the last step and its time average, RMS over the seeds. Quoted in
+docs/results/robustness.md ("Receiver 40 m above", "Source beyond the path").
 """
 
 from __future__ import annotations
