@@ -284,13 +284,17 @@ def test_long_static_run_is_consistent(los_track, radio_context, rate):
 
 
 # --- recovery ------------------------------------------------------------------------
-def _moved(seed: int, recovery, shift=(5.0, 0.0), K: int = 900, move: int = 600):
-    """The Tracker on a los walk (out and back, twice) with model readings of a source
-    that moves by ``shift`` at step ``move``: (errors (K,), steps that recovered)."""
+def _loop_walk(seed: int, K: int = 900) -> tuple[np.ndarray, np.ndarray]:
+    """A simulated los walk out and back, twice: positions (K, 2) and its source (2,)."""
     log = simulate(load_scenario("los"), np.random.default_rng(seed)).log
     tr = log.track(log.robots()[0])
-    xy = np.concatenate([tr.xy, tr.xy[::-1], tr.xy, tr.xy[::-1]])[:K]
-    src = tr.source_xy[:2].copy()
+    return np.concatenate([tr.xy, tr.xy[::-1], tr.xy, tr.xy[::-1]])[:K], tr.source_xy[:2].copy()
+
+
+def _moved(seed: int, recovery, shift=(5.0, 0.0), K: int = 900, move: int = 600):
+    """The Tracker on :func:`_loop_walk` with model readings of a source that moves by
+    ``shift`` at step ``move``: (errors (K,), steps that recovered)."""
+    xy, src = _loop_walk(seed, K)
     rng = np.random.default_rng(seed + 100)
     z = np.concatenate([RadioSNR().simulate_readings(src, xy[:move], rng),
                         RadioSNR().simulate_readings(src + shift, xy[move:], rng)])
@@ -312,12 +316,16 @@ def test_a_moved_source_is_found_again(seed, within):
     changed) fires within 41 steps of the move and the GMF is back within 2 m (to stay)
     24, 57, 51, 69 steps after the move with seeds 1–4 (28, 91, 68, 69 when the window's
     alternative got the escalated 5 % whatever its readings said; seed 4's robot first
-    passes within 3 m of the new place 68 steps after the move). Without recovery only
+    comes within 3.5 m of the new place 68 steps after the move). Without recovery only
     the tempering's forgetting helps: 152 steps (seed 4: 94)."""
     err, fired = _moved(seed, True)
     assert any(600 <= f <= 641 for f in fired)
     back = next(i for i in range(300) if np.all(err[600 + i:620 + i] < 2.0))
     assert back <= within and err[-1] < 1.0
+    if seed == 4:  # the walk's: its robot first comes within 3.5 m of the new place late
+        xy, src = _loop_walk(seed)
+        near = np.flatnonzero(np.hypot(*(xy[600:] - src - (5.0, 0.0)).T) < 3.5)
+        assert near[0] >= 60
     if seed == 1:
         err0, fired0 = _moved(seed, False)
         assert fired0 == []
